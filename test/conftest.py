@@ -1,0 +1,35 @@
+"""Suite-wide settings: every rclpy context in this process uses the project's DDS profile."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+from ros_harness import DDS_PROFILE, NodeProcess, next_domain_id, ros_env
+
+# Set before any test calls rclpy.init(), so in-process participants are loopback/SHM only too.
+os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] = str(DDS_PROFILE)
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ['RMW_IMPLEMENTATION'] = 'rmw_fastrtps_cpp'
+os.environ.setdefault('MPLBACKEND', 'Agg')
+
+
+@pytest.fixture
+def domain_id() -> int:
+    """A ROS domain id that no other test of this run uses at the same time."""
+    return next_domain_id()
+
+
+@pytest.fixture
+def spawn(tmp_path, domain_id):
+    """Start node processes on this test's domain; every one is ended by PID at teardown."""
+    procs: list[NodeProcess] = []
+
+    def _spawn(name: str, *args: str, **env: str) -> NodeProcess:
+        proc = NodeProcess(name, list(args), ros_env(domain_id, **env), tmp_path)
+        procs.append(proc)
+        return proc
+
+    yield _spawn
+    for proc in procs:
+        proc.stop()

@@ -1,0 +1,68 @@
+"""The topic contract shared by the nodes, the simulator, the recorder and the analysis.
+
+Names are relative, so that one namespace moves them all.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    'CHILD_FRAME',
+    'CONTROLLER_STATE_FIELDS',
+    'DEFAULT_RECORD_TOPICS',
+    'ODOM_FRAME',
+    'REFERENCE_CHILD_FRAME',
+    'TOPIC_CMD_VEL',
+    'TOPIC_CONTROLLER_STATE',
+    'TOPIC_ODOM',
+    'TOPIC_REFERENCE',
+    'TOPIC_WHEEL_SPEEDS',
+    'TOPIC_TYPES',
+    'WHEEL_JOINTS',
+]
+
+TOPIC_ODOM = 'odom'  # nav_msgs/msg/Odometry, odom -> base_link
+TOPIC_REFERENCE = 'reference'  # nav_msgs/msg/Odometry of the virtual reference robot
+TOPIC_CMD_VEL = 'cmd_vel'  # geometry_msgs/msg/Twist (TwistStamped by parameter)
+TOPIC_WHEEL_SPEEDS = 'wheel_speeds'  # sensor_msgs/msg/JointState, velocity [rad/s]
+TOPIC_CONTROLLER_STATE = 'controller_state'  # sensor_msgs/msg/JointState, see below
+
+ODOM_FRAME = 'odom'
+CHILD_FRAME = 'base_link'
+REFERENCE_CHILD_FRAME = 'reference_link'
+WHEEL_JOINTS = ('wheel_left_joint', 'wheel_right_joint')  # TurtleBot3 names
+
+#: Controller diagnostics, published as a stamped sensor_msgs/JointState whose ``name[i]``
+#: labels ``position[i]``. The order is fixed, so Foxglove plots ``/controller_state.position[2]``
+#: (theta_e), and any reader can look a value up by name. Units: m, rad, m/s, rad/s, 1.
+CONTROLLER_STATE_FIELDS = (
+    'x_e',  # [m]
+    'y_e',  # [m]
+    'theta_e',  # [rad]
+    'z',  # [m], x_e - phi
+    'w_bar',  # [rad/s], k1 theta_e + omega_hat
+    'phi',  # [m], virtual control, Eq. 12
+    'v_hat',  # [m/s], estimate used for this command
+    'omega_hat',  # [rad/s], estimate used for this command
+    'lyapunov',  # [1], (theta_e^2 + y_e^2 + z^2) / 2, the part of V the controller can compute
+    'u1_raw',  # [m/s], law output before limits
+    'u2_raw',  # [rad/s], law output before limits
+    'saturation_scale',  # [1], 1 = unsaturated
+    'adapting',  # [1], 1 when the estimates were integrated this step
+    'inputs_fresh',  # [1], 0 while braking on stale or missing input
+)
+
+TOPIC_TYPES = {
+    TOPIC_ODOM: 'nav_msgs/msg/Odometry',
+    TOPIC_REFERENCE: 'nav_msgs/msg/Odometry',
+    TOPIC_CMD_VEL: 'geometry_msgs/msg/Twist',
+    TOPIC_WHEEL_SPEEDS: 'sensor_msgs/msg/JointState',
+    TOPIC_CONTROLLER_STATE: 'sensor_msgs/msg/JointState',
+}
+
+DEFAULT_RECORD_TOPICS = (
+    TOPIC_ODOM,
+    TOPIC_REFERENCE,
+    TOPIC_CMD_VEL,
+    TOPIC_WHEEL_SPEEDS,
+    TOPIC_CONTROLLER_STATE,
+)

@@ -1,0 +1,155 @@
+"""The tracking controller: a law, its estimates, saturation and wheel kinematics in one step.
+
+This is the single code path that the simulator and the controller node both run.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+from unicycle_abc_ros.core.kinematics import saturate
+from unicycle_abc_ros.core.laws import (
+    LAW_NAMES,
+    AdaptiveBacksteppingLaw,
+    Estimates,
+    KanayamaLaw,
+    LawOutput,
+)
+from unicycle_abc_ros.core.types import (
+    EstimatorConfig,
+    Gains,
+    KanayamaGains,
+    Limits,
+    TrackingError,
+    Twist2D,
+    WheelGeometry,
+    WheelSpeeds,
+)
+from unicycle_abc_ros.errors import ConfigError
+
+__all__ = ['ControlStep', 'ControllerConfig', 'TrackingController', 'make_law']
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Everything that defines a controller, validated as one set.
+
+    ``law`` is one of :data:`~unicycle_abc_ros.core.laws.LAW_NAMES`:
+
+    - ``adaptive``: the derived law in its singularity-safe form (the default);
+    - ``adaptive_unguarded``: the derived law with the exact ``1/w_bar``, for research;
+    - ``paper_printed``: Eq. 10 exactly as printed, for comparison only;
+    - ``kanayama``: the baseline, which is given the reference twist.
+    """
+
+    law: str = 'adaptive'
+    gains: Gains = field(default_factory=Gains)
+    kanayama: KanayamaGains = field(default_factory=KanayamaGains)
+    singularity_threshold: float = 0.1  # [rad/s], |w_bar| below which phi is regularised
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    limits: Limits = field(default_factory=Limits)
+    geometry: WheelGeometry = field(default_factory=WheelGeometry)
+
+    def __post_init__(self) -> None:
+        if self.law not in LAW_NAMES:
+            msg = f'law must be one of {", ".join(LAW_NAMES)}; got {self.law!r}'
+            raise ConfigError(msg)
+        thr = self.singularity_threshold
+        if not (isinstance(thr, (int, float)) and math.isfinite(thr) and thr > 0.0):
+            msg = f'singularity_threshold must be a finite number > 0, got {thr!r}'
+            raise ConfigError(msg)
+
+
+def make_law(config: ControllerConfig) -> AdaptiveBacksteppingLaw | KanayamaLaw:
+    """Build the law that ``config.law`` names."""
+    if config.law == 'kanayama':
+        return KanayamaLaw(config.kanayama)
+    if config.law == 'adaptive_unguarded':
+        return AdaptiveBacksteppingLaw(config.gains, singularity_threshold=0.0)
+    variant = 'paper_printed' if config.law == 'paper_printed' else 'derived'
+    return AdaptiveBacksteppingLaw(
+        config.gains, singularity_threshold=config.singularity_threshold, variant=variant
+    )
+
+
+class ControlStep(NamedTuple):
+    """What one control step produced."""
+
+    command: Twist2D  # the twist to send, after limits
+    wheels: WheelSpeeds  # [rad/s], wheel speeds of ``command``
+    law: LawOutput  # the law's raw output, before limits
+    estimates: Estimates  # the estimates the law used in this step
+    scale: float  # saturation factor in [0, 1]
+    saturated: bool
+    adapted: bool  # whether the estimates were integrated in this step
+
+
+class TrackingController:
+    """Runs one law at a fixed period with zero-order hold and owns its estimates.
+
+    Each :meth:`step` evaluates the law with the current estimates, limits the command by
+    one common factor (curvature preserved), then integrates the estimates by forward Euler
+    over ``dt``. Integration is skipped while the command is saturated (when
+    ``estimator.freeze_when_saturated``) or the output is not finite, and the estimates are
+    clipped to the estimator's bounds.
+    """
+
+    def __init__(self, config: ControllerConfig) -> None:
+        self._config = config
+        self._law = make_law(config)
+        self._estimates = Estimates(config.estimator.v_hat0, config.estimator.omega_hat0)
+
+    @property
+    def config(self) -> ControllerConfig:
+        return self._config
+
+    @property
+    def estimates(self) -> Estimates:
+        return self._estimates
+
+    @property
+    def needs_reference_twist(self) -> bool:
+        """Only the baseline may read the reference's twist."""
+        return self._config.law == 'kanayama'
+
+    def reconfigure(self, config: ControllerConfig) -> None:
+        """Swap in a validated config, keeping the current estimates (clipped to new bounds)."""
+        law = make_law(config)
+        est = config.estimator
+        v_hat, omega_hat = self._estimates
+        self._config, self._law = config, law
+        self._estimates = Estimates(
+            min(max(v_hat, est.v_hat_min), est.v_hat_max),
+            min(max(omega_hat, est.omega_hat_min), est.omega_hat_max),
+        )
+
+    def reset(self) -> None:
+        """Return the estimates to their initial values."""
+        est = self._config.estimator
+        self._estimates = Estimates(est.v_hat0, est.omega_hat0)
+
+    def step(self, error: TrackingError, dt: float, reference: Twist2D | None = None) -> ControlStep:
+        """One control period of length ``dt`` [s]. Raises SingularityError for the unguarded law at w_bar = 0."""
+        if not dt > 0.0:
+            msg = f'dt must be > 0, got {dt!r}'
+            raise ConfigError(msg)
+        cfg = self._config
+        est = self._estimates
+        out = self._law.evaluate(error, est, reference)
+        sat = saturate(Twist2D(out.v, out.omega), cfg.limits, cfg.geometry)
+        finite = math.isfinite(out.v) and math.isfinite(out.omega)
+        e = cfg.estimator
+        adapt = finite and not (sat.saturated and e.freeze_when_saturated)
+        if adapt:
+            v_new = est.v_hat + dt * out.v_hat_dot
+            w_new = est.omega_hat + dt * out.omega_hat_dot
+            if math.isfinite(v_new) and math.isfinite(w_new):
+                self._estimates = Estimates(
+                    min(max(v_new, e.v_hat_min), e.v_hat_max),
+                    min(max(w_new, e.omega_hat_min), e.omega_hat_max),
+                )
+            else:
+                adapt = False
+        return ControlStep(sat.twist, sat.wheels, out, est, sat.scale, sat.saturated, adapt)

@@ -1,0 +1,213 @@
+r"""Tracking laws: the paper's adaptive backstepping law (derived and printed) and Kanayama's.
+
+Every law maps a tracking error and the current estimates to a :class:`LawOutput`. Laws are
+pure: the estimates live in :class:`~unicycle_abc_ros.core.controller.TrackingController`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from unicycle_abc_ros.core.types import Gains, KanayamaGains, TrackingError, Twist2D
+from unicycle_abc_ros.errors import ConfigError, SingularityError
+
+__all__ = [
+    'LAW_NAMES',
+    'AdaptiveBacksteppingLaw',
+    'Estimates',
+    'KanayamaLaw',
+    'LawOutput',
+    'safe_inverse',
+]
+
+
+class Estimates(NamedTuple):
+    """The adaptive law's state: estimates of the reference velocities."""
+
+    v_hat: float  # [m/s], estimate of v_r
+    omega_hat: float  # [rad/s], estimate of omega_r
+
+
+class LawOutput(NamedTuple):
+    """One evaluation of a law: the command, the estimate rates and the diagnostics."""
+
+    v: float  # [m/s], u1
+    omega: float  # [rad/s], u2
+    v_hat_dot: float  # [m/s^2], Eq. 11 (0 for Kanayama)
+    omega_hat_dot: float  # [rad/s^2], Eq. 7 (0 for Kanayama)
+    z: float  # [m], backstepping error x_e - phi (0 for Kanayama)
+    w_bar: float  # [rad/s], k1 theta_e + omega_hat (omega for Kanayama)
+    phi: float  # [m], virtual control, Eq. 12 (0 for Kanayama)
+    lyapunov: float  # the controller-computable part of V: (theta_e^2 + y_e^2 + z^2) / 2
+
+
+def safe_inverse(w: float, threshold: float) -> tuple[float, float]:
+    r"""Return ``(psi(w), psi'(w))``, a bounded stand-in for ``(1/w, -1/w^2)``.
+
+    .. math::
+        \psi(w) = \begin{cases} 1/w & |w| \ge \varepsilon \\
+                  \dfrac{w}{\varepsilon^2}\left(2 - \dfrac{w^2}{\varepsilon^2}\right) & |w| < \varepsilon
+                  \end{cases}
+
+    The inner cubic is the odd polynomial that meets ``1/w`` with equal value and slope at
+    ``|w| = eps``, so psi is C^1. It passes through zero at ``w = 0`` and is bounded by
+    ``|psi| <= 1.09/eps`` and ``|psi'| <= 2/eps^2``. ``threshold = 0`` is the exact inverse
+    and raises :class:`SingularityError` at ``w = 0``.
+    """
+    aw = abs(w)
+    if aw >= threshold:
+        if w == 0.0:
+            msg = 'w_bar = k1*theta_e + omega_hat is exactly 0; the unguarded law is undefined here'
+            raise SingularityError(msg)
+        inv = 1.0 / w
+        return inv, -inv * inv
+    e2 = 1.0 / (threshold * threshold)
+    w2e2 = w * w * e2
+    return w * e2 * (2.0 - w2e2), e2 * (2.0 - 3.0 * w2e2)
+
+
+class AdaptiveBacksteppingLaw:
+    r"""Adaptive backstepping tracking law of the paper, with u1 derived afresh.
+
+    Orientation subsystem (Proposition 1), with ``V0 = theta_e^2/2 + omega_tilde^2/(2 gamma_omega)``:
+
+    .. math::
+        u_2 = \bar w = k_1\theta_e + \hat\omega_r \quad (6), \qquad
+        \dot{\hat\omega}_r = \gamma_\omega \theta_e \quad (7), \qquad \dot V_0 = -k_1\theta_e^2.
+
+    Position subsystem (Proposition 2), with ``V2 = (y_e^2 + v_tilde^2/gamma_v + z^2)/2``:
+
+    .. math::
+        \phi = \bar w y_e + \psi(\bar w)\,\hat v_r \sin\theta_e \quad (12), \qquad z = x_e - \phi,
+
+        \dot{\hat v}_r = \gamma_v\left(y_e\sin\theta_e - z(\bar w\sin\theta_e - \cos\theta_e)\right) \quad (11),
+
+        u_1 = \hat v_r\cos\theta_e - \hat v_r\bar w\sin\theta_e + \bar w^2 x_e
+              - \frac{\partial\phi}{\partial\theta_e}(\hat\omega_r - \bar w)
+              - \frac{\partial\phi}{\partial\hat v_r}\dot{\hat v}_r
+              - \frac{\partial\phi}{\partial\hat\omega_r}\dot{\hat\omega}_r + k_2 z \quad (10),
+
+    with ``dphi/dtheta_e = k1 y_e + psi v_hat cos(theta_e) + k1 psi' v_hat sin(theta_e)``,
+    ``dphi/dv_hat = psi sin(theta_e)`` and ``dphi/domega_hat = y_e + psi' v_hat sin(theta_e)``.
+    ``theta_e_dot`` is replaced by ``omega_hat - w_bar``: the law cannot know omega_r.
+
+    **Eq. 10 as printed** has ``v_hat`` and ``omega_hat`` where the proof needs their time
+    derivatives (the ``dphi/dv_hat`` and ``dphi/domega_hat`` terms). With
+    ``variant='paper_printed'`` those two terms are taken verbatim from the print; it exists
+    for comparison only and violates the Lyapunov identity below.
+
+    **Identity** (tested): along the true error dynamics (Eq. 3), whenever
+    ``omega_hat = omega_r``,
+
+    .. math::
+        \dot V_2 = -\bar w^2 y_e^2 - k_2 z^2 + (1 - \bar w\psi(\bar w))\,\hat v_r \sin\theta_e\, y_e .
+
+    The last term is zero wherever ``|w_bar| >= singularity_threshold``, which gives the
+    paper's ``dV2/dt = -w_bar^2 y_e^2 - k2 z^2``.
+
+    **Singularity.** phi and u1 divide by ``w_bar``. ``psi`` (:func:`safe_inverse`) equals
+    ``1/w_bar`` exactly when ``|w_bar| >= singularity_threshold`` and is a bounded C^1 cubic
+    below it, and u1 is derived for that phi, so it stays the exact backstepping law of the
+    modified phi. This is safe because the orientation subsystem does not involve phi:
+    ``theta_e -> 0`` and ``omega_hat -> omega_r``, hence ``w_bar -> omega_r``, whatever the
+    position loop does. Once ``|w_bar|`` stays above the threshold (choose it below
+    ``|omega_r|``) the law is the derived law, and the paper's proof applies from there on.
+
+    **Assumptions** (paper, Assumption 1): v_r and omega_r constant, ``v_r != 0``,
+    ``omega_r != 0``. For ``omega_r = 0``, ``w_bar -> 0`` and the guarded law operates
+    permanently inside the band: outputs stay bounded but the identity gains the extra term.
+
+    References: paper Eqs. 3, 6, 7, 10-12; Krstic, Kanellakopoulos & Kokotovic (1995).
+    """
+
+    name = 'adaptive'
+
+    def __init__(
+        self,
+        gains: Gains,
+        *,
+        singularity_threshold: float = 0.0,
+        variant: str = 'derived',
+    ) -> None:
+        if not (math.isfinite(singularity_threshold) and singularity_threshold >= 0.0):
+            msg = f'singularity_threshold must be finite and >= 0, got {singularity_threshold!r}'
+            raise ConfigError(msg)
+        if variant not in ('derived', 'paper_printed'):
+            msg = f"variant must be 'derived' or 'paper_printed', got {variant!r}"
+            raise ConfigError(msg)
+        self.gains = gains
+        self.singularity_threshold = float(singularity_threshold)
+        self.variant = variant
+        self._printed = variant == 'paper_printed'
+
+    def evaluate(self, error: TrackingError, est: Estimates, reference: Twist2D | None = None) -> LawOutput:
+        """Evaluate the law. ``reference`` is accepted for a common signature and never read."""
+        x_e, y_e, theta_e = error
+        v_hat, omega_hat = est
+        g = self.gains
+        k1 = g.k1
+        s = math.sin(theta_e)
+        c = math.cos(theta_e)
+
+        w = k1 * theta_e + omega_hat  # Eq. 6: u2 = w_bar
+        omega_hat_dot = g.gamma_omega * theta_e  # Eq. 7
+        psi, dpsi = safe_inverse(w, self.singularity_threshold)
+
+        phi = w * y_e + psi * v_hat * s  # Eq. 12
+        z = x_e - phi
+        v_hat_dot = g.gamma_v * (s * y_e - z * (w * s - c))  # Eq. 11
+
+        dphi_dtheta = k1 * y_e + psi * v_hat * c + k1 * dpsi * v_hat * s
+        dphi_dvhat = psi * s
+        dphi_domega = y_e + dpsi * v_hat * s
+        if self._printed:
+            # Eq. 10 verbatim: the estimates where their derivatives belong.
+            rate_terms = dphi_dvhat * v_hat + dphi_domega * omega_hat
+        else:
+            rate_terms = dphi_dvhat * v_hat_dot + dphi_domega * omega_hat_dot
+        u1 = (
+            v_hat * c
+            - v_hat * w * s
+            + w * w * x_e
+            - dphi_dtheta * (omega_hat - w)
+            - rate_terms
+            + g.k2 * z
+        )  # Eq. 10
+        lyap = 0.5 * (theta_e * theta_e + y_e * y_e + z * z)
+        return LawOutput(u1, w, v_hat_dot, omega_hat_dot, z, w, phi, lyap)
+
+
+class KanayamaLaw:
+    r"""Kanayama, Kimura, Miyazaki & Noguchi (1990), the baseline. It is told v_r and omega_r.
+
+    .. math::
+        v = v_r\cos\theta_e + k_x x_e, \qquad
+        \omega = \omega_r + v_r (k_y y_e + k_\theta \sin\theta_e).
+
+    Lyapunov function ``V = (x_e^2 + y_e^2)/2 + (1 - cos theta_e)/k_y`` with
+    ``dV/dt = -k_x x_e^2 - v_r k_theta sin^2(theta_e)/k_y`` for constant v_r > 0.
+    """
+
+    name = 'kanayama'
+
+    def __init__(self, gains: KanayamaGains) -> None:
+        self.gains = gains
+
+    def evaluate(self, error: TrackingError, est: Estimates, reference: Twist2D | None = None) -> LawOutput:
+        """Evaluate the law; ``reference`` (the true v_r, omega_r) is required."""
+        if reference is None:
+            msg = 'the Kanayama law needs the reference twist (v_r, omega_r)'
+            raise ConfigError(msg)
+        x_e, y_e, theta_e = error
+        g = self.gains
+        v_r, omega_r = reference
+        s = math.sin(theta_e)
+        v = v_r * math.cos(theta_e) + g.kx * x_e
+        omega = omega_r + v_r * (g.ky * y_e + g.ktheta * s)
+        lyap = 0.5 * (x_e * x_e + y_e * y_e) + (1.0 - math.cos(theta_e)) / g.ky
+        return LawOutput(v, omega, 0.0, 0.0, 0.0, omega, 0.0, lyap)
+
+
+#: Names accepted by :func:`unicycle_abc_ros.core.controller.make_law`.
+LAW_NAMES = ('adaptive', 'adaptive_unguarded', 'kanayama', 'paper_printed')
