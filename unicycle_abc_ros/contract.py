@@ -12,6 +12,7 @@ __all__ = [
     'ODOM_FRAME',
     'REFERENCE_CHILD_FRAME',
     'TOPIC_CMD_VEL',
+    'TOPIC_CONTROLLER_CONFIG',
     'TOPIC_CONTROLLER_STATE',
     'TOPIC_ODOM',
     'TOPIC_REFERENCE',
@@ -25,6 +26,9 @@ TOPIC_REFERENCE = 'reference'  # nav_msgs/msg/Odometry of the virtual reference 
 TOPIC_CMD_VEL = 'cmd_vel'  # geometry_msgs/msg/Twist (TwistStamped by parameter)
 TOPIC_WHEEL_SPEEDS = 'wheel_speeds'  # sensor_msgs/msg/JointState, velocity [rad/s]
 TOPIC_CONTROLLER_STATE = 'controller_state'  # sensor_msgs/msg/JointState, see below
+#: std_msgs/msg/String holding the JSON of the controller's ControllerConfig plus 'rate_hz',
+#: published transient-local on start and on every accepted change; replay reads it.
+TOPIC_CONTROLLER_CONFIG = 'controller_config'
 
 ODOM_FRAME = 'odom'
 CHILD_FRAME = 'base_link'
@@ -49,6 +53,8 @@ CONTROLLER_STATE_FIELDS = (
     'saturation_scale',  # [1], 1 = unsaturated
     'adapting',  # [1], 1 when the estimates were integrated this step
     'inputs_fresh',  # [1], 0 while braking on stale or missing input
+    'odom_stamp',  # [s], header stamp of the odom message this step used (0 if none)
+    'reference_stamp',  # [s], header stamp of the reference message this step used (0 if none)
 )
 
 TOPIC_TYPES = {
@@ -57,6 +63,7 @@ TOPIC_TYPES = {
     TOPIC_CMD_VEL: 'geometry_msgs/msg/Twist',
     TOPIC_WHEEL_SPEEDS: 'sensor_msgs/msg/JointState',
     TOPIC_CONTROLLER_STATE: 'sensor_msgs/msg/JointState',
+    TOPIC_CONTROLLER_CONFIG: 'std_msgs/msg/String',
 }
 
 DEFAULT_RECORD_TOPICS = (
@@ -65,4 +72,5 @@ DEFAULT_RECORD_TOPICS = (
     TOPIC_CMD_VEL,
     TOPIC_WHEEL_SPEEDS,
     TOPIC_CONTROLLER_STATE,
+    TOPIC_CONTROLLER_CONFIG,
 )

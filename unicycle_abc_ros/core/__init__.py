@@ -3,7 +3,14 @@
 numpy and the standard library only; never imports rclpy or message packages.
 """
 
-from unicycle_abc_ros.core.controller import ControllerConfig, ControlStep, TrackingController, make_law
+from unicycle_abc_ros.core.controller import (
+    ControllerConfig,
+    ControlStep,
+    TrackingController,
+    config_from_dict,
+    config_to_dict,
+    make_law,
+)
 from unicycle_abc_ros.core.geometry import error_dynamics, robot_pose_from_error, tracking_error, wrap_angle
 from unicycle_abc_ros.core.kinematics import (
     SaturatedTwist,
@@ -62,6 +69,8 @@ __all__ = [
     'Twist2D',
     'WheelGeometry',
     'WheelSpeeds',
+    'config_from_dict',
+    'config_to_dict',
     'error_dynamics',
     'integrate_unicycle',
     'make_law',

@@ -29,7 +29,7 @@ from unicycle_abc_ros.core.types import (
 )
 from unicycle_abc_ros.errors import ConfigError
 
-__all__ = ['ControlStep', 'ControllerConfig', 'TrackingController', 'make_law']
+__all__ = ['ControlStep', 'ControllerConfig', 'TrackingController', 'config_from_dict', 'config_to_dict', 'make_law']
 
 
 @dataclass(frozen=True)
@@ -153,3 +153,43 @@ class TrackingController:
             else:
                 adapt = False
         return ControlStep(sat.twist, sat.wheels, out, est, sat.scale, sat.saturated, adapt)
+
+
+def config_to_dict(config: ControllerConfig) -> dict:
+    """A JSON-ready dict of ``config``; infinities become the string 'inf'."""
+    from dataclasses import asdict
+
+    def clean(obj):
+        if isinstance(obj, dict):
+            return {k: clean(v) for k, v in obj.items()}
+        if isinstance(obj, float) and math.isinf(obj):
+            return 'inf' if obj > 0 else '-inf'
+        return obj
+
+    return clean(asdict(config))
+
+
+def config_from_dict(data: dict) -> ControllerConfig:
+    """Inverse of :func:`config_to_dict`; raises ConfigError on unknown or invalid fields."""
+
+    def num(v):
+        return float(v) if isinstance(v, str) else v
+
+    sub = {
+        'gains': Gains,
+        'kanayama': KanayamaGains,
+        'estimator': EstimatorConfig,
+        'limits': Limits,
+        'geometry': WheelGeometry,
+    }
+    kwargs = {}
+    try:
+        for key, val in data.items():
+            if key in sub:
+                kwargs[key] = sub[key](**{k: (v if isinstance(v, bool) else num(v)) for k, v in val.items()})
+            else:
+                kwargs[key] = val
+        return ControllerConfig(**kwargs)
+    except TypeError as err:
+        msg = f'invalid controller config: {err}'
+        raise ConfigError(msg) from err

@@ -1,0 +1,1 @@
+"""Headless closed loop built from core: the plant model, the simulator and its CLI."""
