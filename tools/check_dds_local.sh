@@ -92,26 +92,28 @@ sample_sockets() {
 }
 
 TALKER=$(cat <<'EOF'
-import sys
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from std_msgs.msg import String
 
-with rclpy.init():
+# Jazzy's rclpy (7.1) has no `with rclpy.init():` (init returns None), hence try/finally.
+rclpy.init()
+count = [0]
+try:
     node = rclpy.create_node('dds_check_talker')
     pub = node.create_publisher(String, 'dds_check', 10)
-    count = [0]
 
     def tick():
         count[0] += 1
         pub.publish(String(data=f'hello {count[0]}'))
 
     node.create_timer(0.1, tick)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    print(f'talker: published {count[0]}', flush=True)
+    rclpy.spin(node)
+except (KeyboardInterrupt, ExternalShutdownException):
+    pass
+finally:
+    rclpy.try_shutdown()
+print(f'talker: published {count[0]}', flush=True)
 EOF
 )
 
@@ -120,15 +122,17 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from std_msgs.msg import String
 
-with rclpy.init():
+rclpy.init()
+got = [0]
+try:
     node = rclpy.create_node('dds_check_listener')
-    got = [0]
     node.create_subscription(String, 'dds_check', lambda msg: got.__setitem__(0, got[0] + 1), 10)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    print(f'listener: received {got[0]}', flush=True)
+    rclpy.spin(node)
+except (KeyboardInterrupt, ExternalShutdownException):
+    pass
+finally:
+    rclpy.try_shutdown()
+print(f'listener: received {got[0]}', flush=True)
 EOF
 )
 
@@ -159,6 +163,10 @@ steps=$((SECONDS_TO_RUN * 2))
 for ((i = 0; i < steps; i++)); do
   sleep 0.5
   sample_sockets >>"$WORK/sockets"
+done
+early=()
+for pid in "${PIDS[@]}"; do
+  kill -0 "$pid" 2>/dev/null || early+=("$pid")
 done
 cleanup
 tx_counts >"$WORK/tx_after"
@@ -201,11 +209,21 @@ bad=$(awk '{
 }' "$WORK/sockets_unique")
 
 echo
+status=0
+if ((${#early[@]})) && ((! $#)); then
+  echo "ERROR: process(es) ${early[*]} exited before the end of the run; the check saw too little"
+  status=2
+fi
+if ((! $#)) && ! grep -qE 'listener: received [1-9]' "$WORK/listener.log"; then
+  echo "ERROR: the listener received nothing, so the profile does not let the two processes talk"
+  status=2
+fi
 if [[ -n $bad ]]; then
   echo "FAIL: sockets bound to a non-loopback or wildcard address:"
   echo "$bad"
   exit 1
 fi
+((status)) && exit "$status"
 if [[ ! -s $WORK/sockets_unique ]]; then
   echo "PASS (no UDP/TCP sockets at all: shared memory only, or the command opened none)"
 else

@@ -18,6 +18,7 @@ __all__ = [
     'Estimates',
     'KanayamaLaw',
     'LawOutput',
+    'adaptive_terms',
     'safe_inverse',
 ]
 
@@ -143,39 +144,41 @@ class AdaptiveBacksteppingLaw:
 
     def evaluate(self, error: TrackingError, est: Estimates, reference: Twist2D | None = None) -> LawOutput:
         """Evaluate the law. ``reference`` is accepted for a common signature and never read."""
-        x_e, y_e, theta_e = error
-        v_hat, omega_hat = est
-        g = self.gains
-        k1 = g.k1
-        s = math.sin(theta_e)
-        c = math.cos(theta_e)
-
-        w = k1 * theta_e + omega_hat  # Eq. 6: u2 = w_bar
-        omega_hat_dot = g.gamma_omega * theta_e  # Eq. 7
+        theta_e = error.theta_e
+        w = self.gains.k1 * theta_e + est.omega_hat
         psi, dpsi = safe_inverse(w, self.singularity_threshold)
+        return LawOutput(
+            *adaptive_terms(
+                error.x_e, error.y_e, theta_e, est.v_hat, est.omega_hat,
+                math.sin(theta_e), math.cos(theta_e), psi, dpsi, self.gains, printed=self._printed,
+            )
+        )  # fmt: skip
 
-        phi = w * y_e + psi * v_hat * s  # Eq. 12
-        z = x_e - phi
-        v_hat_dot = g.gamma_v * (s * y_e - z * (w * s - c))  # Eq. 11
 
-        dphi_dtheta = k1 * y_e + psi * v_hat * c + k1 * dpsi * v_hat * s
-        dphi_dvhat = psi * s
-        dphi_domega = y_e + dpsi * v_hat * s
-        if self._printed:
-            # Eq. 10 verbatim: the estimates where their derivatives belong.
-            rate_terms = dphi_dvhat * v_hat + dphi_domega * omega_hat
-        else:
-            rate_terms = dphi_dvhat * v_hat_dot + dphi_domega * omega_hat_dot
-        u1 = (
-            v_hat * c
-            - v_hat * w * s
-            + w * w * x_e
-            - dphi_dtheta * (omega_hat - w)
-            - rate_terms
-            + g.k2 * z
-        )  # Eq. 10
-        lyap = 0.5 * (theta_e * theta_e + y_e * y_e + z * z)
-        return LawOutput(u1, w, v_hat_dot, omega_hat_dot, z, w, phi, lyap)
+def adaptive_terms(x_e, y_e, theta_e, v_hat, omega_hat, s, c, psi, dpsi, gains: Gains, *, printed: bool = False):
+    """The arithmetic of Eqs. 6, 7, 10-12, for floats or numpy arrays alike.
+
+    The caller supplies ``s = sin(theta_e)``, ``c = cos(theta_e)`` and ``psi, dpsi`` (the
+    inverse of w_bar and its slope), so that one formula serves the scalar law (``math``)
+    and the batched simulator (numpy). Returns the fields of :class:`LawOutput` in order.
+    """
+    k1 = gains.k1
+    w = k1 * theta_e + omega_hat  # Eq. 6: u2 = w_bar
+    omega_hat_dot = gains.gamma_omega * theta_e  # Eq. 7
+    phi = w * y_e + psi * v_hat * s  # Eq. 12
+    z = x_e - phi
+    v_hat_dot = gains.gamma_v * (s * y_e - z * (w * s - c))  # Eq. 11
+    dphi_dtheta = k1 * y_e + psi * v_hat * c + k1 * dpsi * v_hat * s
+    dphi_dvhat = psi * s
+    dphi_domega = y_e + dpsi * v_hat * s
+    if printed:
+        # Eq. 10 verbatim: the estimates where their derivatives belong.
+        rate_terms = dphi_dvhat * v_hat + dphi_domega * omega_hat
+    else:
+        rate_terms = dphi_dvhat * v_hat_dot + dphi_domega * omega_hat_dot
+    u1 = v_hat * c - v_hat * w * s + w * w * x_e - dphi_dtheta * (omega_hat - w) - rate_terms + gains.k2 * z  # Eq. 10
+    lyap = 0.5 * (theta_e * theta_e + y_e * y_e + z * z)
+    return u1, w, v_hat_dot, omega_hat_dot, z, w, phi, lyap
 
 
 class KanayamaLaw:

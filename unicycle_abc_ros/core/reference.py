@@ -31,7 +31,7 @@ class ReferenceSample(NamedTuple):
 
 class Reference(Protocol):
     def sample(self, t: float) -> ReferenceSample:
-        """The reference at time ``t`` [s]. Before ``start_time`` it rests at ``start``."""
+        """The reference at time ``t`` [s]. Before ``start_time`` it rests at ``start`` with zero twist."""
 
 
 def _finite(name: str, val: float) -> None:
@@ -57,7 +57,7 @@ class CircleReference:
 
     def sample(self, t: float) -> ReferenceSample:
         tau = t - self.start_time
-        if tau <= 0.0:
+        if tau < 0.0:
             return ReferenceSample(self.start, Twist2D(0.0, 0.0))
         twist = Twist2D(self.v_r, self.omega_r)
         return ReferenceSample(integrate_unicycle(self.start, twist, tau), twist)
@@ -99,7 +99,7 @@ class FigureEightReference:
             self.start.y + sn * x + cs * y,
             wrap_angle(self.start.theta + math.atan2(dy, dx)),
         )
-        if t - self.start_time <= 0.0:
+        if t < self.start_time:
             return ReferenceSample(pose, Twist2D(0.0, 0.0))
         return ReferenceSample(pose, Twist2D(math.sqrt(speed2), (dx * ddy - dy * ddx) / speed2))
 

@@ -1,0 +1,212 @@
+"""The one module that converts ROS messages to and from core types.
+
+Everything else in the package sees :class:`~unicycle_abc_ros.core.Pose2D`,
+:class:`~unicycle_abc_ros.core.Twist2D` and friends, never a message. Planar conventions follow
+REP 103/105: yaw about +z, ``twist.linear.x`` is v and ``twist.angular.z`` is omega, both in the
+child (body) frame.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from typing import NamedTuple
+
+from builtin_interfaces.msg import Time as TimeMsg
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, String
+
+from unicycle_abc_ros.contract import CONTROLLER_STATE_FIELDS
+from unicycle_abc_ros.core.controller import ControllerConfig, config_to_dict
+from unicycle_abc_ros.core.types import Pose2D, Twist2D, WheelSpeeds
+
+__all__ = [
+    'OdometrySample',
+    'clock_msg',
+    'config_msg',
+    'controller_state_from_msg',
+    'controller_state_msg',
+    'float64_array_msg',
+    'ns_to_time_msg',
+    'odometry_msg',
+    'odometry_sample',
+    'pose_covariance',
+    'quaternion_from_yaw',
+    'time_msg_to_ns',
+    'time_msg_to_sec',
+    'twist_covariance',
+    'twist_from_msg',
+    'twist_msg',
+    'twist_stamped_msg',
+    'wheel_joint_state',
+    'yaw_from_quaternion',
+]
+
+_NS = 1_000_000_000
+# Variance reported for the three axes a planar robot does not measure (z, roll, pitch): large, so
+# that a fusing filter such as robot_localization ignores them.
+_UNMEASURED_VARIANCE = 1.0e6
+# Floor on the variances the plant does measure: exactly zero makes some filters singular.
+_MIN_VARIANCE = 1.0e-9
+
+
+class OdometrySample(NamedTuple):
+    """The planar content of a nav_msgs/Odometry message."""
+
+    pose: Pose2D
+    twist: Twist2D  # body frame: (linear.x, angular.z)
+    stamp_ns: int  # header stamp [ns]
+
+
+def time_msg_to_ns(stamp: TimeMsg) -> int:
+    return stamp.sec * _NS + stamp.nanosec
+
+
+def time_msg_to_sec(stamp: TimeMsg) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def ns_to_time_msg(t_ns: int) -> TimeMsg:
+    sec, nanosec = divmod(int(t_ns), _NS)
+    return TimeMsg(sec=sec, nanosec=nanosec)
+
+
+def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
+    """Yaw [rad] of a quaternion (not necessarily normalised)."""
+    # Homogeneous form of atan2(2(wz + xy), 1 - 2(y^2 + z^2)): the common scale of q cancels.
+    return math.atan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
+
+
+def quaternion_from_yaw(theta: float) -> tuple[float, float, float, float]:
+    """``(x, y, z, w)`` of a rotation by ``theta`` [rad] about +z."""
+    return 0.0, 0.0, math.sin(0.5 * theta), math.cos(0.5 * theta)
+
+
+def odometry_sample(msg: Odometry) -> OdometrySample | None:
+    """Pose, twist and stamp of ``msg``; ``None`` when any field the controller could read is unusable.
+
+    Unusable means a non-finite number anywhere in the pose, orientation or twist (all six axes
+    each), or an orientation quaternion of zero length, which has no yaw.
+    """
+    p = msg.pose.pose.position
+    q = msg.pose.pose.orientation
+    lin = msg.twist.twist.linear
+    ang = msg.twist.twist.angular
+    values = (p.x, p.y, p.z, q.x, q.y, q.z, q.w, lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)
+    if not all(math.isfinite(v) for v in values):
+        return None
+    if q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w < 1e-12:
+        return None
+    pose = Pose2D(p.x, p.y, yaw_from_quaternion(q.x, q.y, q.z, q.w))
+    return OdometrySample(pose, Twist2D(lin.x, ang.z), time_msg_to_ns(msg.header.stamp))
+
+
+def pose_covariance(position_std: float, heading_std: float) -> list[float]:
+    """Row-major 6x6 covariance of (x, y, z, roll, pitch, yaw) for planar odometry."""
+    pos = max(position_std * position_std, _MIN_VARIANCE)
+    yaw = max(heading_std * heading_std, _MIN_VARIANCE)
+    return _diagonal((pos, pos, _UNMEASURED_VARIANCE, _UNMEASURED_VARIANCE, _UNMEASURED_VARIANCE, yaw))
+
+
+def twist_covariance(linear_std: float, angular_std: float) -> list[float]:
+    """Row-major 6x6 covariance of (vx, vy, vz, wx, wy, wz); vy is zero by construction."""
+    lin = max(linear_std * linear_std, _MIN_VARIANCE)
+    ang = max(angular_std * angular_std, _MIN_VARIANCE)
+    return _diagonal((lin, _MIN_VARIANCE, _UNMEASURED_VARIANCE, _UNMEASURED_VARIANCE, _UNMEASURED_VARIANCE, ang))
+
+
+def _diagonal(diag: Sequence[float]) -> list[float]:
+    out = [0.0] * 36
+    for i, val in enumerate(diag):
+        out[7 * i] = float(val)
+    return out
+
+
+def odometry_msg(
+    pose: Pose2D,
+    twist: Twist2D,
+    stamp: TimeMsg,
+    frame_id: str,
+    child_frame_id: str,
+    pose_cov: Sequence[float] | None = None,
+    twist_cov: Sequence[float] | None = None,
+) -> Odometry:
+    msg = Odometry()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose.position.x = float(pose.x)
+    msg.pose.pose.position.y = float(pose.y)
+    qx, qy, qz, qw = quaternion_from_yaw(pose.theta)
+    o = msg.pose.pose.orientation
+    o.x, o.y, o.z, o.w = qx, qy, qz, qw
+    msg.twist.twist.linear.x = float(twist.v)
+    msg.twist.twist.angular.z = float(twist.omega)
+    if pose_cov is not None:
+        msg.pose.covariance = [float(c) for c in pose_cov]
+    if twist_cov is not None:
+        msg.twist.covariance = [float(c) for c in twist_cov]
+    return msg
+
+
+def twist_from_msg(msg: Twist) -> Twist2D:
+    """(v, omega) of a geometry_msgs/Twist; the caller checks finiteness."""
+    return Twist2D(msg.linear.x, msg.angular.z)
+
+
+def twist_msg(cmd: Twist2D) -> Twist:
+    msg = Twist()
+    msg.linear.x = float(cmd.v)
+    msg.angular.z = float(cmd.omega)
+    return msg
+
+
+def twist_stamped_msg(cmd: Twist2D, stamp: TimeMsg, frame_id: str) -> TwistStamped:
+    msg = TwistStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.twist = twist_msg(cmd)
+    return msg
+
+
+def wheel_joint_state(wheels: WheelSpeeds, names: Sequence[str], stamp: TimeMsg) -> JointState:
+    """Wheel speeds as JointState velocities [rad/s], in the order (left, right)."""
+    msg = JointState()
+    msg.header.stamp = stamp
+    msg.name = list(names)
+    msg.velocity = [float(wheels.left), float(wheels.right)]
+    return msg
+
+
+def float64_array_msg(wheels: WheelSpeeds) -> Float64MultiArray:
+    """``[left, right]`` [rad/s], the command layout of a JointGroupVelocityController."""
+    return Float64MultiArray(data=[float(wheels.left), float(wheels.right)])
+
+
+def controller_state_msg(values: Mapping[str, float], stamp: TimeMsg) -> JointState:
+    """The controller's diagnostics: ``name`` = :data:`CONTROLLER_STATE_FIELDS`, ``position`` = values."""
+    msg = JointState()
+    msg.header.stamp = stamp
+    msg.name = list(CONTROLLER_STATE_FIELDS)
+    msg.position = [float(values[name]) for name in CONTROLLER_STATE_FIELDS]
+    return msg
+
+
+def controller_state_from_msg(msg: JointState) -> dict[str, float]:
+    """Inverse of :func:`controller_state_msg`, looked up by name so that field order cannot mislead."""
+    return dict(zip(msg.name, msg.position))
+
+
+def config_msg(config: ControllerConfig, **extra: object) -> String:
+    """JSON of :func:`~unicycle_abc_ros.core.config_to_dict` plus shell settings such as ``rate_hz``."""
+    data = config_to_dict(config)
+    data.update(extra)
+    return String(data=json.dumps(data, sort_keys=True))
+
+
+def clock_msg(t_ns: int) -> Clock:
+    return Clock(clock=ns_to_time_msg(t_ns))
