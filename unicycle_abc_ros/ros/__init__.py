@@ -16,21 +16,33 @@ __all__ = ['spin_node']
 def spin_node(make_node: Callable[[], object], args: list[str] | None = None) -> int:
     """Initialise rclpy, spin the node that ``make_node`` builds, and shut down in one place.
 
-    Jazzy's ``rclpy.init()`` returns ``None`` (``with rclpy.init(args=args):`` needs rclpy 8, Kilted),
-    so this is the try/finally form of the Jazzy ros2/examples, written once for every node.
+    In Jazzy (rclpy 7.1) ``rclpy.init()`` returns ``None``, so ``with rclpy.init(args=args):``
+    from newer ros2/examples cannot be used; this is the equivalent try/finally, written once.
+
+    A node that cannot start because of a bad parameter (a core :class:`ConfigError`, or an rclpy
+    range or type error from ``--params-file``) is reported in one line and gives exit code 1.
     """
+    import sys
+
     import rclpy
+    from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
 
+    from unicycle_abc_ros.errors import ConfigError
+
     node = None
+    code = 0
     try:
         rclpy.init(args=args)
         node = make_node()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except (ConfigError, ParameterException) as err:
+        print(f'error: {err}', file=sys.stderr)
+        code = 1
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return code

@@ -49,6 +49,7 @@ __all__ = [
     'plant_shell_specs',
     'plant_specs',
     'reference_from_values',
+    'reference_shell_specs',
     'reference_specs',
     'values_of',
 ]
