@@ -9,6 +9,7 @@ from ros_harness import DDS_PROFILE, NodeProcess, next_domain_id, ros_env
 
 # Set before any test calls rclpy.init(), so in-process participants are loopback/SHM only too.
 os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] = str(DDS_PROFILE)
+os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(DDS_PROFILE)  # the name Fast DDS 2.14 reads
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ['RMW_IMPLEMENTATION'] = 'rmw_fastrtps_cpp'
 os.environ.setdefault('MPLBACKEND', 'Agg')

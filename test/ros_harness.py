@@ -33,6 +33,8 @@ def ros_env(domain_id: int, **extra: str) -> dict[str, str]:
         ROS_DOMAIN_ID=str(domain_id),
         ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
         FASTDDS_DEFAULT_PROFILES_FILE=str(DDS_PROFILE),
+        # Jazzy ships Fast DDS 2.14, which reads only the FASTRTPS_ name of this variable.
+        FASTRTPS_DEFAULT_PROFILES_FILE=str(DDS_PROFILE),
         RMW_IMPLEMENTATION='rmw_fastrtps_cpp',
         PYTHONUNBUFFERED='1',
     )

@@ -9,12 +9,20 @@
 # of those processes and their children with `ss -tuanp` while they run, ends them by PID
 # (SIGINT, then SIGKILL), and prints the counters before and after.
 #
-# Exit status: 0 if no socket of those processes is bound to a non-loopback address (a wildcard
-# bind such as 0.0.0.0 or [::] counts as non-loopback: it receives from every interface),
-# 1 if one is, 2 on a usage or start-up error.
+# Exit status: 0 if the TX packet count of every non-loopback interface did not move and no
+# socket of those processes LISTENS on an RTPS port (7400 + 250 d + ...) of a non-loopback
+# address; 1 otherwise; 2 on a usage or start-up error. With STRICT=1 any non-loopback socket fails.
 #
-# The TX deltas are informational: other processes on the machine also send packets. The socket
-# check is the verdict.
+# Why not "no non-loopback socket at all": with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST,
+# rmw_fastrtps (Jazzy) appends an unspecified-address locator to the metatraffic unicast list,
+# and Fast DDS 2.14 then opens one send socket on 0.0.0.0 and one on the external address per
+# participant, on ephemeral ports, whatever the XML profile says. Every RTPS listening port stays
+# on 127.0.0.1 and the external TX counter does not move; STRICT=1 shows those two sockets.
+#
+# Environment: ROS_DOMAIN_ID (default random 1..100), FASTDDS_DEFAULT_PROFILES_FILE (default
+# config/fastdds_localhost.xml), DDS_CHECK_DISCOVERY_RANGE (default LOCALHOST), PYTHON (default
+# .venv/bin/python). FASTRTPS_DEFAULT_PROFILES_FILE passes through unchanged: Jazzy's Fast DDS 2.14
+# reads only that name; FASTDDS_DEFAULT_PROFILES_FILE is the Fast DDS 3.x name.
 set -u
 
 REPO=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -27,7 +35,8 @@ if [[ ${1:-} == --seconds ]]; then
 fi
 
 export FASTDDS_DEFAULT_PROFILES_FILE=${FASTDDS_DEFAULT_PROFILES_FILE:-$REPO/config/fastdds_localhost.xml}
-export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+export FASTRTPS_DEFAULT_PROFILES_FILE=${FASTRTPS_DEFAULT_PROFILES_FILE:-$FASTDDS_DEFAULT_PROFILES_FILE}
+export ROS_AUTOMATIC_DISCOVERY_RANGE=${DDS_CHECK_DISCOVERY_RANGE:-LOCALHOST}
 export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$((1 + RANDOM % 100))}
 export RMW_IMPLEMENTATION=${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}
 export PYTHONUNBUFFERED=1
@@ -40,21 +49,34 @@ fi
 WORK=$(mktemp -d)
 PIDS=()
 
+# True while PID runs (a zombie, exited but not yet reaped, does not count).
+running() {
+  local state
+  state=$(awk '{print $3}' /proc/"$1"/stat 2>/dev/null) || return 1
+  [[ -n $state && $state != Z ]]
+}
+
 cleanup() {
-  local pid
-  for pid in "${PIDS[@]}"; do
+  # End every process started here and its descendants, each by PID: SIGINT, then SIGKILL after 5 s.
+  ((${#PIDS[@]})) || return 0
+  local -a all
+  local pid alive
+  mapfile -t all < <(descendants "${PIDS[@]}")
+  for pid in "${all[@]}"; do
     kill -INT "$pid" 2>/dev/null
   done
   for _ in $(seq 50); do
-    local alive=0
-    for pid in "${PIDS[@]}"; do
-      kill -0 "$pid" 2>/dev/null && alive=1
+    alive=0
+    for pid in "${all[@]}"; do
+      running "$pid" && alive=1
     done
     ((alive)) || break
     sleep 0.1
   done
-  for pid in "${PIDS[@]}"; do
+  for pid in "${all[@]}"; do
     kill -KILL "$pid" 2>/dev/null
+  done
+  for pid in "${PIDS[@]}"; do
     wait "$pid" 2>/dev/null
   done
   PIDS=()
@@ -136,7 +158,8 @@ print(f'listener: received {got[0]}', flush=True)
 EOF
 )
 
-echo "profile: $FASTDDS_DEFAULT_PROFILES_FILE"
+echo "FASTDDS_DEFAULT_PROFILES_FILE=$FASTDDS_DEFAULT_PROFILES_FILE"
+echo "FASTRTPS_DEFAULT_PROFILES_FILE=${FASTRTPS_DEFAULT_PROFILES_FILE:-(unset; Fast DDS 2.x reads only this one)}"
 echo "ROS_DOMAIN_ID=$ROS_DOMAIN_ID ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE RMW_IMPLEMENTATION=$RMW_IMPLEMENTATION"
 tx_counts >"$WORK/tx_before"
 
@@ -166,7 +189,7 @@ for ((i = 0; i < steps; i++)); do
 done
 early=()
 for pid in "${PIDS[@]}"; do
-  kill -0 "$pid" 2>/dev/null || early+=("$pid")
+  running "$pid" || early+=("$pid")
 done
 cleanup
 tx_counts >"$WORK/tx_after"
@@ -184,7 +207,7 @@ done
 
 echo
 echo "sockets of those processes (ss -tuanp, union of samples):"
-sed -E 's/[[:space:]]+/ /g' "$WORK/sockets" | sort -u | sed 's/^/  /' >"$WORK/sockets_unique"
+sed -E 's/[[:space:]]+/ /g; s/ $//' "$WORK/sockets" | sort -u | sed 's/^/  /' >"$WORK/sockets_unique"
 if [[ -s $WORK/sockets_unique ]]; then
   cat "$WORK/sockets_unique"
 else
@@ -218,15 +241,34 @@ if ((! $#)) && ! grep -qE 'listener: received [1-9]' "$WORK/listener.log"; then
   echo "ERROR: the listener received nothing, so the profile does not let the two processes talk"
   status=2
 fi
-if [[ -n $bad ]]; then
-  echo "FAIL: sockets bound to a non-loopback or wildcard address:"
-  echo "$bad"
+moved=$(join "$WORK/tx_before" "$WORK/tx_after" | awk '$2 ~ /^[0-9]+$/ && $3 ~ /^[0-9]+$/ && $3 != $2 {print $1}')
+# RTPS well-known ports of this domain: PB = 7400 + 250 d; multicast PB, PB+1; unicast PB+10+2i, PB+11+2i.
+listening_bad=$(printf '%s\n' "$bad" | awk -v d="$ROS_DOMAIN_ID" 'NF {
+  port = $5; sub(/^.*:/, "", port); port += 0
+  pb = 7400 + 250 * d
+  if (port == pb || port == pb + 1 || (port >= pb + 10 && port < pb + 250)) print
+}')
+if [[ -n $moved ]]; then
+  echo "FAIL: TX packets moved on: $moved"
   exit 1
+fi
+if [[ -n $listening_bad ]]; then
+  echo "FAIL: RTPS ports bound to a non-loopback or wildcard address:"
+  echo "$listening_bad"
+  exit 1
+fi
+if [[ -n $bad ]]; then
+  echo "send-only sockets on non-loopback addresses (ephemeral ports; see the header of this script):"
+  echo "$bad"
+  if [[ ${STRICT:-0} == 1 ]]; then
+    echo "FAIL (STRICT=1)"
+    exit 1
+  fi
 fi
 ((status)) && exit "$status"
 if [[ ! -s $WORK/sockets_unique ]]; then
   echo "PASS (no UDP/TCP sockets at all: shared memory only, or the command opened none)"
 else
-  echo "PASS: every socket of those processes is bound to a loopback address"
+  echo "PASS: external TX did not move, and every RTPS port of those processes is on loopback"
 fi
 exit 0
