@@ -297,6 +297,22 @@ def plant_shell_specs() -> list[ParamSpec]:
             read_only=True,
         ),
         ParamSpec(
+            'lockstep_wait_for_reference',
+            False,
+            'In lockstep, also wait for the reference sample of the current step before stepping, so that '
+            'a busy reference node cannot fall behind the loop. true without a reference node: time '
+            'advances only on lockstep_timeout_s.',
+            read_only=True,
+        ),
+        ParamSpec(
+            'lockstep_min_subscribers',
+            0,
+            'In lockstep, hold simulated time at 0 until odom has this many matched subscribers (e.g. 2: '
+            'the controller and a recorder), so that nobody misses the start. Too high: time never starts.',
+            (0, 1000),
+            read_only=True,
+        ),
+        ParamSpec(
             'lockstep_timeout_s',
             0.1,
             'Wall-clock seconds the lockstep waits for a command before it steps anyway, so that time '
