@@ -226,7 +226,8 @@ class _Bag:
                 qos.extend(getattr(conn.ext, 'offered_qos_profiles', []) or [])
             topics[name] = TopicSummary(info.msgtype or '', info.msgcount, tuple(qos))
         count = sum(t.count for t in topics.values())
-        return BagSummary(self.path, r.start_time if count else 0, r.end_time if count else 0, count, topics)
+        # rosbags' end_time is exclusive (one past the last message); ours is the last log time.
+        return BagSummary(self.path, r.start_time if count else 0, r.end_time - 1 if count else 0, count, topics)
 
     def messages(self, connections) -> Iterator[tuple[object, int, bytes]]:
         try:
@@ -447,7 +448,8 @@ def read_configs(run: RunReader) -> list[ConfigRecord]:
 def iter_raw_messages(path: Path | str, topics: Sequence[str] | None = None) -> tuple[BagSummary, Iterator[RawMessage]]:
     """The summary of a bag and an iterator over its stored messages (all, or ``topics``), in log-time order.
 
-    The iterator closes the bag when it is exhausted or closed.
+    With ``topics``, the summary lists only those (its time span stays the whole bag's). The
+    iterator closes the bag when it is exhausted or closed.
     """
     bag = _Bag(path)
     try:
@@ -468,6 +470,8 @@ def iter_raw_messages(path: Path | str, topics: Sequence[str] | None = None) -> 
         bag.close()
         raise
     conns = [c for c in bag.reader.connections if wanted is None or c.topic in wanted]
+    if wanted is not None:
+        summary = summary._replace(topics={t: i for t, i in summary.topics.items() if t in wanted})
 
     def gen() -> Iterator[RawMessage]:
         try:

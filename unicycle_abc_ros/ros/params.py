@@ -331,7 +331,16 @@ def reference_shell_specs() -> list[ParamSpec]:
             'Publish rate [Hz]. Below the controller rate the controller holds stale samples.',
             (0.1, 1000.0),
             read_only=True,
-        )
+        ),
+        ParamSpec(
+            'min_subscribers',
+            0,
+            'Publish nothing, and do not start the reference time, until reference has this many matched '
+            'subscribers (e.g. 1: the controller), so that discovery delays do not make the reference run '
+            'ahead of the robot. Too high: the reference never starts.',
+            (0, 1000),
+            read_only=True,
+        ),
     ]
 
 

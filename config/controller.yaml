@@ -1,0 +1,51 @@
+# Controller node defaults: the paper's scenario (gains k1 = 1.25, k2 = 3.5, estimates from 0).
+#   controller --ros-args --params-file config/controller.yaml
+#   ros2 run unicycle_abc_ros controller --ros-args --params-file $(ros2 pkg prefix unicycle_abc_ros)/share/unicycle_abc_ros/config/controller.yaml
+# Every value here is also the built-in default; the descriptions (what breaks when a value is
+# wrong) are in the parameter descriptors: ros2 param describe /controller gains.k1.
+# Write floats with a decimal point: a parameter declared as double rejects an integer.
+# Unlimited and unbounded are spelled .inf / -.inf, as in core.
+# Dynamic: everything except the parameters marked read-only. A change is validated as a whole
+# set through core and applied between two control steps; an invalid set is rejected with its reason.
+/**:
+  ros__parameters:
+    law: adaptive  # adaptive | adaptive_unguarded | kanayama | paper_printed
+    singularity_threshold: 0.1  # [rad/s], (0, 10]; keep below |omega_r|
+    rate_hz: 100.0  # [Hz], [1, 1000], read-only; equal to the plant's rate_hz in lockstep sim time
+    input_timeout_s: 0.5  # [s], (0, 60]; older odom or reference brakes to zero
+    stamped_cmd_vel: false  # read-only; true for Jazzy's diff_drive_controller (TwistStamped)
+    wheel_joint_names: [wheel_left_joint, wheel_right_joint]  # read-only, (left, right)
+    joint_group_topic: ''  # read-only; e.g. wheel_velocity_controller/commands; empty = off
+    gains:  # adaptive laws, paper Eqs. 6, 7, 10, 11
+      k1: 1.25  # [1/s], (0, 100]
+      k2: 3.5  # [1/s], (0, 100]
+      gamma_omega: 1.0  # (0, 100]
+      gamma_v: 1.0  # (0, 100]
+    kanayama:  # law: kanayama only
+      kx: 1.0  # (0, 100]
+      ky: 4.0  # (0, 100]
+      ktheta: 4.0  # (0, 100]
+    estimator:
+      v_hat0: 0.0  # [m/s], [-100, 100]; initial v_hat and the value reset restores
+      omega_hat0: 0.0  # [rad/s], [-100, 100]
+      v_hat_min: -.inf  # [m/s]
+      v_hat_max: .inf  # [m/s]
+      omega_hat_min: -.inf  # [rad/s]
+      omega_hat_max: .inf  # [rad/s]
+      freeze_when_saturated: true
+    # Permissive by default: from the paper's initial error the law asks for about 0.9 m/s and
+    # 0.85 rad/s at its peak (and more from worse starts), which a TurtleBot3 cannot do.
+    limits:
+      max_linear: .inf  # [m/s], (0, .inf]
+      max_angular: .inf  # [rad/s], (0, .inf]
+      max_wheel: .inf  # [rad/s] per wheel, (0, .inf]
+    geometry:  # TurtleBot3 Burger
+      wheel_radius: 0.033  # [m], (0, 1]
+      wheel_separation: 0.160  # [m], (0, 5]
+    # A real TurtleBot3 Burger (its datasheet: 0.22 m/s, 2.84 rad/s; wheel 61 rpm = 6.4 rad/s),
+    # driven through Jazzy's diff_drive_controller:
+    # stamped_cmd_vel: true
+    # limits:
+    #   max_linear: 0.22
+    #   max_angular: 2.84
+    #   max_wheel: 6.4

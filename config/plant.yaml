@@ -1,0 +1,29 @@
+# Plant (simulated base) defaults. Every parameter is read-only: set it at start.
+#   plant --ros-args --params-file config/plant.yaml
+# Unlimited is spelled .inf. Write floats with a decimal point.
+/**:
+  ros__parameters:
+    rate_hz: 100.0  # [Hz], [1, 10000]; in lockstep each step advances /clock by 1/rate_hz
+    initial_pose:  # in odom
+      x: 0.0  # [m]
+      y: 0.0  # [m]
+      theta: 0.0  # [rad], [-pi, pi]
+    command_timeout: 0.5  # [s], (0, 60]; the robot stops when the last command is older
+    command_delay: 0.0  # [s], [0, 10]; commands take effect this late
+    stamped_cmd_vel: false  # TwistStamped in, checked for freshness like diff_drive_controller
+    noise_position_std: 0.0  # [m], Gaussian noise on reported x, y (sets the pose covariance)
+    noise_heading_std: 0.0  # [rad], Gaussian noise on reported yaw
+    noise_seed: 0  # [0, 2^31 - 1]
+    limits:  # what the simulated base can do; it clips beyond them, keeping the curvature
+      max_linear: .inf  # [m/s]
+      max_angular: .inf  # [rad/s]
+      max_wheel: .inf  # [rad/s]
+    geometry:
+      wheel_radius: 0.033  # [m]
+      wheel_separation: 0.160  # [m]
+    # Simulated time: with publish_clock the plant is the clock master and steps in lockstep with
+    # the controller (use_sim_time: true on every other node), faster than real time.
+    publish_clock: false
+    lockstep_wait_for_reference: false  # also wait for the reference's sample of each step
+    lockstep_min_subscribers: 0  # hold time at 0 until odom has this many subscribers
+    lockstep_timeout_s: 0.1  # [s] wall clock; step anyway when no command comes

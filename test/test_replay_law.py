@@ -1,0 +1,96 @@
+"""replay: the recorded inputs through the core law reproduce the recorded commands, and a changed command is caught."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from analysis_bags import SyntheticBag, write_closed_loop
+
+from unicycle_abc_ros.analysis import replay
+from unicycle_abc_ros.core import ControllerConfig, Limits
+from unicycle_abc_ros.core.types import Pose2D, Twist2D
+
+REPO = Path(__file__).resolve().parents[1]
+LIVE = REPO / 'bags' / 'reference_live'
+
+
+def test_replay_of_a_core_closed_loop_deviates_by_zero(tmp_path, capsys):
+    # The bag was produced by core.TrackingController itself, with the reference one sample
+    # older than the odom (as when it arrives just after the timer) and three braking steps.
+    # Picking the exact messages by their stamps reproduces every command to rounding: the bag
+    # stores the heading as a quaternion, so the yaw read back differs from the one used by ~1e-16.
+    bag = write_closed_loop(tmp_path / 'loop', steps=400)
+    res = replay.replay_bag(bag)
+    assert (res.steps, res.braking_steps, res.tracking_steps) == (400, 3, 397)
+    assert max(*res.max_cmd_deviation, *res.max_estimate_deviation, *res.max_raw_deviation) < 1e-12
+    assert (res.inputs_missing, res.commands_unpaired) == (0, 0)
+    assert replay.main([str(bag)]) == 0
+    assert 'OK: max deviation' in capsys.readouterr().out
+
+
+def test_replay_with_the_newest_reference_instead_of_the_used_one_would_deviate(tmp_path):
+    # The same loop, but its controller_state claims the reference of the odom's own instant:
+    # replay then feeds a different reference than the one behind the recorded command, and the
+    # deviation is far above rounding. This is what picking messages by stamp guards against.
+    bag = write_closed_loop(tmp_path / 'lag0', steps=200, reference_lag=1, claim_lag=0)
+    res = replay.replay_bag(bag)
+    assert res.max_cmd_deviation[0] > 1e-4
+
+
+def test_replay_uses_recorded_parameters_including_limits_and_baseline(tmp_path):
+    # Kanayama reads the reference twist; tight wheel limits saturate and freeze adaptation.
+    cfg = ControllerConfig(law='kanayama', limits=Limits(max_wheel=8.0))
+    bag = write_closed_loop(tmp_path / 'kan', steps=200, config=cfg, stamped_cmd=True)
+    res = replay.replay_bag(bag)
+    assert res.law == 'kanayama'
+    assert res.max_deviation < 1e-12
+
+
+def test_replay_reports_a_changed_command_and_exits_1(tmp_path, capsys):
+    bag = write_closed_loop(tmp_path / 'tampered', steps=200, tamper={150: 1e-3})
+    res = replay.replay_bag(bag)
+    assert res.max_cmd_deviation[0] == pytest.approx(1e-3, rel=1e-6)
+    assert res.max_cmd_deviation[1] < 1e-12
+    out_json = tmp_path / 'replay.json'
+    assert replay.main([str(bag), '--tolerance', '1e-6', '--json', str(out_json)]) == 1
+    assert 'MISMATCH' in capsys.readouterr().out
+    assert json.loads(out_json.read_text())['max_deviation'] == pytest.approx(1e-3, rel=1e-6)
+    # A tolerance above the change accepts it.
+    assert replay.main([str(bag), '--tolerance', '2e-3']) == 0
+
+
+def test_replay_without_controller_config_is_a_clear_error(tmp_path, capsys):
+    bag = SyntheticBag(tmp_path / 'nocfg', topics={'odom', 'reference', 'cmd_vel', 'controller_state'})
+    bag.odom(0, 0, Pose2D(0.0, 0.0, 0.0))
+    bag.reference(0, 0, Pose2D(0.0, 0.0, 0.0))
+    bag.cmd(1, Twist2D(0.0, 0.0))
+    bag.state(1, 1, inputs_fresh=1.0)
+    path = bag.close()
+    assert replay.main([str(path)]) == 1
+    err = capsys.readouterr().err
+    assert 'replay: error:' in err and 'controller_config' in err and 'Traceback' not in err
+
+
+def test_replay_of_the_shipped_live_bag_deviates_by_about_zero():
+    if not (LIVE / 'metadata.yaml').exists():
+        pytest.skip(f'{LIVE} not generated yet: the lead records it at the end (see bags/README.md)')
+    res = replay.replay_bag(LIVE)
+    assert res.tracking_steps > 1000
+    assert res.inputs_missing == 0
+    assert res.max_deviation < 1e-9
+
+
+def test_replay_of_a_simulate_bag_deviates_by_about_zero(tmp_path):
+    # The simulator's bags carry the same topics as a live run; replay must agree with them too.
+    import dataclasses
+
+    from unicycle_abc_ros.sim.scenario import load_scenario
+    from unicycle_abc_ros.sim.simulator import simulate, write_bag
+
+    scenario = dataclasses.replace(load_scenario('paper'), duration_s=5.0)
+    bag = write_bag(simulate(scenario), tmp_path / 'sim')
+    res = replay.replay_bag(bag)
+    assert res.tracking_steps == 501
+    assert res.max_deviation < 1e-9

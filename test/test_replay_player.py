@@ -1,0 +1,96 @@
+"""The player publishes a bag's selected topics back onto ROS, byte for byte, with /clock, at a chosen speed."""
+
+from __future__ import annotations
+
+import signal
+import time
+
+import pytest
+import rclpy
+from analysis_bags import SyntheticBag
+from nav_msgs.msg import Odometry
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.highlevel import AnyReader
+from rosgraph_msgs.msg import Clock
+from ros_harness import wait_until
+from std_msgs.msg import String
+
+from unicycle_abc_ros.core import ControllerConfig, Pose2D, Twist2D
+
+pytestmark = pytest.mark.ros
+
+DURATION_S = 2.0  # of the synthetic bag
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+@pytest.fixture
+def ros(domain_id):
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain_id)
+    node = rclpy.create_node('player_test', context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    yield node, ex
+    ex.shutdown()
+    node.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+
+
+def _bag(path):
+    """2 s of odom and reference at 100 Hz (stamps from 1000 s), one latched controller_config."""
+    bag = SyntheticBag(path, topics={'odom', 'reference', 'controller_config'})
+    t0 = 1_000_000_000_000
+    bag.config(t0, ControllerConfig())
+    for k in range(int(DURATION_S * 100) + 1):
+        t = t0 + 10_000_000 * k
+        bag.odom(t, t, Pose2D(0.01 * k, 0.0, 0.0), Twist2D(1.0, 0.0))
+        bag.reference(t, t, Pose2D(0.0, 0.01 * k, 0.0))
+    return bag.close()
+
+
+def test_player_publishes_selected_topics_with_clock_at_twice_the_speed(ros, spawn, tmp_path):
+    node, ex = ros
+    bag = _bag(tmp_path / 'bag')
+    with AnyReader([bag]) as r:
+        stored = [bytes(raw) for c, _, raw in r.messages() if c.topic == '/odom']
+        end_ns = r.end_time - 1  # the last message's log time (rosbags' end_time is exclusive)
+    odom: list[tuple[float, bytes]] = []
+    clock: list[int] = []
+    config: list[bytes] = []
+    reference: list[bytes] = []
+    node.create_subscription(Odometry, 'odom', lambda b: odom.append((time.monotonic(), b)), 1000, raw=True)
+    node.create_subscription(Odometry, 'reference', reference.append, 1000, raw=True)
+    node.create_subscription(String, 'controller_config', config.append, LATCHED, raw=True)
+    node.create_subscription(Clock, '/clock', lambda m: clock.append(m.clock.sec * 10**9 + m.clock.nanosec), 1000)
+
+    player = spawn('player', str(bag), '--topics', 'odom', 'controller_config', '--rate', '2', '--delay', '1.5')
+    done = wait_until(lambda: not player.alive(), 30.0, spin=lambda: ex.spin_once(timeout_sec=0.02))
+    assert done, 'player did not finish'
+    end = time.monotonic() + 0.5
+    while time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.02)
+    assert player.stop(signal.SIGINT) == 0
+    log = player.log_path.read_text()
+    assert f'played {len(stored) + 1} messages' in log
+
+    # Byte for byte and in order (RTPS may pad a payload to 4 bytes between processes).
+    assert [b[: len(s)] for (_, b), s in zip(odom, stored)] == stored
+    assert len(odom) == len(stored)
+    assert len(config) == 1
+    assert reference == [], 'an unselected topic was played'
+    # 2 s of bag at rate 2 take about 1 s of wall time (loose bounds: the CPUs are shared).
+    wall = odom[-1][0] - odom[0][0]
+    assert 0.6 < wall < 1.6, wall
+    # /clock carries bag time, never goes back, and ends at the bag's end.
+    assert clock == sorted(clock)
+    assert clock[-1] == end_ns
+    assert clock[0] >= 1_000_000_000_000
+
+
+def test_player_refuses_a_missing_bag(spawn, tmp_path):
+    player = spawn('player', str(tmp_path / 'nope'))
+    player.proc.wait(timeout=30)
+    out = player.log_path.read_text()
+    assert player.proc.returncode == 1
+    assert 'player: error:' in out and 'no such file or directory' in out and 'Traceback' not in out

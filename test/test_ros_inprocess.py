@@ -1,0 +1,401 @@
+"""Fast tests: the nodes in one process and one executor, with a probe node that feeds and watches them.
+
+Each test has its own ROS domain and its own rclpy context, and every wait is bounded.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+import rclpy
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.srv import SetParameters, SetParametersAtomically
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from unicycle_abc_ros.core import Pose2D, TrackingError, Twist2D, robot_pose_from_error
+from unicycle_abc_ros.demo import TrackingObserver
+from unicycle_abc_ros.ros.controller_node import ControllerNode
+from unicycle_abc_ros.ros.conversions import (
+    controller_state_from_msg,
+    ns_to_time_msg,
+    odometry_msg,
+    odometry_sample,
+    twist_stamped_msg,
+)
+from unicycle_abc_ros.ros.plant_node import PlantNode
+from unicycle_abc_ros.ros.reference_node import ReferenceNode
+
+pytestmark = pytest.mark.ros
+
+REFERENCE_POSE = Pose2D(0.0, 0.0, 0.0)
+# The paper's initial error: a robot that the adaptive law must drive (u1, u2 != 0).
+ROBOT_POSE = robot_pose_from_error(REFERENCE_POSE, TrackingError(0.5, 0.4, 0.5))
+
+
+class Probe:
+    """One context and executor hosting the nodes under test and a probe node with helpers."""
+
+    def __init__(self, domain_id: int) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.nodes: list[Node] = []
+        self.node = self.add(Node, 'probe')
+        self.cmds: list[Twist2D] = []
+        self.states: list[dict[str, float]] = []
+
+    def add(self, cls, *args, params: dict | None = None, **kwargs):
+        overrides = [Parameter(k, value=v) for k, v in (params or {}).items()]
+        node = cls(*args, context=self.context, parameter_overrides=overrides, **kwargs)
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def spin_until(self, pred, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if pred():
+                return True
+            self.executor.spin_once(timeout_sec=0.02)
+        return pred()
+
+    def spin_for(self, seconds: float) -> None:
+        self.spin_until(lambda: False, seconds)
+
+    def watch_controller(self, stamped: bool = False) -> None:
+        def on_cmd(msg):
+            tw = msg.twist if stamped else msg
+            self.cmds.append(Twist2D(tw.linear.x, tw.angular.z))
+
+        self.node.create_subscription(TwistStamped if stamped else Twist, 'cmd_vel', on_cmd, 100)
+        self.node.create_subscription(
+            JointState, 'controller_state', lambda m: self.states.append(controller_state_from_msg(m)), 100
+        )
+
+    def feed(self, robot: Pose2D = ROBOT_POSE, reference: Pose2D = REFERENCE_POSE, qos=10):
+        """Publish a fixed odom and reference at 100 Hz; returns a switchboard to stop or spoil them."""
+        feed = _Feed(self.node, robot, reference, qos)
+        self.node.create_timer(0.01, feed.tick)
+        return feed
+
+    def call(self, client, request, timeout: float = 10.0):
+        assert client.wait_for_service(timeout_sec=timeout), f'{client.srv_name} not available'
+        future = client.call_async(request)
+        assert self.spin_until(future.done, timeout), f'{client.srv_name} did not answer'
+        return future.result()
+
+    def close(self) -> None:
+        for node in reversed(self.nodes):
+            self.executor.remove_node(node)
+            node.destroy_node()
+        self.executor.shutdown()
+        rclpy.shutdown(context=self.context)
+
+
+class _Feed:
+    def __init__(self, node: Node, robot: Pose2D, reference: Pose2D, qos) -> None:
+        self.node = node
+        self.odom_pub = node.create_publisher(Odometry, 'odom', qos)
+        self.ref_pub = node.create_publisher(Odometry, 'reference', 10)
+        self.robot, self.reference = robot, reference
+        self.odom_on = self.ref_on = True
+        self.spoil = None  # callable(msg) applied to odom before publishing
+        self.last_good_odom_ns = 0
+
+    def tick(self) -> None:
+        stamp = self.node.get_clock().now().to_msg()
+        if self.odom_on:
+            msg = odometry_msg(self.robot, Twist2D(0.0, 0.0), stamp, 'odom', 'base_link')
+            if self.spoil is not None:
+                self.spoil(msg)
+            else:
+                self.last_good_odom_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+            self.odom_pub.publish(msg)
+        if self.ref_on:
+            self.ref_pub.publish(odometry_msg(self.reference, Twist2D(0.5, 0.6), stamp, 'odom', 'reference_link'))
+
+
+@pytest.fixture
+def probe(domain_id):
+    p = Probe(domain_id)
+    yield p
+    p.close()
+
+
+def _nonzero(cmd: Twist2D) -> bool:
+    return cmd.v != 0.0 or cmd.omega != 0.0
+
+
+# --- controller: inputs ----------------------------------------------------------------------
+
+
+def test_controller_publishes_zero_and_does_not_adapt_before_both_inputs(probe):
+    probe.add(ControllerNode)
+    probe.watch_controller()
+    feed = probe.feed()
+    feed.ref_on = False  # odom alone is not enough
+    assert probe.spin_until(lambda: len(probe.cmds) >= 50, 15.0)
+    assert all(c == Twist2D(0.0, 0.0) for c in probe.cmds)
+    assert all(s['inputs_fresh'] == 0.0 and s['adapting'] == 0.0 for s in probe.states)
+    assert all(s['v_hat'] == 0.0 and s['omega_hat'] == 0.0 for s in probe.states)
+    feed.ref_on = True  # and with both, the same node tracks: the zeros above were not an accident
+    assert probe.spin_until(lambda: _nonzero(probe.cmds[-1]), 10.0)
+
+
+def test_stale_odometry_brakes_to_zero_freezes_adaptation_and_resumes(probe):
+    probe.add(ControllerNode, params={'input_timeout_s': 0.3})
+    probe.watch_controller()
+    feed = probe.feed()
+    assert probe.spin_until(lambda: probe.states and probe.states[-1]['inputs_fresh'] == 1.0, 15.0)
+    probe.spin_for(0.3)
+    feed.odom_on = False
+    stopped = time.monotonic()
+    assert probe.spin_until(lambda: probe.states[-1]['inputs_fresh'] == 0.0, 5.0)
+    # The controller brakes at the first step after the input is 0.3 s old; allow executor jitter.
+    assert time.monotonic() - stopped < 0.3 + 0.4
+    frozen = probe.states[-1]['v_hat'], probe.states[-1]['omega_hat']
+    n = len(probe.cmds)
+    probe.spin_for(0.5)
+    assert all(c == Twist2D(0.0, 0.0) for c in probe.cmds[n:])
+    assert (probe.states[-1]['v_hat'], probe.states[-1]['omega_hat']) == frozen
+    feed.odom_on = True
+    assert probe.spin_until(lambda: probe.states[-1]['inputs_fresh'] == 1.0 and _nonzero(probe.cmds[-1]), 5.0)
+    assert probe.spin_until(lambda: probe.states[-1]['v_hat'] != frozen[0], 5.0)  # adapting again
+
+
+@pytest.mark.parametrize(
+    'spoil',
+    [
+        pytest.param(lambda m: setattr(m.pose.pose.position, 'x', math.nan), id='position'),
+        pytest.param(lambda m: setattr(m.pose.pose.orientation, 'z', math.inf), id='orientation'),
+        pytest.param(lambda m: setattr(m.twist.twist.angular, 'z', math.nan), id='twist'),
+    ],
+)
+def test_non_finite_odometry_is_rejected_and_nothing_non_finite_is_published(probe, spoil):
+    probe.add(ControllerNode, params={'input_timeout_s': 0.3})
+    probe.watch_controller()
+    feed = probe.feed()
+    assert probe.spin_until(lambda: probe.states and probe.states[-1]['inputs_fresh'] == 1.0, 15.0)
+    feed.spoil = spoil
+    spoilt_from = feed.last_good_odom_ns
+    # The bad odom is dropped, so the last good one ages out: the controller brakes.
+    assert probe.spin_until(lambda: probe.states[-1]['inputs_fresh'] == 0.0, 5.0)
+    probe.spin_for(0.3)
+    assert probe.states[-1]['odom_stamp'] == pytest.approx(spoilt_from * 1e-9, abs=1e-6)
+    assert all(math.isfinite(v) for c in probe.cmds for v in c)
+    assert all(math.isfinite(v) for s in probe.states for v in s.values())
+    assert probe.cmds[-1] == Twist2D(0.0, 0.0)
+
+
+def test_odometry_from_a_best_effort_publisher_is_accepted(probe):
+    probe.add(ControllerNode)
+    probe.watch_controller()
+    probe.feed(qos=QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT))
+    assert probe.spin_until(lambda: probe.states and probe.states[-1]['inputs_fresh'] == 1.0, 15.0)
+    assert _nonzero(probe.cmds[-1])
+
+
+def test_unguarded_law_at_w_bar_zero_brakes_instead_of_dividing_by_zero(probe):
+    # Robot on the reference: theta_e = 0, and omega_hat0 = 0, so w_bar = k1 theta_e + omega_hat = 0 exactly.
+    # With v_hat0 = 0.5 the guarded law would command u1 = v_hat cos(0) = 0.5; the unguarded one cannot.
+    probe.add(ControllerNode, params={'law': 'adaptive_unguarded', 'estimator.v_hat0': 0.5})
+    probe.watch_controller()
+    probe.feed(robot=REFERENCE_POSE)
+    assert probe.spin_until(lambda: len(probe.states) >= 30 and probe.states[-1]['odom_stamp'] > 0, 15.0)
+    probe.spin_for(0.2)
+    assert all(c == Twist2D(0.0, 0.0) for c in probe.cmds)
+    assert probe.states[-1]['saturation_scale'] == 0.0 and probe.states[-1]['adapting'] == 0.0
+
+
+def test_guarded_law_at_w_bar_zero_drives_on(probe):
+    # The counterpart of the test above: the same state, the default law, u1 = 0.5 m/s.
+    probe.add(ControllerNode, params={'estimator.v_hat0': 0.5})
+    probe.watch_controller()
+    probe.feed(robot=REFERENCE_POSE)
+    assert probe.spin_until(lambda: probe.states and probe.states[-1]['inputs_fresh'] == 1.0, 15.0)
+    assert probe.cmds[-1].v == pytest.approx(0.5, abs=0.01)
+
+
+# --- controller: parameters and services ---------------------------------------------------------
+
+
+def _param_msgs(**values) -> list[ParameterMsg]:
+    return [Parameter(name.replace('__', '.'), value=v).to_parameter_msg() for name, v in values.items()]
+
+
+def test_invalid_parameter_set_is_rejected_with_its_reason_and_old_gains_stay(probe):
+    controller = probe.add(ControllerNode)
+    client = probe.node.create_client(SetParametersAtomically, '/controller/set_parameters_atomically')
+    # k1 is valid on its own, but the set is not: v_hat0 = 0 would lie outside [-inf, -1].
+    result = probe.call(
+        client,
+        SetParametersAtomically.Request(parameters=_param_msgs(gains__k1=2.0, estimator__v_hat_max=-1.0)),
+    ).result
+    assert not result.successful
+    assert 'v_hat0=0.0 must lie in [v_hat_min, v_hat_max]' in result.reason
+    assert controller.get_parameter('gains.k1').value == 1.25
+    assert controller.config.gains.k1 == 1.25
+    assert math.isinf(controller.config.estimator.v_hat_max)
+
+
+def test_out_of_range_parameter_is_rejected_by_its_descriptor(probe):
+    controller = probe.add(ControllerNode)
+    client = probe.node.create_client(SetParameters, '/controller/set_parameters')
+    (result,) = probe.call(client, SetParameters.Request(parameters=_param_msgs(gains__k2=-3.0))).results
+    assert not result.successful and controller.config.gains.k2 == 3.5
+
+
+def test_valid_limit_update_takes_effect_and_is_republished(probe):
+    probe.add(ControllerNode)
+    probe.watch_controller()
+    configs: list[str] = []
+    probe.node.create_subscription(
+        String,
+        'controller_config',
+        lambda m: configs.append(m.data),
+        QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL),
+    )
+    probe.feed()
+    # Unlimited, the paper's initial error asks for u1 around 0.9 m/s (see config/controller.yaml).
+    assert probe.spin_until(lambda: probe.cmds and abs(probe.cmds[-1].v) > 0.2, 15.0)
+    assert probe.spin_until(lambda: bool(configs), 5.0)
+    client = probe.node.create_client(SetParameters, '/controller/set_parameters')
+    (result,) = probe.call(client, SetParameters.Request(parameters=_param_msgs(limits__max_linear=0.05))).results
+    assert result.successful, result.reason
+    n = len(probe.cmds)
+    assert probe.spin_until(lambda: len(probe.cmds) > n + 20, 5.0)
+    assert all(abs(c.v) <= 0.05 + 1e-12 for c in probe.cmds[n + 1 :])
+    assert probe.spin_until(lambda: '"max_linear": 0.05' in configs[-1], 5.0)
+
+
+def test_reset_service_restores_the_initial_estimates(probe):
+    probe.add(ControllerNode)
+    probe.watch_controller()
+    probe.feed()
+    assert probe.spin_until(lambda: probe.states and abs(probe.states[-1]['v_hat']) > 0.05, 15.0)
+    client = probe.node.create_client(Trigger, '/controller/reset')
+    response = probe.call(client, Trigger.Request())
+    assert response.success
+    n = len(probe.states)
+    assert probe.spin_until(lambda: len(probe.states) > n + 5, 5.0)
+    # The first step after the reset used v_hat0 = omega_hat0 = 0 (then adaptation goes on).
+    assert any(s['v_hat'] == 0.0 and s['omega_hat'] == 0.0 for s in probe.states[n:])
+
+
+def test_stamped_commands_carry_the_node_clock(probe):
+    probe.add(ControllerNode, params={'stamped_cmd_vel': True})
+    stamps: list[float] = []
+    probe.node.create_subscription(
+        TwistStamped,
+        'cmd_vel',
+        lambda m: stamps.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec - time.time()),
+        10,
+    )
+    assert probe.spin_until(lambda: len(stamps) >= 20, 15.0)
+    # Stamp minus receipt time (both system clock): fresh, not zero, not from the future.
+    assert all(-0.5 < age < 0.01 for age in stamps)
+
+
+# --- plant ----------------------------------------------------------------------------------------
+
+
+def _watch_odom(probe: Probe) -> list:
+    seen: list = []
+    probe.node.create_subscription(Odometry, 'odom', lambda m: seen.append(odometry_sample(m)), 100)
+    return seen
+
+
+def test_plant_drops_stamped_commands_older_than_the_timeout(probe):
+    probe.add(PlantNode, params={'stamped_cmd_vel': True, 'command_timeout': 0.2})
+    odom = _watch_odom(probe)
+    pub = probe.node.create_publisher(TwistStamped, 'cmd_vel', 10)
+    assert probe.spin_until(lambda: len(odom) > 5 and pub.get_subscription_count() > 0, 15.0)
+
+    def send(age_s: float) -> None:
+        now_ns = probe.node.get_clock().now().nanoseconds
+        pub.publish(twist_stamped_msg(Twist2D(1.0, 0.0), ns_to_time_msg(now_ns - int(age_s * 1e9)), 'base_link'))
+
+    for _ in range(30):  # 0.5 s old: diff_drive_controller would drop these, so must the plant
+        send(0.5)
+        probe.spin_for(0.01)
+    assert all(s.twist == Twist2D(0.0, 0.0) and s.pose == Pose2D(0.0, 0.0, 0.0) for s in odom)
+    for _ in range(30):  # fresh ones drive it
+        send(0.0)
+        probe.spin_for(0.01)
+    assert probe.spin_until(lambda: odom[-1].pose.x > 0.05, 5.0)
+
+
+def test_plant_stops_when_commands_stop(probe):
+    probe.add(PlantNode, params={'command_timeout': 0.2})
+    odom = _watch_odom(probe)
+    pub = probe.node.create_publisher(Twist, 'cmd_vel', 10)
+    assert probe.spin_until(lambda: len(odom) > 5 and pub.get_subscription_count() > 0, 15.0)
+    cmd = Twist()
+    cmd.linear.x, cmd.angular.z = 0.5, 0.2
+    for _ in range(20):
+        pub.publish(cmd)
+        probe.spin_for(0.01)
+    assert probe.spin_until(lambda: odom[-1].twist == Twist2D(0.5, 0.2), 2.0)
+    assert probe.spin_until(lambda: odom[-1].twist == Twist2D(0.0, 0.0), 0.2 + 0.5)
+    x = odom[-1].pose.x
+    probe.spin_for(0.2)
+    assert odom[-1].pose.x == x > 0.0
+
+
+def test_reference_publishes_the_core_circle_from_its_first_tick(probe):
+    probe.add(ReferenceNode, params={'start.x': 1.0, 'start.theta': 0.5})
+    seen: list = []
+    probe.node.create_subscription(Odometry, 'reference', lambda m: seen.append((m, odometry_sample(m))), 100)
+    assert probe.spin_until(lambda: len(seen) >= 20, 15.0)
+    msg, first = seen[0]
+    assert (msg.header.frame_id, msg.child_frame_id) == ('odom', 'reference_link')
+    from unicycle_abc_ros.core import make_reference
+
+    ref = make_reference('circle', start_x=1.0, start_theta=0.5)
+    t0 = first.stamp_ns
+    for _, s in seen[1:]:
+        expected = ref.sample((s.stamp_ns - t0) * 1e-9)
+        assert s.twist == expected.twist == Twist2D(0.5, 0.6)
+        assert s.pose.x == pytest.approx(expected.pose.x, abs=1e-9)
+        assert s.pose.y == pytest.approx(expected.pose.y, abs=1e-9)
+
+
+# --- closed loops in one executor ---------------------------------------------------------------
+
+
+@pytest.mark.parametrize('law', ['adaptive', 'kanayama'])
+def test_in_process_lockstep_loop_tracks_the_paper_circle(probe, law):
+    sim = {'use_sim_time': True}
+    observer = TrackingObserver(probe.node)
+    probe.add(ReferenceNode, params=sim)
+    probe.add(ControllerNode, params={**sim, 'law': law})
+    probe.spin_for(0.3)
+    plant = probe.add(
+        PlantNode,
+        params={
+            'publish_clock': True,
+            'lockstep_wait_for_reference': True,
+            'lockstep_min_subscribers': 2,
+            'initial_pose.x': ROBOT_POSE.x,
+            'initial_pose.y': ROBOT_POSE.y,
+            'initial_pose.theta': ROBOT_POSE.theta,
+        },
+    )
+    wall0 = time.monotonic()
+    assert probe.spin_until(lambda: observer.elapsed_s >= 10.0, 60.0), f'only {observer.elapsed_s:.1f} s in 60 s'
+    wall = time.monotonic() - wall0
+    late = [e for t, e in observer.errors if t >= 8.0]
+    assert len(late) >= 150  # most of the 200 samples in [8, 10] s were compared
+    assert max(max(abs(c) for c in e) for e in late) < 0.02
+    assert plant.steps * 0.01 / wall > 1.0  # even in one Python thread, faster than real time

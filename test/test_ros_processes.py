@@ -1,0 +1,299 @@
+"""The installed executables as separate processes over real DDS, as ``ros2 run`` would start them.
+
+Every test (or module fixture) has its own ROS domain, localhost discovery and the loopback
+Fast DDS profile (see ros_harness), bounds every wait and ends every process by PID. Errors are
+computed by the test's own observer from odom and reference, never taken from the controller.
+
+Long closed loops run in lockstep simulated time (the plant is the clock master), which is
+several times faster than real time; tests that kill a process run on the wall clock, because a
+dead clock master stops simulated time.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+
+import pytest
+import rclpy
+from geometry_msgs.msg import Twist, TwistStamped
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile
+from ros_harness import NodeProcess, next_domain_id, ros_env
+from std_msgs.msg import String
+
+from unicycle_abc_ros.core import Pose2D, TrackingError, Twist2D, robot_pose_from_error
+from unicycle_abc_ros.demo import PAPER, TrackingObserver
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+PAPER_START = robot_pose_from_error(PAPER.reference_start, PAPER.initial_error)
+
+
+def _p(**values) -> list[str]:
+    """``--ros-args -p name:=value`` for each value (``__`` in a name stands for ``.``)."""
+    out = ['--ros-args']
+    for name, val in values.items():
+        text = str(val).lower() if isinstance(val, bool) else repr(val) if isinstance(val, float) else str(val)
+        out += ['-p', f'{name.replace("__", ".")}:={text}']
+    return out
+
+
+def _plant_args(start: Pose2D = PAPER_START, **extra) -> list[str]:
+    return _p(initial_pose__x=start.x, initial_pose__y=start.y, initial_pose__theta=start.theta, **extra)
+
+
+LOCKSTEP = {'publish_clock': True, 'lockstep_wait_for_reference': True, 'lockstep_min_subscribers': 2}
+
+
+class Watcher:
+    """The test's own node: a TrackingObserver plus cmd_vel and controller_config, with wall times."""
+
+    def __init__(self, domain_id: int, sim: bool, namespace: str = '', stamped: bool = False) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.nodes: list[Node] = []
+        self.sim = sim
+        self.cmds: list[tuple[float, Twist2D]] = []  # (monotonic receipt time, command)
+        self.cmd_stamps: list[int] = []
+        self.configs: list[str] = []
+        self.observer = self.add_namespace(namespace, stamped)
+
+    def add_namespace(self, namespace: str, stamped: bool = False) -> TrackingObserver:
+        node = Node(
+            'watcher',
+            namespace=namespace or None,
+            context=self.context,
+            parameter_overrides=[Parameter('use_sim_time', value=self.sim)],
+        )
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        observer = TrackingObserver(node)
+        node.create_subscription(TwistStamped if stamped else Twist, 'cmd_vel', self._on_cmd(stamped), 100)
+        node.create_subscription(
+            String,
+            'controller_config',
+            lambda m: self.configs.append(m.data),
+            QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL),
+        )
+        return observer
+
+    def _on_cmd(self, stamped: bool):
+        def callback(msg) -> None:
+            if stamped:
+                self.cmd_stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+                msg = msg.twist
+            self.cmds.append((time.monotonic(), Twist2D(msg.linear.x, msg.angular.z)))
+
+        return callback
+
+    def spin_until(self, pred, timeout: float, procs: tuple[NodeProcess, ...] = ()) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if pred():
+                return True
+            for proc in procs:
+                assert proc.alive(), f'{proc.name} died:\n{proc.output()[-3000:]}'
+            self.executor.spin_once(timeout_sec=0.02)
+        return pred()
+
+    def spin_for(self, seconds: float) -> None:
+        self.spin_until(lambda: False, seconds)
+
+    def close(self) -> None:
+        for node in self.nodes:
+            self.executor.remove_node(node)
+            node.destroy_node()
+        self.executor.shutdown()
+        rclpy.shutdown(context=self.context)
+
+
+def _start_lockstep_loop(start, watcher, *, stamped=False, ns_args=(), reference_args=None, plant_start=PAPER_START):
+    """reference + controller first, the clock master last, so that time starts with all listening."""
+    sim = {'use_sim_time': True}
+    reference = start('reference', *(reference_args or _p(**sim)), *ns_args)
+    controller = start('controller', *_p(**sim, stamped_cmd_vel=stamped), *ns_args)
+    assert watcher.spin_until(lambda: bool(watcher.configs), 60.0, (reference, controller)), 'controller not up'
+    watcher.spin_for(0.5)
+    plant = start('plant', *_plant_args(plant_start, **LOCKSTEP, stamped_cmd_vel=stamped), *ns_args)
+    return reference, controller, plant
+
+
+def _max_error(errors, t_from: float, t_to: float = math.inf) -> float:
+    window = [e for t, e in errors if t_from <= t <= t_to]
+    assert window, f'no compared samples in [{t_from}, {t_to}] s'
+    return max(max(abs(c) for c in e) for e in window)
+
+
+# --- the paper scenario, once per module, in lockstep simulated time --------------------------
+
+PAPER_DURATION_S = 20.0
+
+
+@pytest.fixture(scope='module')
+def paper_run(tmp_path_factory):
+    """Run the paper's closed loop for 20 s of simulated time; yields what the watcher saw."""
+    domain_id = next_domain_id()
+    log_dir = tmp_path_factory.mktemp('paper_loop')
+    procs: list[NodeProcess] = []
+
+    def start(name, *args):
+        procs.append(NodeProcess(name, list(args), ros_env(domain_id), log_dir))
+        return procs[-1]
+
+    watcher = Watcher(domain_id, sim=True)
+    try:
+        _, _, plant = _start_lockstep_loop(start, watcher)
+        obs = watcher.observer
+        assert watcher.spin_until(lambda: obs.t0_ns is not None, 60.0, tuple(procs)), plant.output()[-2000:]
+        wall0 = time.monotonic()
+        assert watcher.spin_until(lambda: obs.elapsed_s >= PAPER_DURATION_S, 120.0, tuple(procs))
+        wall = time.monotonic() - wall0
+        yield {'observer': obs, 'wall_s': wall, 'cmds': list(watcher.cmds), 'sim_s': obs.elapsed_s}
+    finally:
+        for proc in procs:
+            proc.stop()
+        watcher.close()
+
+
+def test_closed_loop_errors_stay_below_2cm_from_8s(paper_run):
+    obs = paper_run['observer']
+    # Lockstep: odom and reference share stamps, so almost every reference sample is compared.
+    assert len(obs.errors) >= 0.95 * obs.reference_count
+    assert _max_error(obs.errors, 0.0, 0.5) > 0.3  # it really started from the paper's error
+    assert _max_error(obs.errors, PAPER.settle_s) < PAPER.tolerance
+
+
+def test_closed_loop_estimates_converge_to_the_reference_velocities(paper_run):
+    # Paper: v_hat -> v_r = 0.5 and omega_hat -> omega_r = 0.6. The headless simulator ends at
+    # 0.4983 / 0.6000 after 20 s; allow 1.5 % for the loop's one-step jitter in the reference.
+    state = paper_run['observer'].states[-1]
+    assert state['v_hat'] == pytest.approx(PAPER.v_r, rel=0.015)
+    assert state['omega_hat'] == pytest.approx(PAPER.omega_r, rel=0.015)
+
+
+def test_lockstep_simulated_time_runs_faster_than_real_time(paper_run):
+    ratio = paper_run['sim_s'] / paper_run['wall_s']
+    assert ratio >= 3.0, f'{paper_run["sim_s"]:.1f} s simulated in {paper_run["wall_s"]:.1f} s wall'
+
+
+def test_closed_loop_commands_are_finite_and_move_the_robot(paper_run):
+    cmds = [c for _, c in paper_run['cmds']]
+    assert len(cmds) > 1000
+    assert all(math.isfinite(c.v) and math.isfinite(c.omega) for c in cmds)
+    # On the circle the robot drives the reference's twist (0.5, 0.6).
+    assert cmds[-1].v == pytest.approx(0.5, abs=0.05) and cmds[-1].omega == pytest.approx(0.6, abs=0.05)
+
+
+# --- stamped commands through a consumer that enforces freshness --------------------------------
+
+
+def test_stamped_closed_loop_converges_through_a_freshness_checking_consumer(spawn, domain_id):
+    # The plant with stamped_cmd_vel drops any TwistStamped older than command_timeout (0.5 s) on its
+    # own clock, as diff_drive_controller does; a controller that stamped wrongly would not move it.
+    watcher = Watcher(domain_id, sim=True, stamped=True)
+    try:
+        procs = _start_lockstep_loop(spawn, watcher, stamped=True)
+        obs = watcher.observer
+        assert watcher.spin_until(lambda: obs.elapsed_s >= 10.0, 90.0, procs)
+        assert _max_error(obs.errors, PAPER.settle_s) < PAPER.tolerance
+        # Stamped with the node clock, which in lockstep only takes the plant's tick values k * 10 ms:
+        # a wall-clock stamp (1.7e9 s) or a zero stamp would fail here.
+        stamps = watcher.cmd_stamps
+        assert len(stamps) > 500
+        assert all(s % 10_000_000 == 0 for s in stamps)
+        assert 0 < stamps[0] <= stamps[-1] <= obs.t0_ns + int(obs.elapsed_s * 1e9) + 1_000_000_000
+    finally:
+        watcher.close()
+
+
+# --- stale input: a killed process -----------------------------------------------------------
+
+
+@pytest.mark.parametrize('victim', ['plant', 'reference'])
+def test_killed_input_process_brakes_within_the_timeout_and_restart_resumes(spawn, domain_id, victim):
+    timeout_s = 0.5
+    watcher = Watcher(domain_id, sim=False)
+    try:
+        obs = watcher.observer
+        procs = {
+            'plant': spawn('plant', *_plant_args()),
+            'controller': spawn('controller', *_p(input_timeout_s=timeout_s)),
+        }
+        alive = lambda: tuple(p for p in procs.values() if p.alive())  # noqa: E731
+        assert watcher.spin_until(lambda: bool(watcher.configs), 60.0, alive())
+        procs['reference'] = spawn('reference', *_p(min_subscribers=2))
+        fresh = lambda: bool(obs.states) and obs.states[-1]['inputs_fresh'] == 1.0  # noqa: E731
+        assert watcher.spin_until(fresh, 30.0, alive()), procs['controller'].output()[-2000:]
+        watcher.spin_for(1.5)
+        assert all(c != Twist2D(0.0, 0.0) for _, c in watcher.cmds[-50:])
+
+        procs[victim].send_signal(signal.SIGKILL)
+        killed = time.monotonic()
+        assert watcher.spin_until(lambda: watcher.cmds[-1][1] == Twist2D(0.0, 0.0), 5.0)
+        first_zero = next(t for t, c in watcher.cmds if t > killed and c == Twist2D(0.0, 0.0))
+        # Braked at the first control step after the last input aged past input_timeout_s; allow
+        # 0.35 s for the two Python processes and DDS on a busy machine.
+        assert first_zero - killed < timeout_s + 0.35
+        watcher.spin_for(1.0)
+        assert all(c == Twist2D(0.0, 0.0) for t, c in watcher.cmds if t > first_zero)
+        assert obs.states[-1]['inputs_fresh'] == 0.0
+        frozen = obs.states[-1]['v_hat']
+
+        procs[victim].stop()
+        procs[victim] = spawn(victim, *(_plant_args() if victim == 'plant' else _p(min_subscribers=2)))
+        assert watcher.spin_until(fresh, 30.0, alive()), procs['controller'].output()[-2000:]
+        resumed = time.monotonic()
+        assert watcher.spin_until(lambda: watcher.cmds[-1][1] != Twist2D(0.0, 0.0), 2.0)
+        # It resumes from the frozen estimates (no reset) and the error shrinks again.
+        assert obs.states[-1]['v_hat'] == pytest.approx(frozen, abs=0.05)
+        watcher.spin_for(0.3)
+        n0 = len(obs.errors)
+        assert watcher.spin_until(lambda: time.monotonic() - resumed > 4.0, 10.0, alive())
+        norm = lambda e: math.hypot(e.x_e, e.y_e)  # noqa: E731
+        assert norm(obs.errors[-1][1]) < 0.5 * norm(obs.errors[n0][1])
+    finally:
+        watcher.close()
+
+
+# --- two robots on one domain --------------------------------------------------------------------
+
+
+def test_two_namespaced_loops_on_one_domain_do_not_interfere(spawn, domain_id):
+    # Real time (only one clock master may run per domain). robot2 follows a different circle from a
+    # different start: crossed topics would give either robot the other's reference. Six processes
+    # on a busy machine can take seconds to discover each other, so each reference waits for its
+    # two subscribers (controller and watcher) before it starts.
+    # (reference start, v_r, omega_r, initial error). The headless law reaches max errors of 0.009 and
+    # 0.011 in [8, 10] s from these (other pairings are slower, e.g. 0.054 for robot2's error on robot1's circle).
+    robots = {
+        '/robot1': (PAPER.reference_start, PAPER.v_r, PAPER.omega_r, PAPER.initial_error),
+        '/robot2': (Pose2D(3.0, -2.0, 1.0), 0.4, -0.5, TrackingError(0.3, -0.2, 0.3)),
+    }
+    watcher = Watcher(domain_id, sim=False, namespace='/robot1')
+    observers = {'/robot1': watcher.observer, '/robot2': watcher.add_namespace('/robot2')}
+    procs = []
+    try:
+        for ns, (ref_start, _, _, error0) in robots.items():
+            ns_args = ['-r', f'__ns:={ns}']
+            robot_start = robot_pose_from_error(ref_start, error0)
+            procs += [spawn('plant', *_plant_args(robot_start), *ns_args), spawn('controller', '--ros-args', *ns_args)]
+        assert watcher.spin_until(lambda: len(watcher.configs) >= 2, 60.0, tuple(procs))
+        for ns, (ref_start, v_r, omega_r, _) in robots.items():
+            ref = _p(v_r=v_r, omega_r=omega_r, start__x=ref_start.x, start__y=ref_start.y, start__theta=ref_start.theta)
+            ref += ['-p', 'min_subscribers:=2']
+            procs.append(spawn('reference', *ref, '-r', f'__ns:={ns}'))
+        done = lambda: all(o.elapsed_s >= 10.0 for o in observers.values())  # noqa: E731
+        assert watcher.spin_until(done, 60.0, tuple(procs))
+        for ns, obs in observers.items():
+            omega_r = robots[ns][2]
+            assert _max_error(obs.errors, PAPER.settle_s) < PAPER.tolerance, ns
+            # omega_r is 0.6 for one robot and -0.5 for the other: each estimate found its own.
+            assert obs.states[-1]['omega_hat'] == pytest.approx(omega_r, abs=0.1), ns
+    finally:
+        watcher.close()

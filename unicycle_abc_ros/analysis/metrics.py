@@ -1,0 +1,563 @@
+r"""Metrics of one run, computed in one streaming pass with running sums.
+
+:class:`RunAnalyzer` consumes the records of :mod:`.bag_reader` in log-time order and keeps
+only running sums, a few bounded look-up buffers and decimated plot series, so its memory does
+not grow with the length of the bag.
+
+**Errors** are computed here, independently of the controller: at each odom header stamp the
+reference pose is interpolated linearly between the two reference samples around it, and
+Kanayama's error (Eq. 3) is taken with :func:`~unicycle_abc_ros.core.tracking_error`. The
+controller's own diagnostics are only compared against this (``diagnostics``).
+
+Definitions, for a signal ``e`` sampled at times ``t_0 < ... < t_{N-1}``:
+
+- ``rms = sqrt(sum e_k^2 / N)`` (per sample), ``max_abs = max |e_k|``;
+- ``iae = int |e| dt`` and ``ise = int e^2 dt`` by the trapezoid rule between samples
+  (units: m s and m^2 s for positions, rad s and rad^2 s for the heading);
+- ``position`` is the distance ``sqrt(x_e^2 + y_e^2)``;
+- settling time: from the first error sample to the first sample after the last one outside
+  the band (0 if never outside, ``None`` if the run ends outside);
+- control effort: ``int u1^2 dt`` [m^2/s] and ``int u2^2 dt`` [rad^2/s] with each command held
+  until the next one (zero-order hold, as the robot applies it), on cmd_vel log times;
+- saturated fraction: the share of controller steps with fresh inputs whose
+  ``saturation_scale < 1``; braking fraction: the share of steps with stale inputs;
+- cmd_vel period: differences of consecutive log (receive) times; its standard deviation is
+  the jitter. ``late_periods`` counts periods over 1.5 nominal periods (1 / rate_hz).
+- latency: controller_state log time minus the ``odom_stamp`` the step used: the age of the
+  odometry when its command was recorded.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from unicycle_abc_ros.analysis.align import StampIndex, interpolate_pose, interpolate_twist, seconds_to_ns
+from unicycle_abc_ros.analysis.bag_reader import (
+    CommandRecord,
+    ConfigRecord,
+    OdomRecord,
+    StateRecord,
+    WheelRecord,
+)
+from unicycle_abc_ros.core.controller import config_to_dict
+from unicycle_abc_ros.core.geometry import tracking_error, wrap_angle
+from unicycle_abc_ros.core.types import Pose2D, TrackingError, Twist2D
+from unicycle_abc_ros.errors import BagError, ConfigError
+
+__all__ = [
+    'TRACK_COLUMNS',
+    'AnalysisOptions',
+    'Decimator',
+    'Moments',
+    'RunAnalyzer',
+    'RunResult',
+    'RunSeries',
+    'SettlingTracker',
+    'SignalStats',
+    'flatten',
+]
+
+#: Columns of :attr:`RunSeries.track`: time [s], robot pose, reference pose (angles unwrapped
+#: for plotting), the independently computed errors, and the reference twist.
+TRACK_COLUMNS = ('t', 'x', 'y', 'theta', 'x_r', 'y_r', 'theta_r', 'x_e', 'y_e', 'theta_e', 'v_r', 'omega_r')
+
+_NS = 1e-9
+
+
+@dataclass(frozen=True)
+class AnalysisOptions:
+    """Settings of one analysis. Bands define settling; ``max_points`` bounds each plotted series."""
+
+    band_position_m: float = 0.02  # [m], settling band of sqrt(x_e^2 + y_e^2)
+    band_heading_rad: float = 0.02  # [rad], settling band of |theta_e|
+    max_points: int = 4000  # rows kept per plotted series (decimated by stride)
+    stamp_tolerance_s: float = 5e-6  # [s], match of controller_state odom/reference stamps to messages
+    hold_reference_s: float = 0.05  # [s], how far past the last reference sample odom may still be aligned
+
+    def __post_init__(self) -> None:
+        for name in ('band_position_m', 'band_heading_rad', 'stamp_tolerance_s', 'hold_reference_s'):
+            val = getattr(self, name)
+            if not (math.isfinite(val) and val > 0):
+                msg = f'{name} must be a finite number > 0, got {val!r}'
+                raise ConfigError(msg)
+        if self.max_points < 2:
+            msg = f'max_points must be >= 2, got {self.max_points!r}'
+            raise ConfigError(msg)
+
+
+class SignalStats:
+    """RMS, max |e|, IAE and ISE of one signal, from running sums (see the module docstring)."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self._sum_sq = 0.0
+        self._max_abs = 0.0
+        self._iae = 0.0
+        self._ise = 0.0
+        self._t: float | None = None
+        self._v = 0.0
+
+    def add(self, t: float, v: float) -> None:
+        self.n += 1
+        a = abs(v)
+        self._sum_sq += v * v
+        self._max_abs = max(self._max_abs, a)
+        if self._t is not None and t > self._t:
+            dt = t - self._t
+            self._iae += 0.5 * (abs(self._v) + a) * dt
+            self._ise += 0.5 * (self._v * self._v + v * v) * dt
+        self._t, self._v = t, v
+
+    def result(self) -> dict[str, float | None]:
+        if self.n == 0:
+            return {'rms': None, 'max_abs': None, 'iae': None, 'ise': None}
+        return {'rms': math.sqrt(self._sum_sq / self.n), 'max_abs': self._max_abs, 'iae': self._iae, 'ise': self._ise}
+
+
+class SettlingTracker:
+    """Settling time of |e| into ``band``, measured from the first sample."""
+
+    def __init__(self, band: float) -> None:
+        self.band = band
+        self._t0: float | None = None
+        self._ever_out = False
+        self._out = False  # the latest sample was outside the band
+        self._settled_at: float | None = None
+
+    def add(self, t: float, v: float) -> None:
+        if self._t0 is None:
+            self._t0 = t
+        if abs(v) > self.band:
+            self._ever_out = True
+            self._out = True
+            self._settled_at = None
+        elif self._out:
+            self._out = False
+            self._settled_at = t
+
+    def result(self) -> float | None:
+        if self._t0 is None or self._out:
+            return None
+        if not self._ever_out:
+            return 0.0
+        return self._settled_at - self._t0
+
+
+class Moments:
+    """Running mean, population standard deviation, min and max (Welford)."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self._mean = 0.0
+        self._m2 = 0.0
+        self.min = math.inf
+        self.max = -math.inf
+
+    def add(self, v: float) -> None:
+        self.n += 1
+        d = v - self._mean
+        self._mean += d / self.n
+        self._m2 += d * (v - self._mean)
+        self.min = min(self.min, v)
+        self.max = max(self.max, v)
+
+    def result(self, scale: float = 1.0) -> dict[str, float | None]:
+        if self.n == 0:
+            return {'mean': None, 'std': None, 'min': None, 'max': None}
+        return {
+            'mean': self._mean * scale,
+            'std': math.sqrt(self._m2 / self.n) * scale,
+            'min': self.min * scale,
+            'max': self.max * scale,
+        }
+
+
+class Decimator:
+    """Keeps every ``stride``-th row (and the last), so a series of ``expected`` rows fits ``max_points``."""
+
+    def __init__(self, width: int, expected: int, max_points: int) -> None:
+        self.width = width
+        self.stride = max(1, math.ceil(expected / max(1, max_points - 1)))
+        self._rows: list[tuple[float, ...]] = []
+        self._i = 0
+        self._last: tuple[float, ...] | None = None
+
+    def add(self, row: tuple[float, ...]) -> None:
+        if self._i % self.stride == 0:
+            self._rows.append(row)
+            self._last = None
+        else:
+            self._last = row
+        self._i += 1
+
+    def array(self) -> np.ndarray:
+        rows = self._rows + ([self._last] if self._last is not None else [])
+        return np.array(rows, dtype=np.float64).reshape(-1, self.width)
+
+
+class RunSeries(NamedTuple):
+    """Decimated time series for the figures. Times [s] are relative to the bag's start."""
+
+    track: np.ndarray  # columns TRACK_COLUMNS
+    commands: np.ndarray  # t [s], u1 [m/s], u2 [rad/s]
+    estimates: np.ndarray  # t [s], v_hat [m/s], omega_hat [rad/s]
+    wheels: np.ndarray  # t [s], left [rad/s], right [rad/s]
+
+
+class RunResult(NamedTuple):
+    label: str
+    metrics: dict  # nested, JSON-ready; see the module docstring
+    series: RunSeries
+
+
+class _Unwrap:
+    """Continuous angle from wrapped samples, for plotting."""
+
+    def __init__(self) -> None:
+        self._prev: float | None = None
+        self._acc = 0.0
+
+    def __call__(self, theta: float) -> float:
+        if self._prev is None:
+            self._acc = theta
+        else:
+            self._acc += wrap_angle(theta - self._prev)
+        self._prev = theta
+        return self._acc
+
+
+class _PendingState(NamedTuple):
+    rec: StateRecord
+    odom_ns: int | None
+    reference_ns: int | None
+
+
+_PENDING_CAP = 20_000  # samples that may wait for their partner stream before they are given up
+
+
+class RunAnalyzer:
+    """Streaming analysis of one run. Feed ``(role, record)`` pairs in log-time order, then :meth:`finish`."""
+
+    def __init__(
+        self,
+        label: str,
+        *,
+        start_ns: int,
+        expected: dict[str, int],
+        configs: list[ConfigRecord] = (),
+        options: AnalysisOptions | None = None,
+    ) -> None:
+        self.label = label
+        self.opt = options or AnalysisOptions()
+        self._t0 = start_ns
+        self._configs = list(configs)
+        cfg = self._configs[0] if self._configs else None
+        self._nominal_period_s = 1.0 / cfg.rate_hz if cfg and math.isfinite(cfg.rate_hz) and cfg.rate_hz > 0 else None
+        self._tol_ns = round(self.opt.stamp_tolerance_s * 1e9)
+        mp = self.opt.max_points
+
+        self._odom = StampIndex[Pose2D]()
+        self._ref = StampIndex[tuple[Pose2D, Twist2D]]()
+        self._err = StampIndex[TrackingError]()
+        self._pending_odom: deque[OdomRecord] = deque()
+        self._pending_state: deque[_PendingState] = deque()
+
+        self.counts = dict.fromkeys(('odom', 'reference', 'cmd_vel', 'wheel_speeds', 'controller_state'), 0)
+        self._aligned = 0
+        self._unaligned = 0
+        self._nonmonotonic_odom = 0
+        self._last_odom_stamp: int | None = None
+        self._stats = {k: SignalStats() for k in ('x_e_m', 'y_e_m', 'theta_e_rad', 'position_m')}
+        self._settle_pos = SettlingTracker(self.opt.band_position_m)
+        self._settle_head = SettlingTracker(self.opt.band_heading_rad)
+        self._unwrap_robot = _Unwrap()
+        self._unwrap_ref = _Unwrap()
+        self._track = Decimator(len(TRACK_COLUMNS), expected.get('odom', 0), mp)
+
+        self._cmd_prev: tuple[float, Twist2D] | None = None
+        self._effort = [0.0, 0.0]
+        self._peak_u = [0.0, 0.0]
+        self._period = Moments()
+        self._late = 0
+        self._commands = Decimator(3, expected.get('cmd_vel', 0), mp)
+
+        self._peak_wheel = [0.0, 0.0]
+        self._wheels = Decimator(3, expected.get('wheel_speeds', 0), mp)
+
+        self._steps_fresh = 0
+        self._steps_stale = 0
+        self._steps_saturated = 0
+        self._latency = Moments()
+        self._estimates = Decimator(3, expected.get('controller_state', 0), mp)
+        self._final_estimates: tuple[float, float] | None = None
+        self._ref_twist_last: Twist2D | None = None
+        self._ref_twist_known = False
+        self._checked = 0
+        self._unmatched = 0
+        self._same = [0.0, 0.0, 0.0]
+        self._aligned_diff = [0.0, 0.0, 0.0]
+        self._aligned_checked = 0
+
+    # -- feeding ---------------------------------------------------------------------------
+
+    def feed(self, role: str, rec) -> None:
+        if role == 'odom':
+            self._on_odom(rec)
+        elif role == 'reference':
+            self._on_reference(rec)
+        elif role == 'cmd_vel':
+            self._on_command(rec)
+        elif role == 'wheel_speeds':
+            self._on_wheels(rec)
+        elif role == 'controller_state':
+            self._on_state(rec)
+        # controller_config was read up front (``configs``)
+
+    def _t(self, ns: int) -> float:
+        return (ns - self._t0) * _NS
+
+    def _on_odom(self, rec: OdomRecord) -> None:
+        self.counts['odom'] += 1
+        if self._last_odom_stamp is not None and rec.stamp_ns <= self._last_odom_stamp:
+            self._nonmonotonic_odom += 1
+        self._last_odom_stamp = rec.stamp_ns
+        self._odom.add(rec.stamp_ns, rec.pose)
+        self._pending_odom.append(rec)
+        self._drain_odom(final=False)
+        self._drain_states(final=False)
+
+    def _on_reference(self, rec: OdomRecord) -> None:
+        self.counts['reference'] += 1
+        self._ref.add(rec.stamp_ns, (rec.pose, rec.twist))
+        self._ref_twist_last = rec.twist
+        if rec.twist.v != 0.0 or rec.twist.omega != 0.0:
+            self._ref_twist_known = True
+        self._drain_odom(final=False)
+        self._drain_states(final=False)
+
+    def _drain_odom(self, final: bool) -> None:
+        hold_ns = round(self.opt.hold_reference_s * 1e9)
+        while self._pending_odom:
+            rec = self._pending_odom[0]
+            s = rec.stamp_ns
+            latest = self._ref.latest
+            if latest is None or s > latest[0]:
+                overflow = len(self._pending_odom) > _PENDING_CAP
+                if not (final or overflow):
+                    return
+                self._pending_odom.popleft()
+                if latest is not None and s - latest[0] <= hold_ns:
+                    self._error_sample(rec, *latest[1])  # hold the last reference briefly (ZOH)
+                else:
+                    self._unaligned += 1
+                continue
+            self._pending_odom.popleft()
+            br = self._ref.bracket(s)
+            if br is None:  # before the first reference sample
+                self._unaligned += 1
+                continue
+            k0, (p0, w0), k1, (p1, w1) = br
+            self._error_sample(rec, interpolate_pose(k0, p0, k1, p1, s), interpolate_twist(k0, w0, k1, w1, s))
+
+    def _error_sample(self, rec: OdomRecord, ref_pose: Pose2D, ref_twist: Twist2D) -> None:
+        e = tracking_error(rec.pose, ref_pose)
+        t = self._t(rec.stamp_ns)
+        pos = math.hypot(e.x_e, e.y_e)
+        st = self._stats
+        st['x_e_m'].add(t, e.x_e)
+        st['y_e_m'].add(t, e.y_e)
+        st['theta_e_rad'].add(t, e.theta_e)
+        st['position_m'].add(t, pos)
+        self._settle_pos.add(t, pos)
+        self._settle_head.add(t, e.theta_e)
+        self._err.add(rec.stamp_ns, e)
+        self._aligned += 1
+        self._track.add((
+            t, rec.pose.x, rec.pose.y, self._unwrap_robot(rec.pose.theta),
+            ref_pose.x, ref_pose.y, self._unwrap_ref(ref_pose.theta),
+            e.x_e, e.y_e, e.theta_e, ref_twist.v, ref_twist.omega,
+        ))  # fmt: skip
+
+    def _on_command(self, rec: CommandRecord) -> None:
+        self.counts['cmd_vel'] += 1
+        t = self._t(rec.log_ns)
+        u = rec.command
+        if self._cmd_prev is not None:
+            t_prev, u_prev = self._cmd_prev
+            dt = t - t_prev
+            if dt > 0:
+                self._effort[0] += u_prev.v * u_prev.v * dt
+                self._effort[1] += u_prev.omega * u_prev.omega * dt
+            self._period.add(dt)
+            if self._nominal_period_s is not None and dt > 1.5 * self._nominal_period_s:
+                self._late += 1
+        self._cmd_prev = (t, u)
+        self._peak_u[0] = max(self._peak_u[0], abs(u.v))
+        self._peak_u[1] = max(self._peak_u[1], abs(u.omega))
+        self._commands.add((t, u.v, u.omega))
+
+    def _on_wheels(self, rec: WheelRecord) -> None:
+        self.counts['wheel_speeds'] += 1
+        w = rec.wheels
+        self._peak_wheel[0] = max(self._peak_wheel[0], abs(w.left))
+        self._peak_wheel[1] = max(self._peak_wheel[1], abs(w.right))
+        self._wheels.add((self._t(rec.stamp_ns), w.left, w.right))
+
+    def _on_state(self, rec: StateRecord) -> None:
+        self.counts['controller_state'] += 1
+        s = rec.state
+        if s.inputs_fresh == 1.0:
+            self._steps_fresh += 1
+            if s.saturation_scale < 1.0 - 1e-12:
+                self._steps_saturated += 1
+        else:
+            self._steps_stale += 1
+        odom_ns = seconds_to_ns(s.odom_stamp)
+        if odom_ns is not None:
+            self._latency.add((rec.log_ns - odom_ns) * _NS)
+        if math.isfinite(s.v_hat) and math.isfinite(s.omega_hat):
+            self._final_estimates = (s.v_hat, s.omega_hat)
+            self._estimates.add((self._t(rec.stamp_ns), s.v_hat, s.omega_hat))
+        if s.inputs_fresh == 1.0:
+            self._pending_state.append(_PendingState(rec, odom_ns, seconds_to_ns(s.reference_stamp)))
+            self._drain_states(final=False)
+
+    def _drain_states(self, final: bool) -> None:
+        """Compare diagnostics with errors rebuilt from the very messages each step used."""
+        while self._pending_state:
+            p = self._pending_state[0]
+            key = p.odom_ns if p.odom_ns is not None else p.rec.stamp_ns
+            ready = _reached(self._err.latest_key, key) and (
+                p.reference_ns is None or _reached(self._ref.latest_key, p.reference_ns)
+            )
+            if not (ready or final or len(self._pending_state) > _PENDING_CAP):
+                return
+            self._pending_state.popleft()
+            s = p.rec.state
+            got = (s.x_e, s.y_e, s.theta_e)
+            if p.odom_ns is not None and p.reference_ns is not None:
+                pose = self._odom.nearest(p.odom_ns, self._tol_ns)
+                ref = self._ref.nearest(p.reference_ns, self._tol_ns)
+                if pose is None or ref is None:
+                    self._unmatched += 1
+                else:
+                    self._checked += 1
+                    e = tracking_error(pose, ref[0])
+                    for i, d in enumerate(_diff(e, got)):
+                        self._same[i] = max(self._same[i], d)
+            tol = self._tol_ns if p.odom_ns is not None else round(0.5 * (self._nominal_period_s or 0.01) * 1e9)
+            e_al = self._err.nearest(key, tol)
+            if e_al is not None:
+                self._aligned_checked += 1
+                for i, d in enumerate(_diff(e_al, got)):
+                    self._aligned_diff[i] = max(self._aligned_diff[i], d)
+
+    # -- result ----------------------------------------------------------------------------
+
+    def finish(self, bag: str = '', duration_s: float | None = None) -> RunResult:
+        self._drain_odom(final=True)
+        self._drain_states(final=True)
+        if self._aligned == 0:
+            msg = (
+                f'{bag or self.label}: no odom sample could be aligned with a reference sample '
+                f'({self.counts["odom"]} odom, {self.counts["reference"]} reference): are their header stamps '
+                f'in the same clock?'
+            )
+            raise BagError(msg)
+        cfg = self._configs[-1] if self._configs else None
+        steps = self._steps_fresh + self._steps_stale
+        est = self._final_estimates
+        v_r = self._ref_twist_last.v if self._ref_twist_known else None
+        w_r = self._ref_twist_last.omega if self._ref_twist_known else None
+
+        def rel(a, b):
+            return None if a is None or b is None or b == 0.0 else (a - b) / b
+
+        metrics = {
+            'label': self.label,
+            'bag': bag,
+            'duration_s': duration_s,
+            'law': cfg.config.law if cfg else None,
+            'rate_hz': cfg.rate_hz if cfg else None,
+            'config': (config_to_dict(cfg.config) | {'rate_hz': cfg.rate_hz}) if cfg else None,
+            'config_changes': max(0, len(self._configs) - 1),
+            'samples': {
+                **self.counts,
+                'aligned': self._aligned,
+                'odom_unaligned': self._unaligned,
+                'odom_stamps_not_increasing': self._nonmonotonic_odom,
+            },
+            'errors': {k: v.result() for k, v in self._stats.items()},
+            'settling': {
+                'band_position_m': self.opt.band_position_m,
+                'band_heading_rad': self.opt.band_heading_rad,
+                'position_s': self._settle_pos.result(),
+                'heading_s': self._settle_head.result(),
+            },
+            'effort': {
+                'u1_sq_integral': self._effort[0] if self.counts['cmd_vel'] else None,
+                'u2_sq_integral': self._effort[1] if self.counts['cmd_vel'] else None,
+                'u1_peak': self._peak_u[0] if self.counts['cmd_vel'] else None,
+                'u2_peak': self._peak_u[1] if self.counts['cmd_vel'] else None,
+            },
+            'wheels': {
+                'left_peak': self._peak_wheel[0] if self.counts['wheel_speeds'] else None,
+                'right_peak': self._peak_wheel[1] if self.counts['wheel_speeds'] else None,
+                'saturated_fraction': self._steps_saturated / self._steps_fresh if self._steps_fresh else None,
+                'braking_fraction': self._steps_stale / steps if steps else None,
+            },
+            'estimates': {
+                'v_hat_final': est[0] if est else None,
+                'omega_hat_final': est[1] if est else None,
+                'v_r': v_r,
+                'omega_r': w_r,
+                'v_hat_rel_error': rel(est[0] if est else None, v_r),
+                'omega_hat_rel_error': rel(est[1] if est else None, w_r),
+            },
+            'timing': {
+                **{f'cmd_period_{k}_ms': v for k, v in self._period.result(1e3).items()},
+                'nominal_period_ms': self._nominal_period_s * 1e3 if self._nominal_period_s else None,
+                'late_periods': self._late if self._nominal_period_s else None,
+                **{f'latency_{k}_ms': v for k, v in self._latency.result(1e3).items()},
+            },
+            'diagnostics': {
+                'checked_steps': self._checked,
+                'unmatched_steps': self._unmatched,
+                'same_inputs_max_abs': dict(zip(('x_e_m', 'y_e_m', 'theta_e_rad'), self._same))
+                if self._checked
+                else None,
+                'time_aligned_steps': self._aligned_checked,
+                'time_aligned_max_abs': dict(zip(('x_e_m', 'y_e_m', 'theta_e_rad'), self._aligned_diff))
+                if self._aligned_checked
+                else None,
+            },
+        }
+        series = RunSeries(self._track.array(), self._commands.array(), self._estimates.array(), self._wheels.array())
+        return RunResult(self.label, metrics, series)
+
+
+def _reached(latest: int | None, key: int) -> bool:
+    return latest is not None and latest >= key
+
+
+def _diff(e: TrackingError, got: tuple[float, float, float]) -> tuple[float, float, float]:
+    return abs(e.x_e - got[0]), abs(e.y_e - got[1]), abs(wrap_angle(e.theta_e - got[2]))
+
+
+def flatten(metrics: dict, prefix: str = '') -> dict[str, object]:
+    """``{'a': {'b': 1}}`` -> ``{'a.b': 1}``, for CSV columns. The ``config`` block is left out."""
+    out: dict[str, object] = {}
+    for key, val in metrics.items():
+        if key == 'config' and not prefix:
+            continue
+        name = f'{prefix}{key}'
+        if isinstance(val, dict):
+            out.update(flatten(val, name + '.'))
+        else:
+            out[name] = val
+    return out

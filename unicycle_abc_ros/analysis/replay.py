@@ -1,0 +1,240 @@
+"""``replay``: run the recorded inputs through the core law offline and compare with what the node sent.
+
+    replay bags/reference_live
+    replay run/ --tolerance 1e-6 --json replay.json
+
+It rebuilds the controller from the bag's ``controller_config`` (``core.config_from_dict``;
+``dt = 1 / rate_hz``) and, for every ``controller_state`` step, picks the exact odom and
+reference messages that step used (its ``odom_stamp`` and ``reference_stamp``), runs one
+:meth:`~unicycle_abc_ros.core.TrackingController.step` (so the estimates integrate from step to
+step as in the node) and compares the command with the recorded ``cmd_vel``. A step whose inputs
+were stale (``inputs_fresh = 0``) must have sent zero and left the estimates alone.
+
+A maximum deviation of about 0 shows that the node computed exactly what the law says. The exit
+code is 1 when it exceeds ``--tolerance``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections import deque
+from pathlib import Path
+from typing import NamedTuple
+
+from unicycle_abc_ros.analysis.align import StampIndex, seconds_to_ns
+from unicycle_abc_ros.analysis.bag_reader import ConfigRecord, StateRecord, TopicNames, open_run, read_configs
+from unicycle_abc_ros.core.controller import TrackingController
+from unicycle_abc_ros.core.geometry import tracking_error
+from unicycle_abc_ros.core.types import Twist2D
+from unicycle_abc_ros.errors import BagError, SingularityError, UnicycleAbcError
+
+__all__ = ['ReplayResult', 'main', 'parser', 'replay_bag', 'run']
+
+_ZERO = Twist2D(0.0, 0.0)
+
+
+class ReplayResult(NamedTuple):
+    steps: int  # controller_state steps replayed
+    tracking_steps: int  # steps with fresh inputs, run through the law
+    braking_steps: int  # steps with stale inputs, which must have sent zero
+    inputs_missing: int  # fresh steps whose odom or reference message is not in the bag
+    commands_unpaired: int  # steps without a cmd_vel message to compare with
+    config_changes: int  # controller_config changes applied during the run
+    max_cmd_deviation: tuple[float, float]  # [m/s, rad/s], max |u_replayed - cmd_vel| of (u1, u2)
+    max_estimate_deviation: tuple[float, float]  # [m/s, rad/s], of (v_hat, omega_hat) vs the diagnostics
+    max_raw_deviation: tuple[float, float]  # [m/s, rad/s], of the law's raw (u1, u2) vs the diagnostics
+    law: str
+    rate_hz: float
+
+    @property
+    def max_deviation(self) -> float:
+        return max(*self.max_cmd_deviation, *self.max_estimate_deviation)
+
+    def lines(self, tolerance: float) -> list[str]:
+        ok = self.max_deviation <= tolerance and not self.inputs_missing and not self.commands_unpaired
+        du1, du2 = self.max_cmd_deviation
+        dv, dw = self.max_estimate_deviation
+        r1, r2 = self.max_raw_deviation
+        return [
+            f'law {self.law} at {self.rate_hz:g} Hz; {self.steps} steps: {self.tracking_steps} tracking, '
+            f'{self.braking_steps} braking; {self.config_changes} config changes',
+            f'max |u1 - cmd_vel.linear.x|  = {du1:.3e} m/s',
+            f'max |u2 - cmd_vel.angular.z| = {du2:.3e} rad/s',
+            f'max |v_hat - recorded|       = {dv:.3e} m/s',
+            f'max |omega_hat - recorded|   = {dw:.3e} rad/s',
+            f'max |raw law output - recorded u1_raw, u2_raw| = {r1:.3e} m/s, {r2:.3e} rad/s',
+            *([f'{self.inputs_missing} steps used an odom or reference message that is not in the bag']
+              if self.inputs_missing else []),
+            *([f'{self.commands_unpaired} steps have no cmd_vel message to compare with']
+              if self.commands_unpaired else []),
+            f'{"OK" if ok else "MISMATCH"}: max deviation {self.max_deviation:.3e} '
+            f'{"<=" if self.max_deviation <= tolerance else ">"} tolerance {tolerance:g}',
+        ]  # fmt: skip
+
+
+class _Replayer:
+    """Streams a run and replays each controller step once its inputs and its command have been read."""
+
+    def __init__(self, configs: list[ConfigRecord], tol_ns: int) -> None:
+        self._configs = configs
+        self._next_cfg = 1
+        first = configs[0]
+        if not (math.isfinite(first.rate_hz) and first.rate_hz > 0):
+            msg = f'controller_config has no valid rate_hz ({first.rate_hz!r}); replay needs dt = 1/rate_hz'
+            raise BagError(msg)
+        self.rate_hz = first.rate_hz
+        self.dt = 1.0 / first.rate_hz
+        self.controller = TrackingController(first.config)
+        self._tol = tol_ns
+        self._pair_tol = round(0.5e9 * self.dt)
+        self.odom = StampIndex()
+        self.ref = StampIndex()
+        self.cmd_by_log = StampIndex()
+        self.cmd_by_stamp = StampIndex()
+        self.pending: deque[StateRecord] = deque()
+        self.steps = self.tracking = self.braking = self.missing = self.unpaired = self.changes = 0
+        self.dev_cmd = [0.0, 0.0]
+        self.dev_est = [0.0, 0.0]
+        self.dev_raw = [0.0, 0.0]
+
+    def feed(self, role: str, rec) -> None:
+        if role == 'odom':
+            self.odom.add(rec.stamp_ns, rec.pose)
+        elif role == 'reference':
+            self.ref.add(rec.stamp_ns, (rec.pose, rec.twist))
+        elif role == 'cmd_vel':
+            self.cmd_by_log.add(rec.log_ns, rec.command)
+            if rec.stamp_ns is not None:
+                self.cmd_by_stamp.add(rec.stamp_ns, rec.command)
+        elif role == 'controller_state':
+            self.pending.append(rec)
+        self._drain(final=False)
+
+    def _keys(self, rec: StateRecord) -> tuple[int, int]:
+        # simulate stamps its first step at t = 0, which the contract writes as "no stamp": use the step's own.
+        s = rec.state
+        return seconds_to_ns(s.odom_stamp) or rec.stamp_ns, seconds_to_ns(s.reference_stamp) or rec.stamp_ns
+
+    def _ready(self, rec: StateRecord) -> bool:
+        odom_ns, ref_ns = self._keys(rec)
+        lo, lr, lc = self.odom.latest_key, self.ref.latest_key, self.cmd_by_log.latest_key
+        return (
+            lo is not None and lo >= odom_ns and lr is not None and lr >= ref_ns
+            and lc is not None and lc > rec.log_ns + self._pair_tol
+        )  # fmt: skip
+
+    def _drain(self, final: bool) -> None:
+        while self.pending and (final or self._ready(self.pending[0]) or len(self.pending) > 20_000):
+            self._replay(self.pending.popleft())
+
+    def finish(self) -> None:
+        self._drain(final=True)
+
+    def _apply_configs(self, log_ns: int) -> None:
+        while self._next_cfg < len(self._configs) and self._configs[self._next_cfg].log_ns <= log_ns:
+            cfg = self._configs[self._next_cfg]
+            self._next_cfg += 1
+            if cfg.config != self.controller.config:
+                self.controller.reconfigure(cfg.config)
+                self.changes += 1
+
+    def _replay(self, rec: StateRecord) -> None:
+        self._apply_configs(rec.log_ns)
+        self.steps += 1
+        s = rec.state
+        expected = _ZERO
+        if s.inputs_fresh == 1.0:
+            self.tracking += 1
+            odom_ns, ref_ns = self._keys(rec)
+            pose = self.odom.nearest(odom_ns, self._tol)
+            ref = self.ref.nearest(ref_ns, self._tol)
+            if pose is None or ref is None:
+                self.missing += 1
+                return
+            ctl = self.controller
+            error = tracking_error(pose, ref[0])
+            try:
+                step = ctl.step(error, self.dt, ref[1] if ctl.needs_reference_twist else None)
+            except SingularityError:
+                step = None  # the node brakes here, and then reports inputs_fresh = 0
+                self._deviate(self.dev_raw, (math.inf, math.inf))
+            if step is not None:
+                expected = step.command
+                est = step.estimates
+                self._deviate(self.dev_raw, (step.law.v - s.u1_raw, step.law.omega - s.u2_raw))
+            else:
+                est = ctl.estimates
+        else:
+            self.braking += 1
+            est = self.controller.estimates
+        self._deviate(self.dev_est, (est.v_hat - s.v_hat, est.omega_hat - s.omega_hat))
+        cmd = self.cmd_by_stamp.nearest(rec.stamp_ns, 0) if len(self.cmd_by_stamp) else None
+        if cmd is None:
+            cmd = self.cmd_by_log.nearest(rec.log_ns, self._pair_tol)
+        if cmd is None:
+            self.unpaired += 1
+            return
+        self._deviate(self.dev_cmd, (expected.v - cmd.v, expected.omega - cmd.omega))
+
+    @staticmethod
+    def _deviate(acc: list[float], diff: tuple[float, float]) -> None:
+        for i, d in enumerate(diff):
+            d = abs(d)
+            acc[i] = max(acc[i], d if math.isfinite(d) else math.inf)
+
+
+def replay_bag(path: Path | str, names: TopicNames | None = None, stamp_tolerance_s: float = 5e-6) -> ReplayResult:
+    """Replay every controller step of the bag at ``path``; see the module docstring."""
+    require = ('odom', 'reference', 'cmd_vel', 'controller_state', 'controller_config')
+    with open_run(path, names, require=require) as run:
+        configs = read_configs(run)
+        if not configs:
+            msg = f'{path}: no controller_config message, so the recorded parameters are unknown'
+            raise BagError(msg)
+        rp = _Replayer(configs, round(stamp_tolerance_s * 1e9))
+        for role, rec in run.records(['odom', 'reference', 'cmd_vel', 'controller_state']):
+            rp.feed(role, rec)
+        rp.finish()
+    if rp.steps == 0:
+        msg = f'{path}: no controller_state steps to replay'
+        raise BagError(msg)
+    return ReplayResult(
+        rp.steps, rp.tracking, rp.braking, rp.missing, rp.unpaired, rp.changes,
+        tuple(rp.dev_cmd), tuple(rp.dev_est), tuple(rp.dev_raw), rp.controller.config.law, rp.rate_hz,
+    )  # fmt: skip
+
+
+def parser() -> argparse.ArgumentParser:
+    from unicycle_abc_ros.analysis.cli import add_topic_arguments
+
+    p = argparse.ArgumentParser(prog='replay', description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('bag', type=Path, metavar='BAG', help='rosbag2 directory with odom, reference, cmd_vel, controller_state, controller_config')
+    p.add_argument('--tolerance', type=float, default=1e-9, help='largest deviation accepted [m/s, rad/s] (default 1e-9)')
+    p.add_argument('--json', type=Path, metavar='FILE', help='also write the result as JSON')
+    add_topic_arguments(p)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    from unicycle_abc_ros.analysis.cli import topic_names
+
+    result = replay_bag(args.bag, topic_names(args))
+    for line in result.lines(args.tolerance):
+        print(line)
+    if args.json:
+        doc = result._asdict() | {'max_deviation': result.max_deviation, 'tolerance': args.tolerance}
+        args.json.write_text(json.dumps(doc, indent=2, default=lambda v: None) + '\n')
+    ok = result.max_deviation <= args.tolerance and not result.inputs_missing and not result.commands_unpaired
+    return 0 if ok else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        return run(args)
+    except UnicycleAbcError as err:
+        print(f'replay: error: {err}', file=sys.stderr)
+        return 1

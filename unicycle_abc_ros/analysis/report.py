@@ -1,0 +1,170 @@
+"""Writing the results: ``metrics.json``, ``metrics.csv`` and a Markdown report that embeds the figures."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+from unicycle_abc_ros.analysis.figures import FIGURES
+from unicycle_abc_ros.analysis.metrics import RunResult, flatten
+
+__all__ = ['KEY_METRICS', 'summary_table', 'write_csv', 'write_json', 'write_report']
+
+#: The rows of the summary and comparison tables: (title, dotted metric path, format).
+KEY_METRICS = (
+    ('law', 'law', 's'),
+    ('duration [s]', 'duration_s', '.2f'),
+    ('RMS position error [m]', 'errors.position_m.rms', '.4g'),
+    ('max position error [m]', 'errors.position_m.max_abs', '.4g'),
+    ('RMS heading error [rad]', 'errors.theta_e_rad.rms', '.4g'),
+    ('max heading error [rad]', 'errors.theta_e_rad.max_abs', '.4g'),
+    ('IAE position [m s]', 'errors.position_m.iae', '.4g'),
+    ('ISE position [m^2 s]', 'errors.position_m.ise', '.4g'),
+    ('IAE heading [rad s]', 'errors.theta_e_rad.iae', '.4g'),
+    ('ISE heading [rad^2 s]', 'errors.theta_e_rad.ise', '.4g'),
+    ('settling, position [s]', 'settling.position_s', '.2f'),
+    ('settling, heading [s]', 'settling.heading_s', '.2f'),
+    ('effort int u1^2 dt [m^2/s]', 'effort.u1_sq_integral', '.4g'),
+    ('effort int u2^2 dt [rad^2/s]', 'effort.u2_sq_integral', '.4g'),
+    ('peak |u1| [m/s]', 'effort.u1_peak', '.4g'),
+    ('peak |u2| [rad/s]', 'effort.u2_peak', '.4g'),
+    ('peak |wheel left| [rad/s]', 'wheels.left_peak', '.4g'),
+    ('peak |wheel right| [rad/s]', 'wheels.right_peak', '.4g'),
+    ('time saturated [fraction]', 'wheels.saturated_fraction', '.3f'),
+    ('time braking on stale input [fraction]', 'wheels.braking_fraction', '.3f'),
+    ('final v_hat [m/s]', 'estimates.v_hat_final', '.4f'),
+    ('true v_r [m/s]', 'estimates.v_r', '.4g'),
+    ('final omega_hat [rad/s]', 'estimates.omega_hat_final', '.4f'),
+    ('true omega_r [rad/s]', 'estimates.omega_r', '.4g'),
+    ('cmd_vel period mean [ms]', 'timing.cmd_period_mean_ms', '.3f'),
+    ('cmd_vel period jitter (std) [ms]', 'timing.cmd_period_std_ms', '.3f'),
+    ('cmd_vel period max [ms]', 'timing.cmd_period_max_ms', '.3f'),
+    ('late cmd_vel periods (> 1.5 nominal)', 'timing.late_periods', 'd'),
+    ('odom-to-command latency mean [ms]', 'timing.latency_mean_ms', '.3f'),
+    ('odom-to-command latency max [ms]', 'timing.latency_max_ms', '.3f'),
+    ('diagnostics vs recomputed, max |dx_e| [m]', 'diagnostics.same_inputs_max_abs.x_e_m', '.2e'),
+    ('diagnostics vs recomputed, max |dy_e| [m]', 'diagnostics.same_inputs_max_abs.y_e_m', '.2e'),
+    ('diagnostics vs recomputed, max |dtheta_e| [rad]', 'diagnostics.same_inputs_max_abs.theta_e_rad', '.2e'),
+)
+
+
+def _get(metrics: dict, path: str):
+    val = metrics
+    for part in path.split('.'):
+        if not isinstance(val, dict) or part not in val:
+            return None
+        val = val[part]
+    return val
+
+
+def _fmt(val, fmt: str) -> str:
+    if val is None:
+        return '-'
+    if isinstance(val, float) and not math.isfinite(val):
+        return str(val)
+    try:
+        return format(val, fmt)
+    except (TypeError, ValueError):
+        return str(val)
+
+
+def summary_table(results: Sequence[RunResult], markdown: bool = False) -> str:
+    """The key metrics, one column per run."""
+    header = ['metric', *(r.label for r in results)]
+    rows = [[title, *(_fmt(_get(r.metrics, path), fmt) for r in results)] for title, path, fmt in KEY_METRICS]
+    if markdown:
+        lines = ['| ' + ' | '.join(header) + ' |', '|' + '---|' * len(header)]
+        lines += ['| ' + ' | '.join(row) + ' |' for row in rows]
+        return '\n'.join(lines)
+    widths = [max(len(row[i]) for row in [header, *rows]) for i in range(len(header))]
+    return '\n'.join('  '.join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in [header, *rows])
+
+
+def _json_safe(obj):
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def write_json(results: Sequence[RunResult], path: Path, options: dict) -> None:
+    doc = {'options': options, 'runs': [_json_safe(r.metrics) for r in results]}
+    path.write_text(json.dumps(doc, indent=2, sort_keys=False) + '\n')
+
+
+def write_csv(results: Sequence[RunResult], path: Path) -> None:
+    """One row per run; columns are the dotted metric paths."""
+    rows = [flatten(r.metrics) for r in results]
+    columns: list[str] = []
+    for row in rows:
+        columns += [k for k in row if k not in columns]
+    with path.open('w', newline='') as f:
+        w = csv.DictWriter(f, fieldnames=columns)
+        w.writeheader()
+        for row in rows:
+            w.writerow({k: ('' if v is None else v) for k, v in row.items()})
+
+
+def write_report(results: Sequence[RunResult], out_dir: Path, figures: Sequence[Path]) -> Path:
+    """``report.md``: the summary (or comparison) table, the checks, and the embedded figures."""
+    several = len(results) > 1
+    lines = ['# Run analysis', '']
+    lines += ['Bags analysed:', '']
+    lines += [f'- **{r.label}**: `{r.metrics["bag"]}`' for r in results]
+    lines += ['', '## Comparison' if several else '## Summary', '', summary_table(results, markdown=True), '']
+    lines += ['Errors are recomputed from `odom` and `reference` (reference interpolated to each odom stamp), '
+              'not taken from the controller. Definitions: `unicycle_abc_ros/analysis/metrics.py`. '
+              'Every metric is in `metrics.json` and `metrics.csv`.', '']  # fmt: skip
+    lines += ['## Checks', '']
+    for r in results:
+        lines += _checks(r)
+    lines += ['## Figures', '']
+    names = {p.name for p in figures}
+    for name, caption in FIGURES.items():
+        if name in names:
+            lines += [f'### {caption}', '', f'![{caption}]({name})', '']
+    path = out_dir / 'report.md'
+    path.write_text('\n'.join(lines))
+    return path
+
+
+def _checks(r: RunResult) -> list[str]:
+    m = r.metrics
+    d = m['diagnostics']
+    s = m['samples']
+    out = [f'**{r.label}**', '']
+    if d['checked_steps']:
+        worst = max(d['same_inputs_max_abs'].values())
+        verdict = 'agree' if worst < 1e-9 else 'DISAGREE'
+        out.append(
+            f'- Controller diagnostics {verdict} with errors recomputed from the very odom and reference '
+            f'messages each step used: max difference {worst:.2e} over {d["checked_steps"]} steps'
+            + (f' ({d["unmatched_steps"]} steps whose inputs were not in the bag)' if d['unmatched_steps'] else '')
+            + '.'
+        )
+    else:
+        out.append('- No controller_state with input stamps: the controller diagnostics could not be checked.')
+    if d['time_aligned_max_abs']:
+        worst = max(d['time_aligned_max_abs'].values())
+        out.append(
+            f'- Against the time-aligned errors (reference interpolated to the odom stamp), the diagnostics '
+            f'differ by at most {worst:.2e}: the effect of sampling the reference at a different instant.'
+        )
+    out.append(
+        f'- Samples: {s["odom"]} odom, {s["reference"]} reference, {s["aligned"]} aligned'
+        f' ({s["odom_unaligned"]} odom outside the reference time span), {s["cmd_vel"]} cmd_vel,'
+        f' {s["controller_state"]} controller_state.'
+    )
+    if s['odom_stamps_not_increasing']:
+        out.append(f'- {s["odom_stamps_not_increasing"]} odom header stamps did not increase.')
+    late = m['timing']['late_periods']
+    if late:
+        out.append(f'- {late} cmd_vel periods exceeded 1.5 nominal periods (missed or late control steps).')
+    out.append('')
+    return out

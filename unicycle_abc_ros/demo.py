@@ -1,0 +1,497 @@
+"""``make demo``: the paper's scenario as a live closed loop of three node processes over DDS.
+
+plant, reference and controller run as separate processes, exactly as ``ros2 run`` starts them,
+on a free ``ROS_DOMAIN_ID`` with localhost-only discovery and the project's loopback Fast DDS
+profile. By default the plant is the clock master and the loop runs in lockstep simulated time
+(every node has ``use_sim_time``), faster than real time; ``--real-time`` runs on the wall clock.
+
+A small in-process node observes ``odom``, ``reference`` and ``controller_state``, computes the
+tracking error itself from odom and reference (it does not trust the controller's diagnostics),
+prints progress, and at the end the paper's convergence figures: max ``|x_e|, |y_e|, |theta_e|``
+from 8 s on, and the final estimates against ``v_r = 0.5`` and ``omega_r = 0.6``.
+
+Paper scenario (Simulation Studies): reference circle ``v_r = 0.5``, ``omega_r = 0.6`` from pose
+``(0, 0, 0)``; robot start pose such that ``(x_e, y_e, theta_e)(0) = (0.5, 0.4, 0.5)``;
+``k1 = 1.25``, ``k2 = 3.5``, ``v_hat(0) = omega_hat(0) = 0``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import NamedTuple
+
+from unicycle_abc_ros.core.geometry import robot_pose_from_error, tracking_error
+from unicycle_abc_ros.core.kinematics import integrate_unicycle
+from unicycle_abc_ros.core.types import Pose2D, TrackingError
+
+__all__ = [
+    'PAPER',
+    'ChildProcess',
+    'ProcessSpec',
+    'Summary',
+    'TrackingObserver',
+    'child_env',
+    'extra_processes',
+    'find_executable',
+    'find_free_domain_id',
+    'main',
+    'parser',
+    'run',
+]
+
+#: Executables of this package and the modules behind them (the ``python -m`` fallback).
+MODULES = {
+    'plant': 'unicycle_abc_ros.ros.plant_node',
+    'reference': 'unicycle_abc_ros.ros.reference_node',
+    'controller': 'unicycle_abc_ros.ros.controller_node',
+    'recorder': 'unicycle_abc_ros.ros.recorder_node',
+}
+
+
+_PROFILE_VARIABLES = ('FASTDDS_DEFAULT_PROFILES_FILE', 'FASTRTPS_DEFAULT_PROFILES_FILE')
+
+
+class _Paper(NamedTuple):
+    v_r: float = 0.5  # [m/s]
+    omega_r: float = 0.6  # [rad/s]
+    reference_start: Pose2D = Pose2D(0.0, 0.0, 0.0)
+    initial_error: TrackingError = TrackingError(0.5, 0.4, 0.5)
+    k1: float = 1.25
+    k2: float = 3.5
+    settle_s: float = 8.0  # errors below `tolerance` from here on (paper, Fig. 2)
+    tolerance: float = 0.02
+    estimate_tolerance: float = 0.01  # relative, on v_hat and omega_hat at the end
+
+
+PAPER = _Paper()
+
+
+# --- environment and processes -------------------------------------------------------------------
+
+def dds_profile() -> Path | None:
+    """The loopback-only Fast DDS profile: next to the sources, or in the installed share/."""
+    here = Path(__file__).resolve().parents[1] / 'config' / 'fastdds_localhost.xml'
+    if here.is_file():
+        return here
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        shared = Path(get_package_share_directory('unicycle_abc_ros')) / 'config' / 'fastdds_localhost.xml'
+    except (ImportError, LookupError, ValueError):
+        return None
+    return shared if shared.is_file() else None
+
+
+def child_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:
+    """The environment for node processes: this domain, localhost discovery, the loopback profile.
+
+    Discovery range and profile are set only where the caller has not chosen their own.
+    """
+    env = dict(os.environ if base is None else base)
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    profile = dds_profile()
+    if profile is not None:
+        # Fast DDS 3.x reads FASTDDS_*, Jazzy's Fast DDS 2.14 only FASTRTPS_*: set both.
+        for key in _PROFILE_VARIABLES:
+            env.setdefault(key, str(profile))
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+def find_executable(name: str) -> list[str]:
+    """The command that starts executable ``name``: the console script next to this Python, else ``-m``."""
+    script = Path(sys.executable).parent / name
+    module = MODULES[name]
+    try:
+        if script.is_file() and module.encode() in script.read_bytes()[:2000]:
+            return [str(script)]
+    except OSError:
+        pass
+    return [sys.executable, '-m', module]
+
+
+def executable_available(name: str) -> bool:
+    import importlib.util
+
+    try:
+        return importlib.util.find_spec(MODULES[name]) is not None
+    except (ImportError, ValueError):
+        return False
+
+
+@dataclass
+class ProcessSpec:
+    """One node process to start: executable name, its arguments, and whether it reads odom and reference.
+
+    ``loop_readers`` counts toward the subscribers that the plant (lockstep) and the reference wait
+    for before time starts, so that a recorder started with the loop misses nothing.
+    """
+
+    name: str
+    args: list[str] = field(default_factory=list)
+    loop_readers: int = 0
+
+
+class ChildProcess:
+    """A started node process, ended by PID: SIGINT first, SIGKILL after ``timeout``."""
+
+    def __init__(self, spec: ProcessSpec, env: dict[str, str], log_dir: Path) -> None:
+        self.name = spec.name
+        self.log_path = log_dir / f'{spec.name}.log'
+        self._log = self.log_path.open('wb')
+        self.proc = subprocess.Popen(
+            [*find_executable(spec.name), *spec.args],
+            env=env,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,  # a Ctrl-C in the terminal reaches only the demo, which ends us
+        )
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self, timeout: float = 5.0) -> int:
+        if self.alive():
+            os.kill(self.proc.pid, signal.SIGINT)
+            try:
+                self.proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                os.kill(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(timeout=timeout)
+        self._log.close()
+        return self.proc.returncode
+
+    def tail(self, lines: int = 15) -> str:
+        self._log.flush()
+        return '\n'.join(self.log_path.read_text(errors='replace').splitlines()[-lines:])
+
+
+def extra_processes(args: argparse.Namespace) -> list[ProcessSpec]:
+    """Processes that run beside the loop, started before the clock starts.
+
+    This is the hook for the recorder (issue 4): with ``--record DIR`` it starts the ``recorder``
+    executable once that module exists. Its owner sets the arguments here; each process that reads
+    ``odom`` and ``reference`` sets ``loop_readers=1`` so that the loop waits for it to start.
+    """
+    specs: list[ProcessSpec] = []
+    if args.record is not None:
+        if executable_available('recorder'):
+            specs.append(
+                ProcessSpec(
+                    'recorder',
+                    ['--ros-args', '-p', f'output_dir:={args.record}', '-p', f'use_sim_time:={not args.real_time}'],
+                    loop_readers=1,
+                )
+            )
+        else:
+            print('note: the recorder is not installed yet; --record is ignored', flush=True)
+    return specs
+
+
+def find_free_domain_id(attempts: int = 6, listen_s: float = 0.4) -> int:
+    """A ROS domain id in 1..100 on which no other participant on this machine is heard."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+
+    candidates = random.sample(range(1, 101), attempts)
+    for domain_id in candidates:
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=domain_id)
+        try:
+            node = Node('_domain_probe', context=ctx, start_parameter_services=False)
+            deadline = time.monotonic() + listen_s
+            busy = False
+            while time.monotonic() < deadline and not busy:
+                time.sleep(0.05)
+                busy = len(node.get_node_names()) > 1
+            node.destroy_node()
+        finally:
+            rclpy.shutdown(context=ctx)
+        if not busy:
+            return domain_id
+    return candidates[-1]
+
+
+# --- observer ------------------------------------------------------------------------------------
+
+class Summary(NamedTuple):
+    max_error_after_settle: TrackingError  # max |.| of each component from settle_s on
+    v_hat: float  # last estimate from controller_state
+    omega_hat: float
+    reference_elapsed_s: float  # reference time covered [s]
+    wall_elapsed_s: float  # wall time for it [s]
+    pairs: int  # reference samples with an odom to compare against
+
+
+class TrackingObserver:
+    """Observes odom, reference and controller_state; computes the tracking error on its own.
+
+    Each reference sample is compared with the odom pose carried to the reference's stamp by the
+    exact unicycle arc of the odom's twist (zero length in lockstep, where the stamps coincide).
+    Times are reference time: seconds since the reference started to move, that is since its last
+    resting sample (zero twist: t = 0 and any ``start_time``), or since the first sample seen if
+    it was already moving.
+    """
+
+    def __init__(self, node, rate_hz: float = 100.0) -> None:
+        from nav_msgs.msg import Odometry
+        from rclpy.qos import QoSProfile
+        from sensor_msgs.msg import JointState
+
+        from unicycle_abc_ros.contract import TOPIC_CONTROLLER_STATE, TOPIC_ODOM, TOPIC_REFERENCE
+
+        self.node = node
+        self._max_gap_ns = int(2e9 / rate_hz)
+        self._odom = []  # OdometrySample, in arrival order
+        self.errors: list[tuple[float, TrackingError]] = []
+        self.states: list[dict[str, float]] = []
+        self.reference_count = 0
+        self.t0_ns: int | None = None  # the reference's start of motion, or the first sample seen
+        self.moving = False
+        self.t0_wall: float | None = None
+        self.last_ns: int | None = None
+        qos = QoSProfile(depth=200)
+        node.create_subscription(Odometry, TOPIC_ODOM, self._on_odom, qos)
+        node.create_subscription(Odometry, TOPIC_REFERENCE, self._on_reference, qos)
+        node.create_subscription(JointState, TOPIC_CONTROLLER_STATE, self._on_state, qos)
+
+    def _on_odom(self, msg) -> None:
+        from unicycle_abc_ros.ros.conversions import odometry_sample
+
+        sample = odometry_sample(msg)
+        if sample is not None:
+            self._odom.append(sample)
+            del self._odom[:-200]
+
+    def _on_reference(self, msg) -> None:
+        from unicycle_abc_ros.ros.conversions import odometry_sample
+
+        ref = odometry_sample(msg)
+        if ref is None:
+            return
+        self.reference_count += 1
+        resting = ref.twist.v == 0.0 and ref.twist.omega == 0.0
+        if self.t0_ns is None or (resting and not self.moving):
+            self.t0_ns, self.t0_wall = ref.stamp_ns, time.monotonic()
+            self.errors.clear()
+        self.moving = self.moving or not resting
+        self.last_ns = ref.stamp_ns
+        odom = self._odom_at(ref.stamp_ns)
+        if odom is not None:
+            pose = integrate_unicycle(odom.pose, odom.twist, (ref.stamp_ns - odom.stamp_ns) * 1e-9)
+            self.errors.append(((ref.stamp_ns - self.t0_ns) * 1e-9, tracking_error(pose, ref.pose)))
+
+    def _odom_at(self, stamp_ns: int):
+        for sample in reversed(self._odom):  # the newest odom not after the reference sample
+            if sample.stamp_ns <= stamp_ns:
+                return sample if stamp_ns - sample.stamp_ns <= self._max_gap_ns else None
+        return None
+
+    def _on_state(self, msg) -> None:
+        from unicycle_abc_ros.ros.conversions import controller_state_from_msg
+
+        self.states.append(controller_state_from_msg(msg))
+        del self.states[:-1000]
+
+    @property
+    def elapsed_s(self) -> float:
+        """Reference time covered so far [s]."""
+        return 0.0 if self.t0_ns is None else (self.last_ns - self.t0_ns) * 1e-9
+
+    def summary(self, settle_s: float = PAPER.settle_s) -> Summary:
+        late = [e for t, e in self.errors if t >= settle_s]
+        worst = TrackingError(*(max((abs(e[i]) for e in late), default=math.nan) for i in range(3)))
+        state = self.states[-1] if self.states else {}
+        wall = math.nan if self.t0_wall is None else time.monotonic() - self.t0_wall
+        return Summary(
+            worst, state.get('v_hat', math.nan), state.get('omega_hat', math.nan), self.elapsed_s, wall, len(self.errors)
+        )
+
+
+# --- the demo ------------------------------------------------------------------------------------
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog='demo',
+        description="Run the paper's scenario as a live closed loop: plant, reference and controller "
+        'as separate node processes over DDS, then print the converged errors and estimates.',
+    )
+    p.add_argument('--duration', type=float, default=30.0, help='reference time to run [s] (default 30)')
+    p.add_argument('--real-time', action='store_true', help='run on the wall clock instead of lockstep sim time')
+    p.add_argument('--law', default='adaptive', help='controller law (default adaptive)')
+    p.add_argument('--record', metavar='DIR', type=Path, help='also record the run under DIR (needs the recorder)')
+    p.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID to use (default: a free one)')
+    p.add_argument('--timeout', type=float, default=None, help='wall-clock limit [s] (default: generous)')
+    return p
+
+
+def loop_processes(args: argparse.Namespace, readers: int) -> tuple[ProcessSpec, ProcessSpec, ProcessSpec]:
+    """plant, reference and controller of the paper scenario, for lockstep or real time.
+
+    ``readers``: subscribers of odom and of reference (the controller, the observer, recorders)
+    that must be matched before the loop's time starts.
+    """
+    start = robot_pose_from_error(PAPER.reference_start, PAPER.initial_error)
+    sim = not args.real_time
+    use_sim_time = ['-p', f'use_sim_time:={str(sim).lower()}']
+    plant = ['--ros-args', '-p', f'initial_pose.x:={start.x!r}', '-p', f'initial_pose.y:={start.y!r}']
+    plant += ['-p', f'initial_pose.theta:={start.theta!r}']
+    if sim:
+        plant += ['-p', 'publish_clock:=true', '-p', 'lockstep_wait_for_reference:=true']
+        plant += ['-p', f'lockstep_min_subscribers:={readers}']
+    ref0 = PAPER.reference_start
+    reference = ['--ros-args', *use_sim_time, '-p', 'kind:=circle', '-p', f'v_r:={PAPER.v_r!r}']
+    reference += ['-p', f'omega_r:={PAPER.omega_r!r}', '-p', f'start.x:={ref0.x!r}', '-p', f'start.y:={ref0.y!r}']
+    # In lockstep the plant reads the reference too (lockstep_wait_for_reference).
+    reference += ['-p', f'start.theta:={ref0.theta!r}', '-p', f'min_subscribers:={readers + sim}']
+    controller = ['--ros-args', *use_sim_time, '-p', f'law:={args.law}', '-p', f'gains.k1:={PAPER.k1!r}']
+    controller += ['-p', f'gains.k2:={PAPER.k2!r}', '-p', 'estimator.v_hat0:=0.0', '-p', 'estimator.omega_hat0:=0.0']
+    return ProcessSpec('plant', plant), ProcessSpec('reference', reference), ProcessSpec('controller', controller)
+
+
+class DemoError(RuntimeError):
+    """The loop did not come up or died; the message says which process."""
+
+
+def run(args: argparse.Namespace) -> int:
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from std_msgs.msg import String
+
+    from unicycle_abc_ros.contract import TOPIC_CONTROLLER_CONFIG, TOPIC_REFERENCE
+
+    domain_id = args.domain_id if args.domain_id is not None else find_free_domain_id()
+    env = child_env(domain_id)
+    for key in ('ROS_AUTOMATIC_DISCOVERY_RANGE', *_PROFILE_VARIABLES):
+        if key in env:
+            os.environ.setdefault(key, env[key])  # this process's observer is a participant too
+    log_dir = Path(tempfile.mkdtemp(prefix='unicycle_demo_'))
+    sim = not args.real_time
+    print(
+        f'paper scenario, law={args.law}, {"lockstep simulated" if sim else "real"} time, '
+        f'{args.duration:g} s, ROS_DOMAIN_ID={domain_id}; node logs in {log_dir}',
+        flush=True,
+    )
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain_id)
+    children: list[ChildProcess] = []
+    code = 1
+    try:
+        node = Node('demo_observer', context=ctx, parameter_overrides=[Parameter('use_sim_time', value=sim)])
+        observer = TrackingObserver(node)
+        configs: list[str] = []
+        node.create_subscription(
+            String,
+            TOPIC_CONTROLLER_CONFIG,
+            lambda m: configs.append(m.data),
+            QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL),
+        )
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
+
+        def spin_until(pred, timeout: float, what: str) -> None:
+            deadline = time.monotonic() + timeout
+            while not pred():
+                for child in children:
+                    if not child.alive():
+                        msg = f'{child.name} exited with {child.proc.returncode}:\n{child.tail()}'
+                        raise DemoError(msg)
+                if time.monotonic() > deadline:
+                    msg = f'timed out after {timeout:g} s waiting for {what}'
+                    raise DemoError(msg)
+                executor.spin_once(timeout_sec=0.05)
+
+        extras = extra_processes(args)
+        plant, reference, controller = loop_processes(args, 2 + sum(s.loop_readers for s in extras))
+        # Lockstep: everything that waits for the clock first, the clock master last, so that
+        # time starts with everybody listening. Real time: the reference last, so that it does
+        # not run ahead while the others start.
+        first = [controller, *extras] + ([reference] if sim else [plant])
+        for spec in first:
+            children.append(ChildProcess(spec, env, log_dir))
+        spin_until(lambda: bool(configs), 60.0, 'the controller to come up')
+        if sim:
+            spin_until(lambda: node.count_publishers(TOPIC_REFERENCE) > 0, 60.0, 'the reference node')
+            time.sleep(0.5)  # let controller and reference finish matching each other
+        children.append(ChildProcess(plant if sim else reference, env, log_dir))
+        spin_until(lambda: observer.t0_ns is not None, 60.0, 'the first reference sample')
+
+        next_report = 0.0
+        limit = args.timeout if args.timeout is not None else 60.0 + (1.0 if sim else 1.5) * args.duration
+        deadline = time.monotonic() + limit
+        while observer.elapsed_s < args.duration:
+            remaining = deadline - time.monotonic()
+            spin_until(
+                lambda: observer.elapsed_s >= min(next_report, args.duration), max(remaining, 0.0), 'the loop to run'
+            )
+            if observer.elapsed_s >= next_report:
+                _report(observer)
+                next_report += 2.0
+        summary = observer.summary()
+        code = _print_summary(summary)
+    except DemoError as err:
+        print(f'error: {err}', file=sys.stderr, flush=True)
+    except KeyboardInterrupt:
+        print('interrupted', file=sys.stderr, flush=True)
+    finally:
+        for child in reversed(children):
+            child.stop()
+        rclpy.try_shutdown(context=ctx)
+    return code
+
+
+def _report(observer: TrackingObserver) -> None:
+    if not observer.errors:
+        return
+    t, e = observer.errors[-1]
+    state = observer.states[-1] if observer.states else {}
+    print(
+        f't = {t:5.1f} s   x_e = {e.x_e:+.4f} m   y_e = {e.y_e:+.4f} m   theta_e = {e.theta_e:+.4f} rad   '
+        f'v_hat = {state.get("v_hat", math.nan):.4f}   omega_hat = {state.get("omega_hat", math.nan):.4f}',
+        flush=True,
+    )
+
+
+def _print_summary(s: Summary) -> int:
+    e = s.max_error_after_settle
+    v_err = abs(s.v_hat - PAPER.v_r) / PAPER.v_r
+    w_err = abs(s.omega_hat - PAPER.omega_r) / PAPER.omega_r
+    errors_ok = all(x < PAPER.tolerance for x in e)
+    estimates_ok = v_err < PAPER.estimate_tolerance and w_err < PAPER.estimate_tolerance
+    print(
+        f'\nmax error from {PAPER.settle_s:g} s on (paper: each < {PAPER.tolerance}): '
+        f'|x_e| = {e.x_e:.4f} m, |y_e| = {e.y_e:.4f} m, |theta_e| = {e.theta_e:.4f} rad '
+        f'[{"ok" if errors_ok else "NOT CONVERGED"}]\n'
+        f'final estimates: v_hat = {s.v_hat:.4f} (v_r = {PAPER.v_r}, {100 * v_err:.2f} % off), '
+        f'omega_hat = {s.omega_hat:.4f} (omega_r = {PAPER.omega_r}, {100 * w_err:.2f} % off) '
+        f'[{"ok" if estimates_ok else "NOT CONVERGED"}]\n'
+        f'{s.reference_elapsed_s:.1f} s of loop time in {s.wall_elapsed_s:.1f} s wall '
+        f'({s.reference_elapsed_s / s.wall_elapsed_s:.1f}x real time), {s.pairs} samples compared',
+        flush=True,
+    )
+    return 0 if errors_ok and estimates_ok else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run(parser().parse_args(argv))
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

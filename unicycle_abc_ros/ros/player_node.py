@@ -1,0 +1,215 @@
+"""``player``: publish a bag's topics back onto ROS with ``/clock``, like ``ros2 bag play --clock``.
+
+    ros2 run unicycle_abc_ros player bags/reference_live --topics odom reference --rate 2
+    ros2 run unicycle_abc_ros controller --ros-args -p use_sim_time:=true   # runs on the recording
+
+Each recorded message is re-published byte for byte (raw), at its recorded log time scaled by
+``rate``, with the QoS its publishers offered (so a latched ``controller_config`` stays latched).
+With ``clock`` on, ``/clock`` carries the bag's time at ``clock_hz``, published before the
+messages of each tick, so nodes with ``use_sim_time`` run on the recorded timeline.
+
+Names: a bag topic ``/odom`` is published as the relative name ``odom``, so a namespace
+(``--ros-args -r __ns:=/robot1``) or a remap (``--ros-args -r odom:=odom_recorded``) moves it.
+``topics`` selects what to play (all topics if not given). The node ends when the bag has been
+played.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
+from rclpy.exceptions import ParameterException, ParameterUninitializedException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from unicycle_abc_ros.analysis.bag_reader import iter_raw_messages
+from unicycle_abc_ros.errors import ConfigError, UnicycleAbcError
+from unicycle_abc_ros.ros import params
+from unicycle_abc_ros.ros.recorder_node import message_class, qos_to_rclpy
+
+__all__ = ['PlayerNode', 'main', 'player_specs']
+
+_CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)  # reaches best-effort readers too
+_ACK_TIMEOUT_S = 2.0  # at the end, how long to wait for reliable subscribers to acknowledge [s]
+
+
+def player_specs() -> list[params.ParamSpec]:
+    return [
+        params.ParamSpec(
+            'bag', '',
+            'rosbag2 directory to play. Empty or missing: the node refuses to start.',
+            read_only=True,
+        ),
+        params.ParamSpec(
+            'rate', 1.0,
+            'Speed factor: 2 plays twice as fast as recorded. Too fast for the consumers and their '
+            'queues overflow; the bag time on /clock advances by the same factor.',
+            (0.01, 1000.0), read_only=True,
+        ),
+        params.ParamSpec(
+            'clock', True,
+            'Publish /clock with the bag time, for nodes that run with use_sim_time. Off: those nodes '
+            'wait forever for time to start.',
+            read_only=True,
+        ),
+        params.ParamSpec(
+            'clock_hz', 100.0,
+            'How often /clock is published and messages are released [Hz, wall time]. Lower values '
+            'release messages in coarser bursts.',
+            (1.0, 1000.0), read_only=True,
+        ),
+        params.ParamSpec(
+            'start_delay_s', 1.0,
+            'Wall time to wait before the first message, so that subscribers can be discovered; with '
+            'too little, the first messages reach no one.',
+            (0.0, 60.0), read_only=True,
+        ),
+    ]  # fmt: skip
+
+
+class PlayerNode(Node):
+    """Plays a bag onto ROS; ``finished`` completes when every selected message has been published."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('player', **kwargs)
+        values = params.declare(self, player_specs())
+        self.declare_parameter(
+            'topics',
+            Parameter.Type.STRING_ARRAY,
+            ParameterDescriptor(
+                name='topics',
+                type=ParameterType.PARAMETER_STRING_ARRAY,
+                description='Bag topics to play (relative names match /name). Not set: every topic.',
+                read_only=True,
+            ),
+        )
+        try:
+            topics = list(self.get_parameter('topics').value)
+        except ParameterUninitializedException:
+            topics = None
+        if not values['bag']:
+            msg = 'parameter bag is empty: give the bag to play (player BAG, or -p bag:=DIR)'
+            raise ConfigError(msg)
+        self._rate = float(values['rate'])
+        summary, self._messages = iter_raw_messages(values['bag'], topics)
+        self.summary = summary
+        self._pubs = {}
+        for name, info in summary.topics.items():  # only the selected topics
+            qos = qos_to_rclpy(list(info.qos), depth=max(10, max((q.depth for q in info.qos), default=0)))
+            self._pubs[name] = self.create_publisher(message_class(info.msgtype), name.lstrip('/'), qos)
+        self._clock_pub = self.create_publisher(ClockMsg, '/clock', _CLOCK_QOS) if values['clock'] else None
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._wall_start = self._steady.now().nanoseconds + round(values['start_delay_s'] * 1e9)
+        self._bag_start = summary.start_ns
+        self._next = next(self._messages, None)
+        self.published = 0
+        self.finished = Future()
+        self.create_timer(1.0 / values['clock_hz'], self._tick, clock=self._steady)
+        self.get_logger().info(
+            f'playing {", ".join(self._pubs)} from {summary.path} ({summary.duration_s:.2f} s) at rate {self._rate:g}'
+        )
+
+    def _tick(self) -> None:
+        if self.finished.done():
+            return
+        wall = self._steady.now().nanoseconds
+        if wall < self._wall_start:
+            return
+        # Bag time now; it stops at the last message, so /clock never runs past the recording.
+        bag_now = min(self._bag_start + round((wall - self._wall_start) * self._rate), self.summary.end_ns)
+        if self._clock_pub is not None:
+            sec, nsec = divmod(bag_now, 1_000_000_000)
+            msg = ClockMsg()
+            msg.clock.sec, msg.clock.nanosec = sec, nsec
+            self._clock_pub.publish(msg)
+        while self._next is not None and self._next.log_ns <= bag_now:
+            pub = self._pubs.get(self._next.topic)
+            if pub is not None:
+                pub.publish(self._next.data)
+                self.published += 1
+            self._next = next(self._messages, None)
+        if self._next is None:
+            # Reliable subscribers may still be receiving the last burst; do not leave before they have it.
+            for pub in self._pubs.values():
+                if not pub.wait_for_all_acked(Duration(seconds=_ACK_TIMEOUT_S)):
+                    self.get_logger().warning(f'{pub.topic_name}: not every subscriber acknowledged the last messages')
+            self.get_logger().info(f'played {self.published} messages')
+            self.finished.set_result(True)
+
+    def destroy_node(self) -> None:
+        self._messages.close()
+        super().destroy_node()
+
+
+def _cli_overrides(argv: list[str]) -> list[Parameter]:
+    p = argparse.ArgumentParser(prog='player', description='Play a bag onto ROS with /clock.')
+    p.add_argument('bag', nargs='?', type=Path, help='rosbag2 directory')
+    p.add_argument('--rate', type=float, help='speed factor (default 1)')
+    p.add_argument('--topics', nargs='+', help='topics to play (default: all)')
+    p.add_argument('--no-clock', action='store_true', help='do not publish /clock')
+    p.add_argument('--clock-hz', type=float, help='/clock rate [Hz] (default 100)')
+    p.add_argument('--delay', type=float, help='wall seconds to wait before playing (default 1)')
+    args = p.parse_args(argv)
+    out = []
+    if args.bag is not None:
+        out.append(Parameter('bag', Parameter.Type.STRING, str(args.bag)))
+    if args.rate is not None:
+        out.append(Parameter('rate', Parameter.Type.DOUBLE, args.rate))
+    if args.topics:
+        out.append(Parameter('topics', Parameter.Type.STRING_ARRAY, args.topics))
+    if args.no_clock:
+        out.append(Parameter('clock', Parameter.Type.BOOL, False))
+    if args.clock_hz is not None:
+        out.append(Parameter('clock_hz', Parameter.Type.DOUBLE, args.clock_hz))
+    if args.delay is not None:
+        out.append(Parameter('start_delay_s', Parameter.Type.DOUBLE, args.delay))
+    return out
+
+
+def main(args: list[str] | None = None) -> int:
+    from rclpy.utilities import remove_ros_args
+
+    argv = sys.argv if args is None else ['player', *args]
+    try:
+        overrides = _cli_overrides(remove_ros_args(argv)[1:])
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    stopped: list[int] = []
+    previous = {s: signal.signal(s, lambda signum, frame: stopped.append(signum)) for s in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    code = 0
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+        node = PlayerNode(parameter_overrides=overrides)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stopped and not node.finished.done() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (UnicycleAbcError, ParameterException) as err:
+        print(f'player: error: {err}', file=sys.stderr)
+        code = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return code
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
