@@ -152,22 +152,27 @@ def known_error(k: int) -> TrackingError:
     return TrackingError(0.1 if k <= 100 else 0.0, -0.05 if k <= 200 else 0.0, 0.2 if k <= 50 else 0.0)
 
 
-def write_known_run(path: Path) -> Path:
-    """A run whose every metric can be worked out by hand (see test_analysis_metrics.py)."""
+def write_known_run(path: Path, log_clock=None) -> Path:
+    """A run whose every metric can be worked out by hand (see test_analysis_metrics.py).
+
+    ``log_clock`` maps a loop time [ns] to the recorder's log time [ns] (default: the same clock).
+    """
+    log = log_clock or (lambda ns: ns)
     bag = SyntheticBag(path)
-    bag.config(0, ControllerConfig(), 100.0, stamped_cmd_vel=False)
+    bag.config(log(0), ControllerConfig(), 100.0, stamped_cmd_vel=False)
     for k in range(KNOWN_N):
         t_ns = 10_000_000 * k
         ref = circle_pose(t_ns / NS)
         e = known_error(k)
-        bag.reference(t_ns, t_ns, ref, Twist2D(0.5, 0.6))
-        bag.odom(t_ns, t_ns, robot_pose_from_error(ref, e))
+        bag.reference(log(t_ns), t_ns, ref, Twist2D(0.5, 0.6))
+        bag.odom(log(t_ns), t_ns, robot_pose_from_error(ref, e))
         # Commands: log times alternate +1 ms, so periods are 11 ms and 9 ms.
-        bag.cmd(t_ns + 1_000_000 * (k % 2), Twist2D(0.6 if k <= 100 else 0.5, 0.6))
-        bag.wheels(t_ns, t_ns, -20.0 if k == 200 else 10.0, 12.0)
+        bag.cmd(log(t_ns + 1_000_000 * (k % 2)), Twist2D(0.6 if k <= 100 else 0.5, 0.6))
+        bag.wheels(log(t_ns), t_ns, -20.0 if k == 200 else 10.0, 12.0)
         fresh = k >= 5
+        # The controller computed step k 2 ms after odom k (its stamp); the recorder got it 0.5 ms later.
         bag.state(
-            t_ns + 2_000_000, t_ns,
+            log(t_ns + 2_500_000), t_ns + 2_000_000,
             x_e=e.x_e + (0.003 if k == 300 else 0.0), y_e=e.y_e, theta_e=e.theta_e,
             v_hat=0.49 * k / 400, omega_hat=0.606 * k / 400,
             saturation_scale=0.8 if 40 <= k < 80 else 1.0,
@@ -179,7 +184,8 @@ def write_known_run(path: Path) -> Path:
 
 def write_closed_loop(path: Path, steps: int = 300, config: ControllerConfig | None = None, *,
                       reference_lag: int = 1, braking_steps: int = 3, tamper: dict | None = None,
-                      stamped_cmd: bool = False, claim_lag: int | None = None) -> Path:  # fmt: skip
+                      stamped_cmd: bool = False, claim_lag: int | None = None,
+                      omit_odom: frozenset[int] = frozenset()) -> Path:  # fmt: skip
     """A closed loop run through the core controller exactly as the node runs it.
 
     At step k the controller uses the newest odom (stamp t_k) and a reference that is
@@ -187,6 +193,7 @@ def write_closed_loop(path: Path, steps: int = 300, config: ControllerConfig | N
     the first ``braking_steps`` steps have no fresh input and send zero. ``tamper`` maps a step
     to a change of its recorded cmd_vel (to prove that replay notices). ``claim_lag`` (default
     ``reference_lag``) is the lag written into ``reference_stamp``: a different value records a lie.
+    ``omit_odom`` lists steps whose odom message the recorder did not get.
     """
     claim_lag = reference_lag if claim_lag is None else claim_lag
     config = config or ControllerConfig()
@@ -204,7 +211,8 @@ def write_closed_loop(path: Path, steps: int = 300, config: ControllerConfig | N
         ref = circle_pose(k * dt)
         refs.append((t_ns, ref))
         bag.reference(t_ns + 300_000, t_ns, ref, Twist2D(0.5, 0.6))
-        bag.odom(t_ns + 400_000, t_ns, pose)
+        if k not in omit_odom:
+            bag.odom(t_ns + 400_000, t_ns, pose)
         step_ns = t_ns + 2_000_000
         if k < braking_steps or k < reference_lag:
             cmd = Twist2D(0.0, 0.0)

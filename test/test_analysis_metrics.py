@@ -89,7 +89,7 @@ def test_cmd_vel_jitter_is_std_of_receive_periods(known):
     assert tm['cmd_period_max_ms'] == pytest.approx(11.0, rel=1e-9)
     assert tm['nominal_period_ms'] == pytest.approx(10.0)
     assert tm['late_periods'] == 0
-    # controller_state is logged 2 ms after the odom stamp it used.
+    # Each controller step is stamped 2 ms after the odom stamp it used (and logged 0.5 ms later still).
     assert tm['latency_mean_ms'] == pytest.approx(2.0, abs=1e-6)
     assert tm['latency_max_ms'] == pytest.approx(2.0, abs=1e-6)
 
@@ -183,3 +183,23 @@ def test_decimator_keeps_at_most_max_points_and_the_last_row():
     arr = d.array()
     assert len(arr) <= 101
     assert arr[0, 0] == 0.0 and arr[-1, 0] == 9999.0
+
+
+def test_wall_clock_recording_of_a_simulated_loop_is_timed_on_the_loop_clock(tmp_path):
+    # The known run again, recorded by a wall-clock recorder while the loop ran 4x faster than real
+    # time in simulated time: log times are epoch nanoseconds advancing at 1/4 the loop's rate.
+    # Everything physical must come out as before; only reception (jitter) is on the wall clock.
+    epoch = 1_700_000_000 * NS
+    bag = write_known_run(tmp_path / 'wall', log_clock=lambda ns: epoch + ns // 4)
+    out = tmp_path / 'out'
+    assert cli.main([str(bag), '--out', str(out), '--quiet', '--no-figures']) == 0
+    m = json.loads((out / 'metrics.json').read_text())['runs'][0]
+    # Same hand-computed values as test_control_effort_uses_zero_order_hold_on_log_times: the
+    # commands' loop times are interpolated from the odom stamps received around them.
+    assert m['effort']['u1_sq_integral'] == pytest.approx(1.11121, rel=1e-6)
+    assert m['effort']['u2_sq_integral'] == pytest.approx(1.44, rel=1e-6)
+    assert m['settling']['position_s'] == pytest.approx(2.01, abs=1e-9)
+    assert m['timing']['latency_mean_ms'] == pytest.approx(2.0, abs=1e-6)
+    # Receive periods are a quarter of the loop's: 11/4 and 9/4 ms, mean 2.5 ms.
+    assert m['timing']['cmd_period_mean_ms'] == pytest.approx(2.5, rel=1e-6)
+    assert m['timing']['cmd_period_std_ms'] == pytest.approx(0.25, rel=1e-3)

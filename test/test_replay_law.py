@@ -94,3 +94,22 @@ def test_replay_of_a_simulate_bag_deviates_by_about_zero(tmp_path):
     res = replay.replay_bag(bag)
     assert res.tracking_steps == 501
     assert res.max_deviation < 1e-9
+
+
+def test_last_step_whose_input_came_after_the_recording_stopped_is_reported_not_failed(tmp_path, capsys):
+    bag = write_closed_loop(tmp_path / 'cut', steps=100, omit_odom=frozenset({99}))
+    res = replay.replay_bag(bag)
+    assert (res.cut_off, res.inputs_missing) == (1, 0)
+    assert replay.main([str(bag)]) == 0
+    assert '1 last steps not replayed' in capsys.readouterr().out
+
+
+def test_step_whose_input_is_missing_mid_bag_fails_the_replay(tmp_path, capsys):
+    bag = write_closed_loop(tmp_path / 'hole', steps=100, omit_odom=frozenset({50}))
+    res = replay.replay_bag(bag)
+    # The step without its odom is not replayed; the next one restarts from the recorded estimates,
+    # so the remaining steps are still checked (and agree), but the replay is incomplete.
+    assert (res.cut_off, res.inputs_missing) == (0, 1)
+    assert res.max_deviation < 1e-12
+    assert replay.main([str(bag)]) == 1
+    assert 'INCOMPLETE' in capsys.readouterr().out

@@ -28,7 +28,8 @@ coords = st.floats(-1e3, 1e3, allow_nan=False)
 
 @given(angles)
 def test_yaw_survives_the_quaternion_round_trip(theta):
-    assert math.isclose(wrap_angle(conv.yaw_from_quaternion(*conv.quaternion_from_yaw(theta)) - theta), 0.0, abs_tol=1e-12)
+    yaw = conv.yaw_from_quaternion(*conv.quaternion_from_yaw(theta))
+    assert math.isclose(wrap_angle(yaw - theta), 0.0, abs_tol=1e-12)
 
 
 @given(angles, st.floats(1e-3, 1e3))

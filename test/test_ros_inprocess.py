@@ -215,7 +215,9 @@ def test_unguarded_law_at_w_bar_zero_brakes_instead_of_dividing_by_zero(probe):
     assert probe.spin_until(lambda: len(probe.states) >= 30 and probe.states[-1]['odom_stamp'] > 0, 15.0)
     probe.spin_for(0.2)
     assert all(c == Twist2D(0.0, 0.0) for c in probe.cmds)
-    assert probe.states[-1]['saturation_scale'] == 0.0 and probe.states[-1]['adapting'] == 0.0
+    state = probe.states[-1]
+    assert state['saturation_scale'] == 0.0 and state['adapting'] == 0.0
+    assert state['inputs_fresh'] == 1.0  # braking for the law, not for the inputs
 
 
 def test_guarded_law_at_w_bar_zero_drives_on(probe):
@@ -307,6 +309,66 @@ def test_stamped_commands_carry_the_node_clock(probe):
     assert all(-0.5 < age < 0.01 for age in stamps)
 
 
+def test_wheel_outputs_are_the_command_through_the_wheel_geometry(probe):
+    from std_msgs.msg import Float64MultiArray
+
+    from unicycle_abc_ros.core import WheelGeometry, wheel_speeds
+
+    geometry = {'geometry.wheel_radius': 0.05, 'geometry.wheel_separation': 0.3}
+    probe.add(
+        ControllerNode,
+        params={
+            **geometry,
+            'joint_group_topic': 'wheel_controller/commands',
+            'wheel_joint_names': ['l', 'r'],
+            'stamped_cmd_vel': True,  # so that each wheel message can be matched to its command by stamp
+        },
+    )
+    cmds: dict[tuple[int, int], Twist2D] = {}
+    joints: dict[tuple[int, int], JointState] = {}
+    groups: list[list[float]] = []
+
+    def key(msg) -> tuple[int, int]:
+        return msg.header.stamp.sec, msg.header.stamp.nanosec
+
+    probe.node.create_subscription(
+        TwistStamped, 'cmd_vel', lambda m: cmds.__setitem__(key(m), Twist2D(m.twist.linear.x, m.twist.angular.z)), 100
+    )
+    probe.node.create_subscription(JointState, 'wheel_speeds', lambda m: joints.__setitem__(key(m), m), 100)
+    probe.node.create_subscription(
+        Float64MultiArray, 'wheel_controller/commands', lambda m: groups.append(list(m.data)), 100
+    )
+    probe.feed()
+    moving = lambda: [k for k, c in cmds.items() if _nonzero(c) and k in joints]  # noqa: E731
+    assert probe.spin_until(lambda: len(moving()) >= 10 and groups and any(groups[-1]), 15.0)
+    geometry = WheelGeometry(0.05, 0.3)
+    for k in moving():
+        assert list(joints[k].name) == ['l', 'r']
+        assert list(joints[k].velocity) == pytest.approx(list(wheel_speeds(cmds[k], geometry)), rel=1e-12)
+    # The group command is the same [left, right] pair, unstamped: it matches one of the commands.
+    assert any(groups[-1] == pytest.approx(list(wheel_speeds(c, geometry)), rel=1e-12) for c in cmds.values())
+
+
+def test_diagnostics_warn_while_braking_and_are_ok_while_tracking(probe):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    probe.add(ControllerNode)
+    statuses: list = []
+    probe.node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: statuses.extend(m.status), 10)
+    # No inputs at all: every step in the first second brakes.
+    assert probe.spin_until(lambda: bool(statuses), 5.0)
+    assert statuses[-1].level == DiagnosticStatus.WARN and 'no odom received yet' in statuses[-1].message
+    # Robot on the reference with the estimates at the truth: the law is exact, nothing to warn about.
+    probe.nodes[-1].set_parameters(
+        [Parameter('estimator.v_hat0', value=0.5), Parameter('estimator.omega_hat0', value=0.6)]
+    )
+    probe.call(probe.node.create_client(Trigger, '/controller/reset'), Trigger.Request())
+    probe.feed(robot=REFERENCE_POSE)
+    n = len(statuses)
+    assert probe.spin_until(lambda: len(statuses) > n + 1, 5.0)  # one full second of tracking
+    assert statuses[-1].level == DiagnosticStatus.OK, statuses[-1].message
+
+
 # --- plant ----------------------------------------------------------------------------------------
 
 
@@ -353,22 +415,59 @@ def test_plant_stops_when_commands_stop(probe):
     assert odom[-1].pose.x == x > 0.0
 
 
-def test_reference_publishes_the_core_circle_from_its_first_tick(probe):
-    probe.add(ReferenceNode, params={'start.x': 1.0, 'start.theta': 0.5})
+def test_plant_odometry_noise_is_reproducible_from_its_seed(probe):
+    noisy = {'noise_position_std': 0.05, 'noise_heading_std': 0.01}
+    seen: dict[str, list] = {'/a': [], '/b': [], '/c': []}
+    for ns, seed in (('/a', 7), ('/b', 7), ('/c', 8)):
+        probe.add(PlantNode, namespace=ns, params={**noisy, 'noise_seed': seed})
+        probe.node.create_subscription(Odometry, f'{ns}/odom', lambda m, ns=ns: seen[ns].append(m), 100)
+    assert probe.spin_until(lambda: all(len(v) >= 10 for v in seen.values()), 15.0)
+    poses = {ns: [odometry_sample(m).pose for m in msgs[:10]] for ns, msgs in seen.items()}
+    # The robot stands still at the origin: everything reported is noise, with the configured covariance.
+    assert poses['/a'] == poses['/b'] != poses['/c']
+    assert any(abs(p.x) > 1e-3 for p in poses['/a'])
+    assert seen['/a'][0].pose.covariance[0] == pytest.approx(0.05**2)
+
+
+def test_plant_applies_commands_after_the_command_delay(probe):
+    probe.add(PlantNode, params={'command_delay': 0.4, 'command_timeout': 1.0})
+    odom = _watch_odom(probe)
+    pub = probe.node.create_publisher(Twist, 'cmd_vel', 10)
+    assert probe.spin_until(lambda: len(odom) > 5 and pub.get_subscription_count() > 0, 15.0)
+    cmd = Twist()
+    cmd.linear.x = 0.5
+    pub.publish(cmd)
+    sent = time.monotonic()
+    assert probe.spin_until(lambda: odom[-1].twist.v == 0.5, 3.0)
+    # Applied at the first plant step after 0.4 s; allow executor jitter on a busy machine.
+    assert 0.4 <= time.monotonic() - sent < 0.4 + 0.3
+
+
+@pytest.mark.parametrize(
+    ('kind', 'extra'),
+    [('circle', {}), ('line', {'v_r': 0.3}), ('figure_eight', {'amplitude': 1.5, 'period': 20.0})],
+)
+def test_reference_publishes_the_core_generator_from_its_first_tick(probe, kind, extra):
+    from unicycle_abc_ros.core import make_reference
+
+    start = {'start.x': 1.0, 'start.theta': 0.5}
+    probe.add(ReferenceNode, params={'kind': kind, 'min_subscribers': 1, **start, **extra})
     seen: list = []
     probe.node.create_subscription(Odometry, 'reference', lambda m: seen.append((m, odometry_sample(m))), 100)
     assert probe.spin_until(lambda: len(seen) >= 20, 15.0)
     msg, first = seen[0]
     assert (msg.header.frame_id, msg.child_frame_id) == ('odom', 'reference_link')
-    from unicycle_abc_ros.core import make_reference
-
-    ref = make_reference('circle', start_x=1.0, start_theta=0.5)
-    t0 = first.stamp_ns
-    for _, s in seen[1:]:
-        expected = ref.sample((s.stamp_ns - t0) * 1e-9)
-        assert s.twist == expected.twist == Twist2D(0.5, 0.6)
+    ref = make_reference(kind, start_x=1.0, start_theta=0.5, **extra)
+    # min_subscribers = 1 (the probe): the probe sees t = 0, at the start position.
+    assert (first.pose.x, first.pose.y) == pytest.approx((1.0, 0.0), abs=1e-12)
+    for _, s in seen:
+        expected = ref.sample((s.stamp_ns - first.stamp_ns) * 1e-9)
+        assert s.twist.v == pytest.approx(expected.twist.v, abs=1e-12)
+        assert s.twist.omega == pytest.approx(expected.twist.omega, abs=1e-12)
         assert s.pose.x == pytest.approx(expected.pose.x, abs=1e-9)
         assert s.pose.y == pytest.approx(expected.pose.y, abs=1e-9)
+    if kind == 'line':
+        assert all(s.twist.omega == 0.0 for _, s in seen)
 
 
 # --- closed loops in one executor ---------------------------------------------------------------

@@ -135,6 +135,19 @@ def test_params_file_overrides_reach_the_core_config(context, tmp_path):
         node.destroy_node()
 
 
+@pytest.mark.parametrize('name', ['plant', 'reference'])
+def test_shipped_yaml_loads_through_rcl_into_the_node(context, name):
+    from unicycle_abc_ros.ros.plant_node import PlantNode
+    from unicycle_abc_ros.ros.reference_node import ReferenceNode
+
+    cls, specs = {'plant': (PlantNode, params.plant_specs), 'reference': (ReferenceNode, params.reference_specs)}[name]
+    node = cls(context=context, cli_args=['--ros-args', '--params-file', str(CONFIG / f'{name}.yaml')])
+    try:
+        assert params.values_of(node, specs()) == {s.name: s.default for s in specs()}
+    finally:
+        node.destroy_node()
+
+
 def test_node_with_an_invalid_params_file_exits_1_with_the_reason(tmp_path, domain_id, monkeypatch, capsys):
     from unicycle_abc_ros.ros.controller_node import main
 

@@ -26,7 +26,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 from ros_harness import NodeProcess, next_domain_id, ros_env
 from std_msgs.msg import String
 
-from unicycle_abc_ros.core import Pose2D, TrackingError, Twist2D, robot_pose_from_error
+from unicycle_abc_ros.core import Pose2D, TrackingError, Twist2D, integrate_unicycle, robot_pose_from_error
 from unicycle_abc_ros.demo import PAPER, TrackingObserver
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -246,17 +246,29 @@ def test_killed_input_process_brakes_within_the_timeout_and_restart_resumes(spaw
         frozen = obs.states[-1]['v_hat']
 
         procs[victim].stop()
-        procs[victim] = spawn(victim, *(_plant_args() if victim == 'plant' else _p(min_subscribers=2)))
+        # Restart so that the loop resumes from a moderate error: the plant near where the reference
+        # will be once the plant is up (~1.5 s), the reference where the stopped robot stands.
+        if victim == 'plant':
+            ref = obs.last_reference
+            procs[victim] = spawn('plant', *_plant_args(integrate_unicycle(ref.pose, ref.twist, 1.5)))
+        else:
+            robot = obs.last_odom.pose
+            procs[victim] = spawn(
+                'reference', *_p(min_subscribers=2, start__x=robot.x, start__y=robot.y, start__theta=robot.theta)
+            )
         assert watcher.spin_until(fresh, 30.0, alive()), procs['controller'].output()[-2000:]
-        resumed = time.monotonic()
+        resumed, n_resumed = time.monotonic(), len(obs.errors)
         assert watcher.spin_until(lambda: watcher.cmds[-1][1] != Twist2D(0.0, 0.0), 2.0)
-        # It resumes from the frozen estimates (no reset) and the error shrinks again.
+        # It resumes from the frozen estimates (no reset, no wind-up) and tracks again.
         assert obs.states[-1]['v_hat'] == pytest.approx(frozen, abs=0.05)
-        watcher.spin_for(0.3)
-        n0 = len(obs.errors)
-        assert watcher.spin_until(lambda: time.monotonic() - resumed > 4.0, 10.0, alive())
-        norm = lambda e: math.hypot(e.x_e, e.y_e)  # noqa: E731
-        assert norm(obs.errors[-1][1]) < 0.5 * norm(obs.errors[n0][1])
+        assert watcher.spin_until(lambda: time.monotonic() - resumed > 6.0, 10.0, alive())
+        assert obs.states[-1]['adapting'] == 1.0
+        # Measured: a restarted plant starts up to about 1 (m, rad) off and the law's slow y_e mode
+        # leaves about 0.05 after 6 s; a restarted reference starts at the stopped robot and the
+        # error stays near 0.03. So: small, or shrunk to under 30 % of its peak; never diverging.
+        worst = lambda errors: max(max(abs(c) for c in e) for _, e in errors)  # noqa: E731
+        peak, last_second = worst(obs.errors[n_resumed:]), worst(obs.errors[-100:])
+        assert last_second < 0.15 and last_second < max(0.05, 0.3 * peak), (peak, last_second)
     finally:
         watcher.close()
 
@@ -297,3 +309,20 @@ def test_two_namespaced_loops_on_one_domain_do_not_interfere(spawn, domain_id):
             assert obs.states[-1]['omega_hat'] == pytest.approx(omega_r, abs=0.1), ns
     finally:
         watcher.close()
+
+
+# --- make demo -------------------------------------------------------------------------------------
+
+
+def test_demo_runs_the_paper_loop_and_reports_convergence(domain_id, capsys):
+    from unicycle_abc_ros.demo import main
+
+    # 9 s: long enough for the error criterion (from 8 s on), too short for the 1 % estimate
+    # criterion (v_hat is about 0.487 at 9 s), so the demo must report that honestly with exit 1.
+    code = main(['--duration', '9', '--domain-id', str(domain_id)])
+    out = capsys.readouterr().out
+    assert 't =   8.0 s' in out and 't =   9.0 s' in out
+    errors_line = next(line for line in out.splitlines() if line.startswith('max error from 8 s on'))
+    assert errors_line.endswith('[ok]')
+    estimates_line = next(line for line in out.splitlines() if line.startswith('final estimates'))
+    assert estimates_line.endswith('[NOT CONVERGED]') and code == 1

@@ -127,17 +127,17 @@ def test_sim_bag_holds_the_live_topics_stamped_in_sim_time(paper, tmp_path):
     assert list(bag.glob('*.mcap'))
     with AnyReader([bag]) as reader:
         types = {c.topic: c.msgtype for c in reader.connections}
-        assert types == contract.TOPIC_TYPES
-        counts = {c.topic: c.msgcount for c in reader.connections}
+        assert types == {'/' + t: m for t, m in contract.TOPIC_TYPES.items()}
+        counts = {c.topic.lstrip('/'): c.msgcount for c in reader.connections}
         assert counts[contract.TOPIC_ODOM] == len(paper['t']) == 3001
         assert counts[contract.TOPIC_CONTROLLER_CONFIG] == 1
         assert reader.start_time == 0 and reader.duration == 30_000_000_001
-        conns = [c for c in reader.connections if c.topic == contract.TOPIC_CONTROLLER_STATE]
+        conns = [c for c in reader.connections if c.topic == '/' + contract.TOPIC_CONTROLLER_STATE]
         _, t_ns, raw = next(reader.messages(connections=conns))
         msg = reader.deserialize(raw, conns[0].msgtype)
         assert tuple(msg.name) == contract.CONTROLLER_STATE_FIELDS
         assert msg.position[:3] == pytest.approx((0.5, 0.4, 0.5))
-        cfg_conn = [c for c in reader.connections if c.topic == contract.TOPIC_CONTROLLER_CONFIG]
+        cfg_conn = [c for c in reader.connections if c.topic == '/' + contract.TOPIC_CONTROLLER_CONFIG]
         _, _, raw = next(reader.messages(connections=cfg_conn))
         cfg = json.loads(reader.deserialize(raw, 'std_msgs/msg/String').data)
         assert cfg['gains']['k1'] == 1.25 and cfg['rate_hz'] == 100.0

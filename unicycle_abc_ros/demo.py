@@ -181,16 +181,19 @@ def extra_processes(args: argparse.Namespace) -> list[ProcessSpec]:
     """Processes that run beside the loop, started before the clock starts.
 
     This is the hook for the recorder (issue 4): with ``--record DIR`` it starts the ``recorder``
-    executable once that module exists. Its owner sets the arguments here; each process that reads
-    ``odom`` and ``reference`` sets ``loop_readers=1`` so that the loop waits for it to start.
+    executable, which writes a new ``run_<time>`` bag under DIR. Each process that reads ``odom``
+    and ``reference`` sets ``loop_readers=1`` so that the loop's time waits for it to subscribe.
     """
     specs: list[ProcessSpec] = []
     if args.record is not None:
         if executable_available('recorder'):
+            # The recorder keeps the wall clock (as `ros2 bag record` does by default): its graph poll
+            # runs on the node clock, and in lockstep that clock is held at 0 until the recorder has
+            # subscribed. Header stamps in the bag are simulated time either way.
             specs.append(
                 ProcessSpec(
                     'recorder',
-                    ['--ros-args', '-p', f'output_dir:={args.record}', '-p', f'use_sim_time:={not args.real_time}'],
+                    ['--output-root', str(args.record), '--ros-args', '-p', 'use_sim_time:=false'],
                     loop_readers=1,
                 )
             )
@@ -241,8 +244,8 @@ class TrackingObserver:
     Each reference sample is compared with the odom pose carried to the reference's stamp by the
     exact unicycle arc of the odom's twist (zero length in lockstep, where the stamps coincide).
     Times are reference time: seconds since the reference started to move, that is since its last
-    resting sample (zero twist: t = 0 and any ``start_time``), or since the first sample seen if
-    it was already moving.
+    resting sample (zero twist, while a ``start_time`` runs), or since the first sample seen if it
+    was moving already (the reference node's ``min_subscribers`` makes that its t = 0).
     """
 
     def __init__(self, node, rate_hz: float = 100.0) -> None:
@@ -260,6 +263,7 @@ class TrackingObserver:
         self.reference_count = 0
         self.t0_ns: int | None = None  # the reference's start of motion, or the first sample seen
         self.moving = False
+        self.last_reference = None  # the newest reference sample (an OdometrySample)
         self.t0_wall: float | None = None
         self.last_ns: int | None = None
         qos = QoSProfile(depth=200)
@@ -275,6 +279,11 @@ class TrackingObserver:
             self._odom.append(sample)
             del self._odom[:-200]
 
+    @property
+    def last_odom(self):
+        """The newest odometry sample (an OdometrySample), or None."""
+        return self._odom[-1] if self._odom else None
+
     def _on_reference(self, msg) -> None:
         from unicycle_abc_ros.ros.conversions import odometry_sample
 
@@ -282,6 +291,7 @@ class TrackingObserver:
         if ref is None:
             return
         self.reference_count += 1
+        self.last_reference = ref
         resting = ref.twist.v == 0.0 and ref.twist.omega == 0.0
         if self.t0_ns is None or (resting and not self.moving):
             self.t0_ns, self.t0_wall = ref.stamp_ns, time.monotonic()
@@ -316,7 +326,12 @@ class TrackingObserver:
         state = self.states[-1] if self.states else {}
         wall = math.nan if self.t0_wall is None else time.monotonic() - self.t0_wall
         return Summary(
-            worst, state.get('v_hat', math.nan), state.get('omega_hat', math.nan), self.elapsed_s, wall, len(self.errors)
+            worst,
+            state.get('v_hat', math.nan),
+            state.get('omega_hat', math.nan),
+            self.elapsed_s,
+            wall,
+            len(self.errors),
         )
 
 
@@ -376,11 +391,12 @@ def run(args: argparse.Namespace) -> int:
 
     from unicycle_abc_ros.contract import TOPIC_CONTROLLER_CONFIG, TOPIC_REFERENCE
 
+    # This process is a participant too (the domain probe, the observer): local before anything starts.
+    for key, val in child_env(0).items():
+        if key in ('ROS_AUTOMATIC_DISCOVERY_RANGE', *_PROFILE_VARIABLES):
+            os.environ.setdefault(key, val)
     domain_id = args.domain_id if args.domain_id is not None else find_free_domain_id()
     env = child_env(domain_id)
-    for key in ('ROS_AUTOMATIC_DISCOVERY_RANGE', *_PROFILE_VARIABLES):
-        if key in env:
-            os.environ.setdefault(key, env[key])  # this process's observer is a participant too
     log_dir = Path(tempfile.mkdtemp(prefix='unicycle_demo_'))
     sim = not args.real_time
     print(
@@ -429,21 +445,19 @@ def run(args: argparse.Namespace) -> int:
         spin_until(lambda: bool(configs), 60.0, 'the controller to come up')
         if sim:
             spin_until(lambda: node.count_publishers(TOPIC_REFERENCE) > 0, 60.0, 'the reference node')
-            time.sleep(0.5)  # let controller and reference finish matching each other
         children.append(ChildProcess(plant if sim else reference, env, log_dir))
         spin_until(lambda: observer.t0_ns is not None, 60.0, 'the first reference sample')
 
-        next_report = 0.0
         limit = args.timeout if args.timeout is not None else 60.0 + (1.0 if sim else 1.5) * args.duration
         deadline = time.monotonic() + limit
-        while observer.elapsed_s < args.duration:
-            remaining = deadline - time.monotonic()
+        reports = [2.0 * k for k in range(int(args.duration // 2.0) + 1)]
+        for target in [*reports, args.duration] if reports[-1] < args.duration else reports:
             spin_until(
-                lambda: observer.elapsed_s >= min(next_report, args.duration), max(remaining, 0.0), 'the loop to run'
+                lambda target=target: observer.elapsed_s >= target,
+                max(deadline - time.monotonic(), 0.0),
+                f'{args.duration:g} s of loop time',
             )
-            if observer.elapsed_s >= next_report:
-                _report(observer)
-                next_report += 2.0
+            _report(observer)
         summary = observer.summary()
         code = _print_summary(summary)
     except DemoError as err:
@@ -475,10 +489,15 @@ def _print_summary(s: Summary) -> int:
     w_err = abs(s.omega_hat - PAPER.omega_r) / PAPER.omega_r
     errors_ok = all(x < PAPER.tolerance for x in e)
     estimates_ok = v_err < PAPER.estimate_tolerance and w_err < PAPER.estimate_tolerance
+    if math.isnan(e.x_e):
+        errors = f'none: the run is shorter than {PAPER.settle_s:g} s [NOT CONVERGED]'
+    else:
+        errors = (
+            f'|x_e| = {e.x_e:.4f} m, |y_e| = {e.y_e:.4f} m, |theta_e| = {e.theta_e:.4f} rad '
+            f'[{"ok" if errors_ok else "NOT CONVERGED"}]'
+        )
     print(
-        f'\nmax error from {PAPER.settle_s:g} s on (paper: each < {PAPER.tolerance}): '
-        f'|x_e| = {e.x_e:.4f} m, |y_e| = {e.y_e:.4f} m, |theta_e| = {e.theta_e:.4f} rad '
-        f'[{"ok" if errors_ok else "NOT CONVERGED"}]\n'
+        f'\nmax error from {PAPER.settle_s:g} s on (paper: each < {PAPER.tolerance}): {errors}\n'
         f'final estimates: v_hat = {s.v_hat:.4f} (v_r = {PAPER.v_r}, {100 * v_err:.2f} % off), '
         f'omega_hat = {s.omega_hat:.4f} (omega_r = {PAPER.omega_r}, {100 * w_err:.2f} % off) '
         f'[{"ok" if estimates_ok else "NOT CONVERGED"}]\n'

@@ -73,8 +73,9 @@ class RunBagWriter:
         self._conn = {}
         for topic, msgtype in contract.TOPIC_TYPES.items():
             latched = topic == contract.TOPIC_CONTROLLER_CONFIG
+            # Recorded names are absolute, as `ros2 bag record` writes them for a root-namespace robot.
             self._conn[topic] = self._writer.add_connection(
-                topic,
+                '/' + topic,
                 msgtype,
                 typestore=TYPESTORE,
                 offered_qos_profiles=[qos_profile(transient_local=latched, depth=1 if latched else 10)],

@@ -85,7 +85,7 @@ def analyze_bag(path: Path, label: str, names: TopicNames, options: AnalysisOpti
         configs = read_configs(run) if 'controller_config' in run.topics else []
         roles = [r for r in ('odom', 'reference', 'cmd_vel', 'wheel_speeds', 'controller_state') if r in run.topics]
         expected = {r: run.count([r]) for r in roles}
-        analyzer = RunAnalyzer(label, start_ns=run.summary.start_ns, expected=expected, configs=configs, options=options)
+        analyzer = RunAnalyzer(label, expected=expected, configs=configs, options=options)
         for role, rec in run.records(roles, progress=progress):
             analyzer.feed(role, rec)
         return analyzer.finish(bag=str(path), duration_s=run.summary.duration_s)

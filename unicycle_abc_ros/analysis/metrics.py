@@ -18,13 +18,22 @@ Definitions, for a signal ``e`` sampled at times ``t_0 < ... < t_{N-1}``:
 - settling time: from the first error sample to the first sample after the last one outside
   the band (0 if never outside, ``None`` if the run ends outside);
 - control effort: ``int u1^2 dt`` [m^2/s] and ``int u2^2 dt`` [rad^2/s] with each command held
-  until the next one (zero-order hold, as the robot applies it), on cmd_vel log times;
+  until the next one (zero-order hold, as the robot applies it), on the loop clock (below);
 - saturated fraction: the share of controller steps with fresh inputs whose
   ``saturation_scale < 1``; braking fraction: the share of steps with stale inputs;
 - cmd_vel period: differences of consecutive log (receive) times; its standard deviation is
-  the jitter. ``late_periods`` counts periods over 1.5 nominal periods (1 / rate_hz).
-- latency: controller_state log time minus the ``odom_stamp`` the step used: the age of the
-  odometry when its command was recorded.
+  the jitter. ``late_periods`` counts periods over 1.5 nominal periods (1 / rate_hz), only when
+  the recorder's clock runs at the loop's rate (``loop_to_receive_clock_rate`` about 1);
+- ``duration_s`` is the odom span on the loop clock, ``recording_duration_s`` the bag's span;
+- latency: controller_state stamp (the controller's clock when it computed the step) minus the
+  ``odom_stamp`` the step used: the age of the odometry each command was computed from.
+
+**Two clocks.** Header stamps are on the loop's clock (simulated time in a lockstep run); bag
+log times are the recorder's receive times, possibly on another clock (a wall-clock recorder
+of a simulated loop). Everything is timed on the loop clock: stamped messages by their stamps,
+a plain Twist by interpolating its receive time through the odom (receive time -> stamp)
+relation. Only the cmd_vel jitter uses receive times, because it describes reception. Figure
+times are seconds from the first stamp.
 """
 
 from __future__ import annotations
@@ -201,10 +210,10 @@ class Decimator:
 
 
 class RunSeries(NamedTuple):
-    """Decimated time series for the figures. Times [s] are relative to the bag's start."""
+    """Decimated time series for the figures. Times [s] are loop-clock seconds from the first stamp."""
 
     track: np.ndarray  # columns TRACK_COLUMNS
-    commands: np.ndarray  # t [s], u1 [m/s], u2 [rad/s]
+    commands: np.ndarray  # t [s], u1 [m/s], u2 [rad/s], on the loop clock
     estimates: np.ndarray  # t [s], v_hat [m/s], omega_hat [rad/s]
     wheels: np.ndarray  # t [s], left [rad/s], right [rad/s]
 
@@ -247,14 +256,13 @@ class RunAnalyzer:
         self,
         label: str,
         *,
-        start_ns: int,
         expected: dict[str, int],
         configs: list[ConfigRecord] = (),
         options: AnalysisOptions | None = None,
     ) -> None:
         self.label = label
         self.opt = options or AnalysisOptions()
-        self._t0 = start_ns
+        self._t0: int | None = None  # [ns], loop clock: the first header stamp seen
         self._configs = list(configs)
         cfg = self._configs[0] if self._configs else None
         self._nominal_period_s = 1.0 / cfg.rate_hz if cfg and math.isfinite(cfg.rate_hz) and cfg.rate_hz > 0 else None
@@ -279,7 +287,12 @@ class RunAnalyzer:
         self._unwrap_ref = _Unwrap()
         self._track = Decimator(len(TRACK_COLUMNS), expected.get('odom', 0), mp)
 
-        self._cmd_prev: tuple[float, Twist2D] | None = None
+        self._cmd_prev: tuple[float, Twist2D] | None = None  # (loop time [s], command)
+        self._cmd_log_prev: int | None = None  # [ns], log time of the previous command
+        self._cmd_pending: deque[CommandRecord] = deque()  # Twists waiting for the next odom, to be timed
+        self._odom_clock: tuple[int, int] | None = None  # (log_ns, stamp_ns) of the latest odom
+        self._odom_first: tuple[int, int] | None = None
+        self._odom_last: tuple[int, int] | None = None
         self._effort = [0.0, 0.0]
         self._peak_u = [0.0, 0.0]
         self._period = Moments()
@@ -319,6 +332,9 @@ class RunAnalyzer:
         # controller_config was read up front (``configs``)
 
     def _t(self, ns: int) -> float:
+        """Loop time [s] from a header stamp [ns], relative to the first stamp seen."""
+        if self._t0 is None:
+            self._t0 = ns
         return (ns - self._t0) * _NS
 
     def _on_odom(self, rec: OdomRecord) -> None:
@@ -327,6 +343,10 @@ class RunAnalyzer:
             self._nonmonotonic_odom += 1
         self._last_odom_stamp = rec.stamp_ns
         self._odom.add(rec.stamp_ns, rec.pose)
+        self._time_commands(rec)
+        if self._odom_first is None:
+            self._odom_first = (rec.log_ns, rec.stamp_ns)
+        self._odom_last = (rec.log_ns, rec.stamp_ns)
         self._pending_odom.append(rec)
         self._drain_odom(final=False)
         self._drain_states(final=False)
@@ -385,17 +405,53 @@ class RunAnalyzer:
 
     def _on_command(self, rec: CommandRecord) -> None:
         self.counts['cmd_vel'] += 1
-        t = self._t(rec.log_ns)
-        u = rec.command
+        # Jitter is a property of reception: periods of the log (receive) times.
+        if self._cmd_log_prev is not None:
+            period = (rec.log_ns - self._cmd_log_prev) * _NS
+            self._period.add(period)
+            if self._nominal_period_s is not None and period > 1.5 * self._nominal_period_s:
+                self._late += 1
+        self._cmd_log_prev = rec.log_ns
+        if rec.stamp_ns is not None:
+            self._command_at(rec.stamp_ns, rec.command)
+        else:
+            self._cmd_pending.append(rec)
+            if len(self._cmd_pending) > _PENDING_CAP:
+                self._time_commands(None)
+
+    def _time_commands(self, odom: OdomRecord | None) -> None:
+        """Put unstamped commands on the loop clock, by interpolating the odom (log -> stamp) relation.
+
+        A Twist has only its receive time, in the recorder's clock, which need not be the loop's
+        (a wall-clock recorder of a simulated-time loop). Odometry is received all along with its
+        stamp, so the loop time of a command is interpolated between the odom received just before
+        and just after it (extrapolated at the ends with the nearest one's offset).
+        """
+        prev = self._odom_clock
+        nxt = (odom.log_ns, odom.stamp_ns) if odom is not None else None
+        while self._cmd_pending:
+            rec = self._cmd_pending[0]
+            if nxt is not None and rec.log_ns > nxt[0]:
+                break
+            self._cmd_pending.popleft()
+            if prev is not None and nxt is not None and nxt[0] > prev[0]:
+                a = (rec.log_ns - prev[0]) / (nxt[0] - prev[0])
+                stamp = round(prev[1] + a * (nxt[1] - prev[1]))
+            else:
+                ref = nxt or prev
+                stamp = rec.log_ns if ref is None else ref[1] + (rec.log_ns - ref[0])
+            self._command_at(stamp, rec.command)
+        if nxt is not None:
+            self._odom_clock = nxt
+
+    def _command_at(self, stamp_ns: int, u: Twist2D) -> None:
+        t = self._t(stamp_ns)
         if self._cmd_prev is not None:
             t_prev, u_prev = self._cmd_prev
             dt = t - t_prev
             if dt > 0:
                 self._effort[0] += u_prev.v * u_prev.v * dt
                 self._effort[1] += u_prev.omega * u_prev.omega * dt
-            self._period.add(dt)
-            if self._nominal_period_s is not None and dt > 1.5 * self._nominal_period_s:
-                self._late += 1
         self._cmd_prev = (t, u)
         self._peak_u[0] = max(self._peak_u[0], abs(u.v))
         self._peak_u[1] = max(self._peak_u[1], abs(u.omega))
@@ -418,8 +474,8 @@ class RunAnalyzer:
         else:
             self._steps_stale += 1
         odom_ns = seconds_to_ns(s.odom_stamp)
-        if odom_ns is not None:
-            self._latency.add((rec.log_ns - odom_ns) * _NS)
+        if odom_ns is not None and s.inputs_fresh == 1.0:
+            self._latency.add((rec.stamp_ns - odom_ns) * _NS)  # both on the loop clock
         if math.isfinite(s.v_hat) and math.isfinite(s.omega_hat):
             self._final_estimates = (s.v_hat, s.omega_hat)
             self._estimates.add((self._t(rec.stamp_ns), s.v_hat, s.omega_hat))
@@ -460,6 +516,7 @@ class RunAnalyzer:
     # -- result ----------------------------------------------------------------------------
 
     def finish(self, bag: str = '', duration_s: float | None = None) -> RunResult:
+        self._time_commands(None)
         self._drain_odom(final=True)
         self._drain_states(final=True)
         if self._aligned == 0:
@@ -478,10 +535,18 @@ class RunAnalyzer:
         def rel(a, b):
             return None if a is None or b is None or b == 0.0 else (a - b) / b
 
+        (l0, s0), (l1, s1) = self._odom_first, self._odom_last
+        loop_s = (s1 - s0) * _NS
+        # How fast the loop clock ran against the recorder's: 1 unless a wall-clock recorder
+        # recorded a simulated-time loop. Receive periods are only compared with the nominal
+        # control period when both clocks agree.
+        rate = (s1 - s0) / (l1 - l0) if l1 > l0 and s1 > s0 else None
+        same_clock = rate is not None and abs(rate - 1.0) < 0.05
         metrics = {
             'label': self.label,
             'bag': bag,
-            'duration_s': duration_s,
+            'duration_s': loop_s,
+            'recording_duration_s': duration_s,
             'law': cfg.config.law if cfg else None,
             'rate_hz': cfg.rate_hz if cfg else None,
             'config': (config_to_dict(cfg.config) | {'rate_hz': cfg.rate_hz}) if cfg else None,
@@ -522,7 +587,8 @@ class RunAnalyzer:
             'timing': {
                 **{f'cmd_period_{k}_ms': v for k, v in self._period.result(1e3).items()},
                 'nominal_period_ms': self._nominal_period_s * 1e3 if self._nominal_period_s else None,
-                'late_periods': self._late if self._nominal_period_s else None,
+                'late_periods': self._late if self._nominal_period_s and same_clock else None,
+                'loop_to_receive_clock_rate': rate,
                 **{f'latency_{k}_ms': v for k, v in self._latency.result(1e3).items()},
             },
             'diagnostics': {

@@ -7,16 +7,21 @@ It rebuilds the controller from the bag's ``controller_config`` (``core.config_f
 ``dt = 1 / rate_hz``) and, for every ``controller_state`` step, picks the exact odom and
 reference messages that step used (its ``odom_stamp`` and ``reference_stamp``), runs one
 :meth:`~unicycle_abc_ros.core.TrackingController.step` (so the estimates integrate from step to
-step as in the node) and compares the command with the recorded ``cmd_vel``. A step whose inputs
-were stale (``inputs_fresh = 0``) must have sent zero and left the estimates alone.
+step as in the node) and compares the command with the recorded ``cmd_vel`` of that step (a
+TwistStamped by its stamp, which equals the step's; a Twist as the last one received before the
+step's controller_state, which the node publishes right after it). A step whose inputs were
+stale (``inputs_fresh = 0``) must have sent zero and left the estimates alone.
 
 A maximum deviation of about 0 shows that the node computed exactly what the law says. The exit
-code is 1 when it exceeds ``--tolerance``.
+code is 1 when it exceeds ``--tolerance``, or when a step's input or command is missing from the
+middle of the bag (the last steps, whose input arrived after the recording stopped, are only
+reported).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -40,7 +45,9 @@ class ReplayResult(NamedTuple):
     steps: int  # controller_state steps replayed
     tracking_steps: int  # steps with fresh inputs, run through the law
     braking_steps: int  # steps with stale inputs, which must have sent zero
-    inputs_missing: int  # fresh steps whose odom or reference message is not in the bag
+    inputs_missing: int  # fresh steps whose odom or reference message is not in the bag (the next step
+    # then restarts from the recorded estimates, so that one lost message does not spoil the rest)
+    cut_off: int  # last steps whose input came after the recording stopped (not replayed, not an error)
     commands_unpaired: int  # steps without a cmd_vel message to compare with
     config_changes: int  # controller_config changes applied during the run
     max_cmd_deviation: tuple[float, float]  # [m/s, rad/s], max |u_replayed - cmd_vel| of (u1, u2)
@@ -53,8 +60,12 @@ class ReplayResult(NamedTuple):
     def max_deviation(self) -> float:
         return max(*self.max_cmd_deviation, *self.max_estimate_deviation)
 
+    def ok(self, tolerance: float) -> bool:
+        return self.max_deviation <= tolerance and not self.inputs_missing and not self.commands_unpaired
+
     def lines(self, tolerance: float) -> list[str]:
-        ok = self.max_deviation <= tolerance and not self.inputs_missing and not self.commands_unpaired
+        within = self.max_deviation <= tolerance
+        verdict = 'OK' if self.ok(tolerance) else ('MISMATCH' if not within else 'INCOMPLETE')
         du1, du2 = self.max_cmd_deviation
         dv, dw = self.max_estimate_deviation
         r1, r2 = self.max_raw_deviation
@@ -70,8 +81,10 @@ class ReplayResult(NamedTuple):
               if self.inputs_missing else []),
             *([f'{self.commands_unpaired} steps have no cmd_vel message to compare with']
               if self.commands_unpaired else []),
-            f'{"OK" if ok else "MISMATCH"}: max deviation {self.max_deviation:.3e} '
-            f'{"<=" if self.max_deviation <= tolerance else ">"} tolerance {tolerance:g}',
+            *([f'{self.cut_off} last steps not replayed: their input arrived after the recording stopped']
+              if self.cut_off else []),
+            f'{verdict}: max deviation {self.max_deviation:.3e} '
+            f'{"<=" if within else ">"} tolerance {tolerance:g}',
         ]  # fmt: skip
 
 
@@ -87,15 +100,17 @@ class _Replayer:
             raise BagError(msg)
         self.rate_hz = first.rate_hz
         self.dt = 1.0 / first.rate_hz
+        self.config = first.config  # the recorded config in force
         self.controller = TrackingController(first.config)
+        self._resync = False  # after a step that could not be replayed, restart from the recorded estimates
         self._tol = tol_ns
-        self._pair_tol = round(0.5e9 * self.dt)
         self.odom = StampIndex()
         self.ref = StampIndex()
-        self.cmd_by_log = StampIndex()
         self.cmd_by_stamp = StampIndex()
-        self.pending: deque[StateRecord] = deque()
+        self._cmd_since_state: Twist2D | None = None
+        self.pending: deque[tuple[StateRecord, Twist2D | None]] = deque()
         self.steps = self.tracking = self.braking = self.missing = self.unpaired = self.changes = 0
+        self.cut_off = 0
         self.dev_cmd = [0.0, 0.0]
         self.dev_est = [0.0, 0.0]
         self.dev_raw = [0.0, 0.0]
@@ -106,11 +121,15 @@ class _Replayer:
         elif role == 'reference':
             self.ref.add(rec.stamp_ns, (rec.pose, rec.twist))
         elif role == 'cmd_vel':
-            self.cmd_by_log.add(rec.log_ns, rec.command)
             if rec.stamp_ns is not None:
                 self.cmd_by_stamp.add(rec.stamp_ns, rec.command)
+            else:
+                self._cmd_since_state = rec.command
         elif role == 'controller_state':
-            self.pending.append(rec)
+            # The node publishes cmd_vel, then controller_state, in one callback. A Twist has no
+            # stamp, so a step's command is the last one received since the previous step's state.
+            self.pending.append((rec, self._cmd_since_state))
+            self._cmd_since_state = None
         self._drain(final=False)
 
     def _keys(self, rec: StateRecord) -> tuple[int, int]:
@@ -120,15 +139,13 @@ class _Replayer:
 
     def _ready(self, rec: StateRecord) -> bool:
         odom_ns, ref_ns = self._keys(rec)
-        lo, lr, lc = self.odom.latest_key, self.ref.latest_key, self.cmd_by_log.latest_key
-        return (
-            lo is not None and lo >= odom_ns and lr is not None and lr >= ref_ns
-            and lc is not None and lc > rec.log_ns + self._pair_tol
-        )  # fmt: skip
+        lo, lr, lc = self.odom.latest_key, self.ref.latest_key, self.cmd_by_stamp.latest_key
+        stamped_ok = not len(self.cmd_by_stamp) or (lc is not None and lc >= rec.stamp_ns)
+        return lo is not None and lo >= odom_ns and lr is not None and lr >= ref_ns and stamped_ok
 
     def _drain(self, final: bool) -> None:
-        while self.pending and (final or self._ready(self.pending[0]) or len(self.pending) > 20_000):
-            self._replay(self.pending.popleft())
+        while self.pending and (final or self._ready(self.pending[0][0]) or len(self.pending) > 20_000):
+            self._replay(*self.pending.popleft())
 
     def finish(self) -> None:
         self._drain(final=True)
@@ -137,11 +154,18 @@ class _Replayer:
         while self._next_cfg < len(self._configs) and self._configs[self._next_cfg].log_ns <= log_ns:
             cfg = self._configs[self._next_cfg]
             self._next_cfg += 1
-            if cfg.config != self.controller.config:
+            if cfg.config != self.config:
+                self.config = cfg.config
                 self.controller.reconfigure(cfg.config)
                 self.changes += 1
 
-    def _replay(self, rec: StateRecord) -> None:
+    def _restart_from(self, v_hat: float, omega_hat: float) -> None:
+        """A controller in the recorded config whose estimates start at the recorded ones."""
+        est = dataclasses.replace(self.config.estimator, v_hat0=v_hat, omega_hat0=omega_hat)
+        self.controller = TrackingController(dataclasses.replace(self.config, estimator=est))
+        self._resync = False
+
+    def _replay(self, rec: StateRecord, cmd: Twist2D | None) -> None:
         self._apply_configs(rec.log_ns)
         self.steps += 1
         s = rec.state
@@ -152,8 +176,14 @@ class _Replayer:
             pose = self.odom.nearest(odom_ns, self._tol)
             ref = self.ref.nearest(ref_ns, self._tol)
             if pose is None or ref is None:
-                self.missing += 1
+                if _beyond(self.odom.latest_key, odom_ns) or _beyond(self.ref.latest_key, ref_ns):
+                    self.cut_off += 1  # the recording ended before this step's input arrived
+                else:
+                    self.missing += 1
+                self._resync = True
                 return
+            if self._resync:
+                self._restart_from(s.v_hat, s.omega_hat)
             ctl = self.controller
             error = tracking_error(pose, ref[0])
             try:
@@ -171,9 +201,8 @@ class _Replayer:
             self.braking += 1
             est = self.controller.estimates
         self._deviate(self.dev_est, (est.v_hat - s.v_hat, est.omega_hat - s.omega_hat))
-        cmd = self.cmd_by_stamp.nearest(rec.stamp_ns, 0) if len(self.cmd_by_stamp) else None
-        if cmd is None:
-            cmd = self.cmd_by_log.nearest(rec.log_ns, self._pair_tol)
+        if len(self.cmd_by_stamp):  # TwistStamped: the node stamps cmd_vel and controller_state alike
+            cmd = self.cmd_by_stamp.nearest(rec.stamp_ns, 0)
         if cmd is None:
             self.unpaired += 1
             return
@@ -184,6 +213,10 @@ class _Replayer:
         for i, d in enumerate(diff):
             d = abs(d)
             acc[i] = max(acc[i], d if math.isfinite(d) else math.inf)
+
+
+def _beyond(latest: int | None, key: int) -> bool:
+    return latest is None or key > latest
 
 
 def replay_bag(path: Path | str, names: TopicNames | None = None, stamp_tolerance_s: float = 5e-6) -> ReplayResult:
@@ -202,8 +235,8 @@ def replay_bag(path: Path | str, names: TopicNames | None = None, stamp_toleranc
         msg = f'{path}: no controller_state steps to replay'
         raise BagError(msg)
     return ReplayResult(
-        rp.steps, rp.tracking, rp.braking, rp.missing, rp.unpaired, rp.changes,
-        tuple(rp.dev_cmd), tuple(rp.dev_est), tuple(rp.dev_raw), rp.controller.config.law, rp.rate_hz,
+        rp.steps, rp.tracking, rp.braking, rp.missing, rp.cut_off, rp.unpaired, rp.changes,
+        tuple(rp.dev_cmd), tuple(rp.dev_est), tuple(rp.dev_raw), rp.config.law, rp.rate_hz,
     )  # fmt: skip
 
 
@@ -227,8 +260,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         doc = result._asdict() | {'max_deviation': result.max_deviation, 'tolerance': args.tolerance}
         args.json.write_text(json.dumps(doc, indent=2, default=lambda v: None) + '\n')
-    ok = result.max_deviation <= args.tolerance and not result.inputs_missing and not result.commands_unpaired
-    return 0 if ok else 1
+    return 0 if result.ok(args.tolerance) else 1
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -16,7 +16,7 @@ __all__ = ['KEY_METRICS', 'summary_table', 'write_csv', 'write_json', 'write_rep
 #: The rows of the summary and comparison tables: (title, dotted metric path, format).
 KEY_METRICS = (
     ('law', 'law', 's'),
-    ('duration [s]', 'duration_s', '.2f'),
+    ('duration, loop clock [s]', 'duration_s', '.2f'),
     ('RMS position error [m]', 'errors.position_m.rms', '.4g'),
     ('max position error [m]', 'errors.position_m.max_abs', '.4g'),
     ('RMS heading error [rad]', 'errors.theta_e_rad.rms', '.4g'),
@@ -163,6 +163,12 @@ def _checks(r: RunResult) -> list[str]:
     )
     if s['odom_stamps_not_increasing']:
         out.append(f'- {s["odom_stamps_not_increasing"]} odom header stamps did not increase.')
+    rate = m['timing']['loop_to_receive_clock_rate']
+    if rate is not None and abs(rate - 1.0) >= 0.05:
+        out.append(
+            f'- The loop clock ran {rate:.2f}x the recorder\'s clock (a simulated-time loop recorded on the '
+            f'wall clock): everything is timed on the loop clock except the cmd_vel receive periods.'
+        )
     late = m['timing']['late_periods']
     if late:
         out.append(f'- {late} cmd_vel periods exceeded 1.5 nominal periods (missed or late control steps).')

@@ -42,7 +42,6 @@ from unicycle_abc_ros.ros import params, spin_node
 from unicycle_abc_ros.ros.conversions import (
     OdometrySample,
     config_msg,
-    ns_to_time_msg,
     controller_state_msg,
     float64_array_msg,
     odometry_sample,
@@ -210,6 +209,7 @@ class ControllerNode(Node):
         self._publish(now, step.command, step.wheels, self._state_values(error, step))
 
     def _brake(self, now: Time, reasons: list[str], error: TrackingError | None = None) -> None:
+        """Publish zero; ``error`` is given when the inputs were fresh and the law itself failed."""
         self._counters.braking += 1
         never = self._odom is None or self._reference is None
         text = '; '.join(reasons)
@@ -221,9 +221,13 @@ class ControllerNode(Node):
             )
         self._was_fresh = False
         self._last_reasons = reasons
-        if error is None and not never:
-            error = tracking_error(self._odom.sample.pose, self._reference.sample.pose)
-        self._publish(now, _ZERO, _ZERO_WHEELS, self._state_values(error, None))
+        state = self._state_values(error, None)
+        if error is not None:
+            state['inputs_fresh'] = 1.0
+        elif not never:  # stale: show the last error the inputs describe
+            e = tracking_error(self._odom.sample.pose, self._reference.sample.pose)
+            state.update(x_e=e.x_e, y_e=e.y_e, theta_e=e.theta_e)
+        self._publish(now, _ZERO, _ZERO_WHEELS, state)
 
     def _state_values(self, error: TrackingError | None, step: ControlStep | None) -> dict[str, float]:
         est = step.estimates if step is not None else self._controller.estimates
@@ -254,7 +258,7 @@ class ControllerNode(Node):
     def _publish(self, now: Time, cmd: Twist2D, wheels: WheelSpeeds, state: dict[str, float]) -> None:
         stamp = now.to_msg()
         if self._stamped:
-            self._cmd_pub.publish(twist_stamped_msg(cmd, ns_to_time_msg(0), CHILD_FRAME))
+            self._cmd_pub.publish(twist_stamped_msg(cmd, stamp, CHILD_FRAME))
         else:
             self._cmd_pub.publish(twist_msg(cmd))
         self._wheel_pub.publish(wheel_joint_state(wheels, self._joint_names, stamp))

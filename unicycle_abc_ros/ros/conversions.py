@@ -198,7 +198,7 @@ def controller_state_msg(values: Mapping[str, float], stamp: TimeMsg) -> JointSt
 
 def controller_state_from_msg(msg: JointState) -> dict[str, float]:
     """Inverse of :func:`controller_state_msg`, looked up by name so that field order cannot mislead."""
-    return dict(zip(msg.name, msg.position))
+    return dict(zip(msg.name, msg.position, strict=False))
 
 
 def config_msg(config: ControllerConfig, **extra: object) -> String:

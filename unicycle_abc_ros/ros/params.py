@@ -360,7 +360,7 @@ def flatten_defaults(cls: type, prefix: str = '') -> Iterator[tuple[str, Any]]:
         if dataclasses.is_dataclass(default):
             yield from flatten_defaults(type(default), name + '.')
         elif _is_namedtuple(default):
-            for sub, val in zip(default._fields, default):
+            for sub, val in zip(default._fields, default, strict=True):
                 yield f'{name}.{sub}', val
         else:
             yield name, default
@@ -370,7 +370,9 @@ def _is_namedtuple(obj: object) -> bool:
     return isinstance(obj, tuple) and hasattr(obj, '_fields')
 
 
-def _specs_from(names_defaults: Iterable[tuple[str, Any]], docs: Mapping[str, _Doc], read_only: bool) -> list[ParamSpec]:
+def _specs_from(
+    names_defaults: Iterable[tuple[str, Any]], docs: Mapping[str, _Doc], read_only: bool
+) -> list[ParamSpec]:
     specs = []
     for name, default in names_defaults:
         if name not in docs:

@@ -81,12 +81,11 @@ class PlantNode(Node):
         self._lockstep = bool(values['publish_clock'])
         self._pose_cov = pose_covariance(self._config.noise_position_std, self._config.noise_heading_std)
         self._twist_cov = twist_covariance(0.0, 0.0)  # the applied twist is known exactly
-        self.dropped_commands = 0
+        self.dropped_commands = 0  # stale stamped or non-finite commands
+        self.steps = 0  # integration steps so far
 
         self._odom_pub = self.create_publisher(Odometry, TOPIC_ODOM, 10)
-        self.create_subscription(
-            TwistStamped if self._stamped else Twist, TOPIC_CMD_VEL, self._on_cmd, CMD_QOS
-        )
+        self.create_subscription(TwistStamped if self._stamped else Twist, TOPIC_CMD_VEL, self._on_cmd, CMD_QOS)
         if self._lockstep:
             self._clock_pub = self.create_publisher(ClockMsg, '/clock', QoSProfile(depth=1))
             self._t_ns = 0
@@ -97,8 +96,7 @@ class PlantNode(Node):
             self._cmd_ready = False
             self._wait_reference = bool(values['lockstep_wait_for_reference'])
             self._ref_ready = not self._wait_reference
-            self.steps = 0
-            if values['lockstep_wait_for_reference']:
+            if self._wait_reference:
                 self.create_subscription(Odometry, TOPIC_REFERENCE, self._on_reference, CMD_QOS)
             self.create_timer(0.5 * float(values['lockstep_timeout_s']), self._watchdog, clock=self._wall)
             self._publish_tick()
@@ -151,6 +149,7 @@ class PlantNode(Node):
         last, self._last_ns = self._last_ns, now_ns
         if last is not None and now_ns > last:  # a backward jump (sim time restarted) only resyncs
             self._plant.step(last * 1e-9, (now_ns - last) * 1e-9)
+            self.steps += 1
         self._publish_odom(now_ns)
 
     # --- lockstep mode ---------------------------------------------------------------------------

@@ -40,10 +40,12 @@ import importlib
 import os
 import signal
 import sys
+import time
 from datetime import datetime
 from pathlib import Path
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -274,6 +276,11 @@ class RecorderNode(Node):
         self._fsync = bool(values['fsync'])
         self._depth = int(values['queue_depth'])
         self._use_sim_time = bool(self.get_parameter('use_sim_time').value)
+        try:
+            self._wanted = list(dict.fromkeys(self.resolve_topic_name(t) for t in values['topics']))
+        except Exception as err:  # noqa: BLE001 - rclpy's invalid-name errors have no common base
+            msg = f'invalid topic name in {values["topics"]!r}: {err}'
+            raise ConfigError(msg) from err
         self.path = new_bag_path(values['output'], values['output_root'], datetime.now())
         self._typestore = get_typestore(Stores.ROS2_JAZZY)
         self._writer = BagWriter(self.path)
@@ -282,12 +289,11 @@ class RecorderNode(Node):
         self._writer.set_custom_data('recorder', 'unicycle_abc_ros recorder')
         try:
             self._writer.open()
-        except WriterError as err:
+        except (WriterError, OSError) as err:
             msg = f'cannot create bag {self.path}: {err}'
             raise BagError(msg) from err
         self._closed = False
 
-        self._wanted = list(dict.fromkeys(self.resolve_topic_name(t) for t in values['topics']))
         self._subs: dict[str, object] = {}
         self._conns: dict[str, object] = {}
         self.counts: dict[str, int] = {}
@@ -295,12 +301,15 @@ class RecorderNode(Node):
         self._single: dict[str, bool] = {}
         self.lost_events: dict[str, int] = {}
         self._skipped: set[str] = set()
-        self._started = self.get_clock().now()
+        self._started_ns = time.monotonic_ns()
         self._warned_waiting = False
         self._ticks = 0
 
-        self.create_timer(_DISCOVERY_PERIOD_S, self._discover)
-        self.create_timer(float(values['flush_interval_s']), self._flush)
+        # Discovery and flushing run on the wall clock: with use_sim_time a paused /clock (a lockstep
+        # loop waiting for its subscribers, the recorder among them) must not stop either.
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(_DISCOVERY_PERIOD_S, self._discover, clock=self._steady)
+        self.create_timer(float(values['flush_interval_s']), self._flush, clock=self._steady)
         self.get_logger().info(f'recording {", ".join(self._wanted)} into {self.path}')
         self._discover()
 
@@ -323,7 +332,7 @@ class RecorderNode(Node):
             self.get_logger().warning(f'no publisher yet on {", ".join(waiting)}; still waiting')
 
     def _elapsed_s(self) -> float:
-        return (self.get_clock().now() - self._started).nanoseconds * 1e-9
+        return (time.monotonic_ns() - self._started_ns) * 1e-9
 
     def _subscribe(self, topic: str, infos) -> None:
         types = sorted({i.topic_type for i in infos})
@@ -333,7 +342,7 @@ class RecorderNode(Node):
         try:
             cls = message_class(msgtype)
             self._typestore.generate_msgdef(msgtype, ros_version=2)
-        except (ImportError, AttributeError, ValueError, KeyError) as err:
+        except Exception as err:  # noqa: BLE001 - no Python class or no definition: skip the topic, say why
             self._skipped.add(topic)
             self.get_logger().error(f'not recording {topic}: no message definition for {msgtype} ({err})')
             return
