@@ -20,7 +20,7 @@ $(STAMP): requirements.txt setup.py package.xml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m unicycle_abc_ros.demo
+	$(PY) -m unicycle_abc_ros.demo --record bags
 
 test: $(STAMP)
 	$(PY) -m pytest

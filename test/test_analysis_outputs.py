@@ -201,8 +201,7 @@ def test_analysis_never_imports_rclpy():
 @pytest.mark.parametrize('name', sorted(SHIPPED))
 def test_shipped_bag_analysis_writes_every_figure_and_the_report(name, tmp_path):
     bag = SHIPPED[name]
-    if not (bag / 'metadata.yaml').exists():
-        pytest.skip(f'{bag} not generated yet (the lead generates bags/reference_* at the end; see bags/README.md)')
+    assert (bag / 'metadata.yaml').exists(), f'{bag} is missing: it ships with the repository (bags/README.md)'
     out = tmp_path / 'out'
     assert _analyze(str(bag), '--out', str(out)) == 0
     for fig in FIGURES:

@@ -293,8 +293,6 @@ def test_colcon_build_installs_what_ros2_run_looks_up(colcon_install: ColconInst
 @pytest.mark.slow
 def test_colcon_installed_simulate_starts(colcon_install: ColconInstall) -> None:
     pkg = _package_name()
-    if not (PKG_DIR / 'sim' / 'cli.py').is_file():
-        pytest.skip('unicycle_abc_ros/sim/cli.py does not exist yet')
     script = colcon_install.prefix / 'lib' / pkg / 'simulate'
     # Exactly what `ros2 run unicycle_abc_ros simulate --help` executes: the file itself, whose
     # shebang is the interpreter colcon ran on, with PYTHONPATH from setup.sh.

@@ -74,8 +74,7 @@ def test_replay_without_controller_config_is_a_clear_error(tmp_path, capsys):
 
 
 def test_replay_of_the_shipped_live_bag_deviates_by_about_zero():
-    if not (LIVE / 'metadata.yaml').exists():
-        pytest.skip(f'{LIVE} not generated yet: the lead records it at the end (see bags/README.md)')
+    assert (LIVE / 'metadata.yaml').exists(), f'{LIVE} is missing: it ships with the repository (bags/README.md)'
     res = replay.replay_bag(LIVE)
     assert res.tracking_steps > 1000
     assert res.inputs_missing == 0

@@ -193,7 +193,7 @@ def extra_processes(args: argparse.Namespace) -> list[ProcessSpec]:
             specs.append(
                 ProcessSpec(
                     'recorder',
-                    ['--output-root', str(args.record), '--ros-args', '-p', 'use_sim_time:=false'],
+                    ['--output-root', str(args.record), '--compression', 'zstd', '--ros-args', '-p', 'use_sim_time:=false'],
                     loop_readers=1,
                 )
             )
@@ -476,9 +476,13 @@ def _report(observer: TrackingObserver) -> None:
         return
     t, e = observer.errors[-1]
     state = observer.states[-1] if observer.states else {}
+    est = (
+        f'v_hat = {state["v_hat"]:.4f}   omega_hat = {state["omega_hat"]:.4f}'
+        if 'v_hat' in state
+        else 'estimates: waiting for controller_state'
+    )
     print(
-        f't = {t:5.1f} s   x_e = {e.x_e:+.4f} m   y_e = {e.y_e:+.4f} m   theta_e = {e.theta_e:+.4f} rad   '
-        f'v_hat = {state.get("v_hat", math.nan):.4f}   omega_hat = {state.get("omega_hat", math.nan):.4f}',
+        f't = {t:5.1f} s   x_e = {e.x_e:+.4f} m   y_e = {e.y_e:+.4f} m   theta_e = {e.theta_e:+.4f} rad   {est}',
         flush=True,
     )
 

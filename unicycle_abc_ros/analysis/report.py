@@ -76,8 +76,11 @@ def summary_table(results: Sequence[RunResult], markdown: bool = False) -> str:
     header = ['metric', *(r.label for r in results)]
     rows = [[title, *(_fmt(_get(r.metrics, path), fmt) for r in results)] for title, path, fmt in KEY_METRICS]
     if markdown:
-        lines = ['| ' + ' | '.join(header) + ' |', '|' + '---|' * len(header)]
-        lines += ['| ' + ' | '.join(row) + ' |' for row in rows]
+        def cells(row):  # a literal '|' (as in 'peak |u1|') would split a Markdown cell
+            return '| ' + ' | '.join(c.replace('|', '\\|') for c in row) + ' |'
+
+        lines = [cells(header), '|' + '---|' * len(header)]
+        lines += [cells(row) for row in rows]
         return '\n'.join(lines)
     widths = [max(len(row[i]) for row in [header, *rows]) for i in range(len(header))]
     return '\n'.join('  '.join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in [header, *rows])
