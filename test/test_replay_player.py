@@ -94,3 +94,35 @@ def test_player_refuses_a_missing_bag(spawn, tmp_path):
     out = player.log_path.read_text()
     assert player.proc.returncode == 1
     assert 'player: error:' in out and 'no such file or directory' in out and 'Traceback' not in out
+
+
+def test_controller_runs_against_a_played_bag_and_reproduces_its_commands(ros, spawn):
+    # The shipped simulate bag's odom and reference (log time = stamp = simulated time), played
+    # with /clock; a controller with use_sim_time and the bag's own (default) parameters steps on
+    # them at 100 Hz of bag time. Its commands must follow the recorded ones: same law, same
+    # inputs, up to which sample each tick happens to see.
+    from pathlib import Path
+
+    from geometry_msgs.msg import Twist
+    from rclpy.qos import qos_profile_sensor_data
+
+    node, ex = ros
+    live = Path(__file__).resolve().parents[1] / 'bags' / 'reference_sim'
+    with AnyReader([live]) as r:
+        conns = [c for c in r.connections if c.topic.lstrip('/') == 'cmd_vel']
+        recorded = [r.deserialize(raw, c.msgtype) for c, _, raw in r.messages(connections=conns)]
+    rec_v = [m.linear.x for m in recorded]
+    got: list[tuple[float, float]] = []
+    node.create_subscription(Twist, 'cmd_vel', lambda m: got.append((m.linear.x, m.angular.z)), qos_profile_sensor_data)
+    controller = spawn('controller', '--ros-args', '-p', 'use_sim_time:=true')
+    assert wait_until(lambda: node.count_publishers('cmd_vel') > 0, 20.0, spin=lambda: ex.spin_once(0.05))
+    # /clock at 400 Hz of wall time = 200 Hz of bag time, so no 10 ms control tick is skipped.
+    player = spawn('player', str(live), '--topics', 'odom', 'reference', '--rate', '2.0', '--ros-args', '-p', 'clock_hz:=400.0')
+    assert wait_until(lambda: not player.alive(), 90.0, spin=lambda: ex.spin_once(0.05)), 'player did not finish'
+    ex.spin_once(0.2)
+    moving = [v for v, _ in got if abs(v) > 1e-9]
+    assert controller.alive()
+    assert len(moving) > 0.8 * len(rec_v), (len(moving), len(rec_v))
+    # The paper's u1 trajectory: 0.925 at the start, then down to v_r = 0.5.
+    assert max(moving) == pytest.approx(max(rec_v), abs=0.02)
+    assert sum(moving[-200:]) / 200 == pytest.approx(0.5, abs=0.01)
