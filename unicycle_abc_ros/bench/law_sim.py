@@ -7,7 +7,6 @@ import time
 
 import numpy as np
 
-from unicycle_abc_ros import contract
 from unicycle_abc_ros.bench.stats import Figure, Sample, interleaved, per_call_us
 from unicycle_abc_ros.core import ControllerConfig, TrackingController, TrackingError, Twist2D
 from unicycle_abc_ros.sim.batch import BatchSpec, simulate_batch
@@ -49,7 +48,6 @@ def bench_law(smoke: bool = False) -> list[Figure]:
         rounds,
         'µs',
     )
-    assert len(contract.CONTROLLER_STATE_FIELDS) >= 13  # noqa: S101 - the row above is the node's
     return [
         Figure('law step, adaptive (safe form + saturation + diagnostics)', res['adaptive'], 'Kanayama step',
                res['kanayama'], '≤ 5 µs', res['adaptive'].median <= 5.0),

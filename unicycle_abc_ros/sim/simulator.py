@@ -29,6 +29,12 @@ SIGNALS = (
     'scale', 'adapted',
 )  # fmt: skip
 _COL = {name: i for i, name in enumerate(SIGNALS)}
+# controller_state field -> SIGNALS column, for the fields the simulator has as signals.
+_STATE_COLUMNS = {
+    'x_e': 'x_e', 'y_e': 'y_e', 'theta_e': 'theta_e', 'z': 'z', 'w_bar': 'w_bar', 'phi': 'phi',
+    'v_hat': 'v_hat', 'omega_hat': 'omega_hat', 'lyapunov': 'lyapunov', 'u1_raw': 'u1_raw',
+    'u2_raw': 'u2_raw', 'saturation_scale': 'scale', 'adapting': 'adapted',
+}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -145,11 +151,10 @@ def write_bag(result: SimResult, path: Path | str, *, compress: bool = False) ->
             cmd = Twist2D(row[c['v']], row[c['omega']])
             writer.cmd_vel(t_ns, cmd)
             writer.wheel_speeds(t_ns, WheelSpeeds(row[c['wheel_left']], row[c['wheel_right']]))
-            state = [row[c[n]] for n in ('x_e', 'y_e', 'theta_e', 'z', 'w_bar', 'phi', 'v_hat', 'omega_hat',
-                                         'lyapunov', 'u1_raw', 'u2_raw', 'scale', 'adapted')]  # fmt: skip
-            writer.controller_state(t_ns, [*state, 1.0, t_s, t_s])
+            state = {name: row[c[col]] for name, col in _STATE_COLUMNS.items()}
+            state |= {'inputs_fresh': 1.0, 'odom_stamp': t_s, 'reference_stamp': t_s}
+            writer.controller_state(t_ns, [state[name] for name in contract.CONTROLLER_STATE_FIELDS])
             prev_twist = cmd
     finally:
         writer.close()
-    assert len(contract.CONTROLLER_STATE_FIELDS) == 16  # noqa: S101 - keeps the row above in step
     return Path(path)
