@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 
 import pytest
-from ros_harness import DDS_PROFILE, NodeProcess, next_domain_id, ros_env
+from ros_harness import DDS_PROFILE, NodeProcess, next_domain_id, release_domain_id, ros_env
 
 # Set before any test calls rclpy.init(), so in-process participants are loopback/SHM only too.
 os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] = str(DDS_PROFILE)
@@ -16,9 +16,11 @@ os.environ.setdefault('MPLBACKEND', 'Agg')
 
 
 @pytest.fixture
-def domain_id() -> int:
-    """A ROS domain id that no other test of this run uses at the same time."""
-    return next_domain_id()
+def domain_id():
+    """A ROS domain id that no other test on this machine uses at the same time."""
+    domain = next_domain_id()
+    yield domain
+    release_domain_id(domain)
 
 
 @pytest.fixture

@@ -6,8 +6,10 @@ the project's Fast DDS profile (loopback UDPv4 + SHM only), so no packet leaves 
 
 from __future__ import annotations
 
+import fcntl
 import itertools
 import os
+import tempfile
 import signal
 import subprocess
 import sys
@@ -19,12 +21,37 @@ REPO = Path(__file__).resolve().parents[1]
 DDS_PROFILE = REPO / 'config' / 'fastdds_localhost.xml'
 BIN = Path(sys.executable).parent
 
-# Domain ids 1..100, starting at a per-run offset so that two suites on one machine rarely meet.
+# Domain ids 1..100. Each one in use is held under an exclusive flock, so two suites (or a suite
+# and a benchmark) running at once on this machine never share a domain.
 _domain_ids = itertools.count((os.getpid() % 50) * 2)
+_LOCK_DIR = Path(tempfile.gettempdir()) / 'unicycle_abc_ros_domain_locks'
+_held: dict[int, object] = {}
 
 
 def next_domain_id() -> int:
-    return 1 + next(_domain_ids) % 100
+    """A domain id that no other process of this machine holds; held until :func:`release_domain_id`."""
+    _LOCK_DIR.mkdir(exist_ok=True)
+    start = next(_domain_ids)
+    for i in range(100):
+        domain = 1 + (start + i) % 100
+        if domain in _held:
+            continue
+        handle = (_LOCK_DIR / f'{domain}.lock').open('w')
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.close()
+            continue
+        _held[domain] = handle
+        return domain
+    msg = 'all ROS domain ids 1..100 are held by other test processes on this machine'
+    raise RuntimeError(msg)
+
+
+def release_domain_id(domain: int) -> None:
+    handle = _held.pop(domain, None)
+    if handle is not None:
+        handle.close()  # closing drops the flock
 
 
 def ros_env(domain_id: int, **extra: str) -> dict[str, str]:

@@ -23,7 +23,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile
-from ros_harness import NodeProcess, next_domain_id, ros_env
+from ros_harness import NodeProcess, next_domain_id, release_domain_id, ros_env
 from std_msgs.msg import String
 
 from unicycle_abc_ros.core import Pose2D, TrackingError, Twist2D, integrate_unicycle, robot_pose_from_error
@@ -159,6 +159,7 @@ def paper_run(tmp_path_factory):
         for proc in procs:
             proc.stop()
         watcher.close()
+        release_domain_id(domain_id)
 
 
 def test_closed_loop_errors_stay_below_2cm_from_8s(paper_run):

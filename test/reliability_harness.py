@@ -1,0 +1,372 @@
+"""The reliability suite's harness: process sets, a monitor that records every output, fault injection, figures.
+
+The monitor is the test's own node. It records every ``cmd_vel`` (TwistStamped, so each command
+carries the controller's clock), every ``wheel_speeds`` and ``controller_state``, the diagnostics,
+and the odometry that the controller is fed, and it computes tracking errors itself with two
+:class:`~unicycle_abc_ros.demo.TrackingObserver`: ``truth`` on the plant's and reference's own
+topics (``odom_raw``, ``reference_raw`` when an injector sits in between) and ``seen`` on what the
+controller receives (``odom``, ``reference``). Times are node-clock seconds (simulated time under
+``use_sim_time``), the clock the controller's timeout runs on; wall times are kept next to them.
+
+Measured figures go to the JSON file named by ``RELIABILITY_RESULTS`` (if set), from which
+``tools/render_reliability.py`` writes the table of RELIABILITY.md.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import NamedTuple
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.srv import SetParameters, SetParametersAtomically
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from ros_harness import NodeProcess, ros_env
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from unicycle_abc_ros.demo import TrackingObserver
+from unicycle_abc_ros.ros.conversions import controller_state_from_msg, odom_record, time_msg_to_ns
+
+# The limits every controller in the suite runs with: finite, so that "never over a limit" has teeth.
+MAX_LINEAR, MAX_ANGULAR, MAX_WHEEL = 1.0, 2.0, 40.0  # [m/s], [rad/s], [rad/s]
+LIMITS = {'limits.max_linear': MAX_LINEAR, 'limits.max_angular': MAX_ANGULAR, 'limits.max_wheel': MAX_WHEEL}
+TIMEOUT_S = 0.5  # the controller's input_timeout_s (its default)
+WARN_PERIOD_S = 2.0  # the controller's per-fault warning throttle [s, wall clock]
+TRACKING_TOL = 0.05  # "tracking": max(|x_e|, |y_e|, |theta_e|) below this [m, rad]
+HOLD_S = 1.0  # ... for this long [s]
+V_R, OMEGA_R = 0.5, 0.6  # the paper's circle, which the suite's reference drives
+# The controller starts with its estimates at the truth, and the robot on the reference, so that it
+# tracks from t = 0 and every fault starts from tracking.
+AT_TRUTH = {'estimator.v_hat0': V_R, 'estimator.omega_hat0': OMEGA_R}
+_EPS = 1e-9
+
+
+def ros_args(remap: dict[str, str] | None = None, **values: object) -> list[str]:
+    """``--ros-args -r a:=b ... -p name:=value ...``; ``__`` in a name stands for ``.``."""
+    out = ['--ros-args']
+    for src, dst in (remap or {}).items():
+        out += ['-r', f'{src}:={dst}']
+    for name, val in values.items():
+        if isinstance(val, bool):
+            text = str(val).lower()
+        elif isinstance(val, float):
+            text = repr(val)
+        else:
+            text = str(val)
+        out += ['-p', f'{name.replace("__", ".")}:={text}']
+    return out
+
+
+def dotted(values: dict[str, object]) -> dict[str, object]:
+    """``{'limits.max_linear': 1.0}`` -> ``{'limits__max_linear': 1.0}``, for :func:`ros_args`."""
+    return {k.replace('.', '__'): v for k, v in values.items()}
+
+
+class ProcessSet:
+    """Node processes on one domain, each ended by PID at :meth:`stop_all`."""
+
+    def __init__(self, domain_id: int, log_dir: Path) -> None:
+        self.domain_id = domain_id
+        self.log_dir = log_dir
+        self.procs: dict[str, NodeProcess] = {}
+        self.logs: dict[str, list[Path]] = {}  # every log of a name, restarts included
+
+    def start(self, key: str, executable: str, *args: str) -> NodeProcess:
+        proc = NodeProcess(executable, list(args), ros_env(self.domain_id), self.log_dir)
+        self.procs[key] = proc
+        self.logs.setdefault(key, []).append(proc.log_path)
+        return proc
+
+    def alive(self) -> tuple[NodeProcess, ...]:
+        return tuple(p for p in self.procs.values() if p.alive())
+
+    def log(self, key: str) -> str:
+        """Everything the process ``key`` (all its incarnations) has written so far."""
+        return ''.join(p.read_text(errors='replace') for p in self.logs.get(key, []))
+
+    def stop_all(self) -> None:
+        for proc in self.procs.values():
+            proc.stop()
+
+
+def warnings_naming(log: str, phrase: str) -> int:
+    """How many WARN lines of ``log`` contain ``phrase``."""
+    return sum(1 for line in log.splitlines() if '[WARN]' in line and phrase in line)
+
+
+def throttle_bound(wall_s: float) -> int:
+    """The most warnings of one fault a throttle of WARN_PERIOD_S allows in ``wall_s``, plus slack of 2."""
+    return int(wall_s / WARN_PERIOD_S) + 2
+
+
+class Cmd(NamedTuple):
+    wall: float  # monotonic receipt time [s]
+    t: float  # header stamp [s], the controller's clock
+    v: float
+    omega: float
+
+
+class Wheels(NamedTuple):
+    wall: float
+    t: float
+    left: float
+    right: float
+
+
+class State(NamedTuple):
+    wall: float
+    t: float
+    values: dict[str, float]
+
+
+class OdomIn(NamedTuple):
+    wall: float
+    t: float  # the monitor's clock at receipt [s]
+    record: object  # faults.OdomRecord of the message the controller was sent
+
+
+def _stamp_s(msg) -> float:
+    return time_msg_to_ns(msg.header.stamp) * 1e-9
+
+
+class Monitor:
+    """The test's node(s); see the module docstring."""
+
+    def __init__(self, domain_id: int, *, sim: bool, raw: bool) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        overrides = [Parameter('use_sim_time', value=sim)]
+        self.node = Node('monitor', context=self.context, parameter_overrides=overrides)
+        self._nodes = [self.node]
+        if raw:
+            truth_node = Node(
+                'monitor_truth',
+                context=self.context,
+                cli_args=['--ros-args', '-r', 'odom:=odom_raw', '-r', 'reference:=reference_raw'],
+                use_global_arguments=False,
+                parameter_overrides=overrides,
+            )
+            self._nodes.append(truth_node)
+            self.truth = TrackingObserver(truth_node)
+            self.seen = TrackingObserver(self.node)
+        else:
+            self.truth = self.seen = TrackingObserver(self.node)
+        for node in self._nodes:
+            self.executor.add_node(node)
+        self.cmds: list[Cmd] = []
+        self.wheels: list[Wheels] = []
+        self.states: list[State] = []
+        self.odom_in: list[OdomIn] = []
+        self.reference_in: list[OdomIn] = []
+        self.configs: list[str] = []
+        self.diagnostics: list[tuple[float, str]] = []  # (stamp, message)
+        n = self.node
+        n.create_subscription(TwistStamped, 'cmd_vel', self._on_cmd, 200)
+        n.create_subscription(JointState, 'wheel_speeds', self._on_wheels, 200)
+        n.create_subscription(JointState, 'controller_state', self._on_state, 200)
+        n.create_subscription(Odometry, 'odom', lambda m: self.odom_in.append(self._odom_in(m)), 200)
+        n.create_subscription(Odometry, 'reference', lambda m: self.reference_in.append(self._odom_in(m)), 200)
+        n.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 20)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        n.create_subscription(String, 'controller_config', lambda m: self.configs.append(m.data), latched)
+        self._clients: dict[tuple[str, type], object] = {}
+
+    # --- callbacks ---------------------------------------------------------------------------------
+
+    def _on_cmd(self, msg: TwistStamped) -> None:
+        self.cmds.append(Cmd(time.monotonic(), _stamp_s(msg), msg.twist.linear.x, msg.twist.angular.z))
+
+    def _on_wheels(self, msg: JointState) -> None:
+        self.wheels.append(Wheels(time.monotonic(), _stamp_s(msg), *msg.velocity))
+
+    def _on_state(self, msg: JointState) -> None:
+        self.states.append(State(time.monotonic(), _stamp_s(msg), controller_state_from_msg(msg)))
+
+    def _odom_in(self, msg: Odometry) -> OdomIn:
+        return OdomIn(time.monotonic(), self.now_s(), odom_record(msg))
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if 'tracking' in status.name:
+                self.diagnostics.append((_stamp_s(msg), status.message))
+
+    # --- spinning ----------------------------------------------------------------------------------
+
+    def now_s(self) -> float:
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
+    def spin_until(self, pred: Callable[[], bool], timeout: float, procs: Iterable[NodeProcess] = ()) -> bool:
+        """Spin until ``pred()`` or ``timeout`` wall seconds; a process in ``procs`` that dies fails the test."""
+        procs = tuple(procs)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if pred():
+                return True
+            for proc in procs:
+                assert proc.alive(), f'{proc.name} died:\n{proc.output()[-3000:]}'
+            self.executor.spin_once(timeout_sec=0.01)
+        return pred()
+
+    def spin_for(self, seconds: float, procs: Iterable[NodeProcess] = ()) -> None:
+        """Spin for ``seconds`` of the node clock (simulated time under use_sim_time), at most 20x that in wall time."""
+        end = self.now_s() + seconds
+        self.spin_until(lambda: self.now_s() >= end, max(20.0 * seconds, 5.0), procs)
+        assert self.now_s() >= end, f'the clock did not advance {seconds} s (stuck at {self.now_s():.2f} s)'
+
+    def close(self) -> None:
+        for node in self._nodes:
+            self.executor.remove_node(node)
+            node.destroy_node()
+        self.executor.shutdown()
+        rclpy.shutdown(context=self.context)
+
+    # --- parameters --------------------------------------------------------------------------------
+
+    def _client(self, node_name: str, srv: type):
+        key = (node_name, srv)
+        if key not in self._clients:
+            suffix = 'set_parameters' if srv is SetParameters else 'set_parameters_atomically'
+            self._clients[key] = self.node.create_client(srv, f'/{node_name}/{suffix}')
+        return self._clients[key]
+
+    def call(self, client, request, timeout: float = 10.0):
+        assert client.wait_for_service(timeout_sec=timeout), f'{client.srv_name} not available'
+        future = client.call_async(request)
+        assert self.spin_until(future.done, timeout), f'{client.srv_name} did not answer'
+        return future.result()
+
+    def set_parameters(self, node_name: str, values: dict[str, object]) -> list:
+        """SetParameters: each value on its own; returns the results in order."""
+        msgs = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+        return list(self.call(self._client(node_name, SetParameters), SetParameters.Request(parameters=msgs)).results)
+
+    def set_parameters_atomically(self, node_name: str, values: dict[str, object]):
+        msgs = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+        request = SetParametersAtomically.Request(parameters=msgs)
+        return self.call(self._client(node_name, SetParametersAtomically), request).result
+
+    def set_raw(self, node_name: str, params_msgs: list) -> list:
+        """SetParameters with ready-made rcl_interfaces/Parameter messages (for values of the wrong type)."""
+        return list(
+            self.call(self._client(node_name, SetParameters), SetParameters.Request(parameters=params_msgs)).results
+        )
+
+    def reset_controller(self) -> None:
+        from std_srvs.srv import Trigger
+
+        if not hasattr(self, '_reset'):
+            self._reset = self.node.create_client(Trigger, '/controller/reset')
+        assert self.call(self._reset, Trigger.Request()).success
+
+    def inject(self, *faults: dict) -> float:
+        """Replace the injector's faults; returns the monitor's clock [s] once the injector has them."""
+        (result,) = self.set_parameters('fault_injector', {'faults': json.dumps(list(faults))})
+        assert result.successful, result.reason
+        return self.now_s()
+
+    # --- what was seen -------------------------------------------------------------------------
+
+    def last_state(self) -> dict[str, float]:
+        return self.states[-1].values if self.states else {}
+
+    def error_since(self, observer: TrackingObserver, t_s: float) -> list[tuple[float, float]]:
+        """``(stamp [s], max(|x_e|, |y_e|, |theta_e|))`` of ``observer`` from ``t_s`` on."""
+        if observer.t0_ns is None:
+            return []
+        t0 = observer.t0_ns * 1e-9
+        return [(t0 + t, max(abs(c) for c in e)) for t, e in observer.errors if t0 + t >= t_s]
+
+    def tracking(self, observer: TrackingObserver | None = None, tol: float = TRACKING_TOL, hold_s: float = HOLD_S) -> bool:
+        """Inputs fresh, and the error below ``tol`` over the last ``hold_s``."""
+        observer = observer or self.truth
+        if not self.states or self.states[-1].values.get('inputs_fresh') != 1.0 or observer.last_ns is None:
+            return False
+        recent = self.error_since(observer, observer.last_ns * 1e-9 - hold_s)
+        return bool(recent) and recent[0][0] <= observer.last_ns * 1e-9 - hold_s + 0.05 and all(e < tol for _, e in recent)
+
+    def wait_tracking(self, procs: Iterable[NodeProcess], observer: TrackingObserver | None = None, timeout: float = 60.0) -> None:
+        assert self.spin_until(lambda: self.tracking(observer), timeout, procs), (
+            f'not tracking: last error {self.error_since(observer or self.truth, 0.0)[-1:]}, '
+            f'state {self.last_state()}'
+        )
+
+    def recover(self, t_from: float, procs: Iterable[NodeProcess], observer: TrackingObserver | None = None,
+                timeout: float = 60.0) -> float:
+        """Wait until tracking again; returns the time [s] from ``t_from`` to the start of the good stretch."""
+        observer = observer or self.truth
+        self.wait_tracking(procs, observer, timeout)
+        errors = self.error_since(observer, t_from)
+        bad = [t for t, e in errors if e >= TRACKING_TOL]
+        return (max(bad) if bad else t_from) - t_from
+
+    def cmds_between(self, t0: float, t1: float = math.inf) -> list[Cmd]:
+        return [c for c in self.cmds if t0 <= c.t <= t1]
+
+    def states_between(self, t0: float, t1: float = math.inf) -> list[State]:
+        return [s for s in self.states if t0 <= s.t <= t1]
+
+    def first_cmd(self, after: float, pred: Callable[[Cmd], bool]) -> Cmd | None:
+        return next((c for c in self.cmds if c.t >= after and pred(c)), None)
+
+    def safety(self, t0: float, t1: float = math.inf, estimate_bound: float = 10.0) -> dict[str, float]:
+        """Assert the invariants of every fault over ``[t0, t1]``; return the figures.
+
+        Every command and wheel speed finite and within its limit; every estimate finite and within
+        ``estimate_bound`` (the estimates are bounded).
+        """
+        cmds = self.cmds_between(t0, t1)
+        wheels = [w for w in self.wheels if t0 <= w.t <= t1]
+        states = self.states_between(t0, t1)
+        assert cmds and wheels and states, f'nothing recorded in [{t0:.2f}, {t1:.2f}] s'
+        for c in cmds:
+            assert math.isfinite(c.v) and math.isfinite(c.omega), f'non-finite command {c}'
+            assert abs(c.v) <= MAX_LINEAR + _EPS and abs(c.omega) <= MAX_ANGULAR + _EPS, f'command over its limits: {c}'
+        for w in wheels:
+            assert math.isfinite(w.left) and math.isfinite(w.right), f'non-finite wheel speeds {w}'
+            assert max(abs(w.left), abs(w.right)) <= MAX_WHEEL + _EPS, f'wheel speed over its limit: {w}'
+        v_hat = [s.values['v_hat'] for s in states]
+        omega_hat = [s.values['omega_hat'] for s in states]
+        for name, est in (('v_hat', v_hat), ('omega_hat', omega_hat)):
+            assert all(math.isfinite(e) and abs(e) <= estimate_bound for e in est), (
+                f'{name} unbounded: [{min(est)}, {max(est)}]'
+            )
+        return {
+            'max_abs_v': max(abs(c.v) for c in cmds),
+            'max_abs_omega': max(abs(c.omega) for c in cmds),
+            'max_abs_wheel': max(max(abs(w.left), abs(w.right)) for w in wheels),
+            'v_hat_range': [min(v_hat), max(v_hat)],
+            'omega_hat_range': [min(omega_hat), max(omega_hat)],
+        }
+
+
+def zero(c: Cmd) -> bool:
+    return c.v == 0.0 and c.omega == 0.0
+
+
+# --- figures --------------------------------------------------------------------------------------
+
+
+def record(row: str, *, fault: str, injected: str, asserted: str, test: str, figures: dict[str, object]) -> None:
+    """Add one row of RELIABILITY.md to the JSON file named by RELIABILITY_RESULTS (if set); print it."""
+    entry = {'fault': fault, 'injected': injected, 'asserted': asserted, 'test': test, 'figures': figures}
+    print(f'RELIABILITY {row}: {json.dumps(figures)}')
+    path = os.environ.get('RELIABILITY_RESULTS')
+    if not path:
+        return
+    p = Path(path)
+    data = json.loads(p.read_text()) if p.exists() else {}
+    data[row] = entry
+    p.write_text(json.dumps(data, indent=1, sort_keys=True) + '\n')
