@@ -32,6 +32,7 @@ setup(
             'replay = unicycle_abc_ros.analysis.replay:main',
             'recover = unicycle_abc_ros.analysis.recover:main',
             'demo = unicycle_abc_ros.demo:main',
+            'fault_injector = unicycle_abc_ros.ros.fault_injector_node:main',
         ],
     },
 )

@@ -13,6 +13,10 @@
     singularity_threshold: 0.1  # [rad/s], (0, 10]; keep below |omega_r|
     rate_hz: 100.0  # [Hz], [1, 1000], read-only; equal to the plant's rate_hz in lockstep sim time
     input_timeout_s: 0.5  # [s], (0, 60]; older odom or reference brakes to zero
+    expected_frame_id: odom  # header.frame_id of odom and reference; others are rejected; '' = no check
+    quaternion_tolerance: 0.01  # reject | |q| - 1 | above this; normalise below
+    jump_warn_distance_m: 0.25  # [m], warn 'odom jumped' beyond this from the twist's prediction
+    jump_warn_angle_rad: 0.5  # [rad], the same for yaw
     stamped_cmd_vel: false  # read-only; true for Jazzy's diff_drive_controller (TwistStamped)
     wheel_joint_names: [wheel_left_joint, wheel_right_joint]  # read-only, (left, right)
     joint_group_topic: ''  # read-only; e.g. wheel_velocity_controller/commands; empty = off

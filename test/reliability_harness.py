@@ -2,11 +2,13 @@
 
 The monitor is the test's own node. It records every ``cmd_vel`` (TwistStamped, so each command
 carries the controller's clock), every ``wheel_speeds`` and ``controller_state``, the diagnostics,
-and the odometry that the controller is fed, and it computes tracking errors itself with two
-:class:`~unicycle_abc_ros.demo.TrackingObserver`: ``truth`` on the plant's and reference's own
+and the odometry that the controller is fed, and it computes tracking errors itself (never taken
+from the controller) with two :class:`ErrorObserver`: ``truth`` on the plant's and reference's own
 topics (``odom_raw``, ``reference_raw`` when an injector sits in between) and ``seen`` on what the
 controller receives (``odom``, ``reference``). Times are node-clock seconds (simulated time under
 ``use_sim_time``), the clock the controller's timeout runs on; wall times are kept next to them.
+It spins an EventsExecutor: a SingleThreadedExecutor falls behind the ~1500 messages per second
+of a lockstep loop on a busy machine.
 
 Measured figures go to the JSON file named by ``RELIABILITY_RESULTS`` (if set), from which
 ``tools/render_reliability.py`` writes the table of RELIABILITY.md.
@@ -18,6 +20,7 @@ import json
 import math
 import os
 import time
+from collections import deque
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import NamedTuple
@@ -28,7 +31,7 @@ from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -36,8 +39,8 @@ from ros_harness import NodeProcess, ros_env
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from unicycle_abc_ros.demo import TrackingObserver
-from unicycle_abc_ros.ros.conversions import controller_state_from_msg, odom_record, time_msg_to_ns
+from unicycle_abc_ros.core import TrackingError, integrate_unicycle, tracking_error
+from unicycle_abc_ros.ros.conversions import controller_state_from_msg, odom_record, odometry_sample, time_msg_to_ns
 
 # The limits every controller in the suite runs with: finite, so that "never over a limit" has teeth.
 MAX_LINEAR, MAX_ANGULAR, MAX_WHEEL = 1.0, 2.0, 40.0  # [m/s], [rad/s], [rad/s]
@@ -141,31 +144,61 @@ def _stamp_s(msg) -> float:
     return time_msg_to_ns(msg.header.stamp) * 1e-9
 
 
+class ErrorObserver:
+    """The tracking error of odom against reference, computed here.
+
+    Each reference sample is compared with the newest odom sample not after it (at most two steps
+    older), carried to the reference's stamp along the exact arc of its twist (zero length in
+    lockstep, where the stamps coincide); as demo.TrackingObserver does.
+    """
+
+    def __init__(self, max_gap_s: float = 0.02) -> None:
+        self._max_gap_ns = int(max_gap_s * 1e9)
+        self._odom: deque = deque(maxlen=200)
+        self.errors: list[tuple[float, float, TrackingError]] = []  # (reference stamp [s], max |.|, error)
+        self.last_odom = None  # OdometrySample
+        self.last_reference = None
+
+    @property
+    def last_s(self) -> float | None:
+        return self.errors[-1][0] if self.errors else None
+
+    def on_odom(self, msg: Odometry) -> None:
+        sample = odometry_sample(msg)
+        if sample is not None:
+            self._odom.append(sample)
+            self.last_odom = sample
+
+    def on_reference(self, msg: Odometry) -> None:
+        ref = odometry_sample(msg)
+        if ref is None:
+            return
+        self.last_reference = ref
+        for odom in reversed(self._odom):
+            if odom.stamp_ns <= ref.stamp_ns:
+                if ref.stamp_ns - odom.stamp_ns <= self._max_gap_ns:
+                    pose = integrate_unicycle(odom.pose, odom.twist, (ref.stamp_ns - odom.stamp_ns) * 1e-9)
+                    e = tracking_error(pose, ref.pose)
+                    self.errors.append((ref.stamp_ns * 1e-9, max(abs(c) for c in e), e))
+                return
+
+
 class Monitor:
-    """The test's node(s); see the module docstring."""
+    """The test's node; see the module docstring."""
 
     def __init__(self, domain_id: int, *, sim: bool, raw: bool) -> None:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        overrides = [Parameter('use_sim_time', value=sim)]
-        self.node = Node('monitor', context=self.context, parameter_overrides=overrides)
+        self.executor = EventsExecutor(context=self.context)
+        self.node = Node('monitor', context=self.context, parameter_overrides=[Parameter('use_sim_time', value=sim)])
         self._nodes = [self.node]
+        self.executor.add_node(self.node)
+        n = self.node
+        self.seen = ErrorObserver()
+        self.truth = ErrorObserver() if raw else self.seen
         if raw:
-            truth_node = Node(
-                'monitor_truth',
-                context=self.context,
-                cli_args=['--ros-args', '-r', 'odom:=odom_raw', '-r', 'reference:=reference_raw'],
-                use_global_arguments=False,
-                parameter_overrides=overrides,
-            )
-            self._nodes.append(truth_node)
-            self.truth = TrackingObserver(truth_node)
-            self.seen = TrackingObserver(self.node)
-        else:
-            self.truth = self.seen = TrackingObserver(self.node)
-        for node in self._nodes:
-            self.executor.add_node(node)
+            n.create_subscription(Odometry, 'odom_raw', self.truth.on_odom, 200)
+            n.create_subscription(Odometry, 'reference_raw', self.truth.on_reference, 200)
         self.cmds: list[Cmd] = []
         self.wheels: list[Wheels] = []
         self.states: list[State] = []
@@ -173,12 +206,11 @@ class Monitor:
         self.reference_in: list[OdomIn] = []
         self.configs: list[str] = []
         self.diagnostics: list[tuple[float, str]] = []  # (stamp, message)
-        n = self.node
         n.create_subscription(TwistStamped, 'cmd_vel', self._on_cmd, 200)
         n.create_subscription(JointState, 'wheel_speeds', self._on_wheels, 200)
         n.create_subscription(JointState, 'controller_state', self._on_state, 200)
-        n.create_subscription(Odometry, 'odom', lambda m: self.odom_in.append(self._odom_in(m)), 200)
-        n.create_subscription(Odometry, 'reference', lambda m: self.reference_in.append(self._odom_in(m)), 200)
+        n.create_subscription(Odometry, 'odom', self._on_odom, 200)
+        n.create_subscription(Odometry, 'reference', self._on_reference, 200)
         n.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 20)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         n.create_subscription(String, 'controller_config', lambda m: self.configs.append(m.data), latched)
@@ -195,8 +227,13 @@ class Monitor:
     def _on_state(self, msg: JointState) -> None:
         self.states.append(State(time.monotonic(), _stamp_s(msg), controller_state_from_msg(msg)))
 
-    def _odom_in(self, msg: Odometry) -> OdomIn:
-        return OdomIn(time.monotonic(), self.now_s(), odom_record(msg))
+    def _on_odom(self, msg: Odometry) -> None:
+        self.odom_in.append(OdomIn(time.monotonic(), self.now_s(), odom_record(msg)))
+        self.seen.on_odom(msg)
+
+    def _on_reference(self, msg: Odometry) -> None:
+        self.reference_in.append(OdomIn(time.monotonic(), self.now_s(), odom_record(msg)))
+        self.seen.on_reference(msg)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
@@ -282,35 +319,43 @@ class Monitor:
     def last_state(self) -> dict[str, float]:
         return self.states[-1].values if self.states else {}
 
-    def error_since(self, observer: TrackingObserver, t_s: float) -> list[tuple[float, float]]:
+    def error_since(self, observer: ErrorObserver, t_s: float) -> list[tuple[float, float]]:
         """``(stamp [s], max(|x_e|, |y_e|, |theta_e|))`` of ``observer`` from ``t_s`` on."""
-        if observer.t0_ns is None:
-            return []
-        t0 = observer.t0_ns * 1e-9
-        return [(t0 + t, max(abs(c) for c in e)) for t, e in observer.errors if t0 + t >= t_s]
+        return [(t, e) for t, e, _ in observer.errors if t >= t_s]
 
-    def tracking(self, observer: TrackingObserver | None = None, tol: float = TRACKING_TOL, hold_s: float = HOLD_S) -> bool:
+    def tracking(self, observer: ErrorObserver | None = None, tol: float = TRACKING_TOL, hold_s: float = HOLD_S) -> bool:
         """Inputs fresh, and the error below ``tol`` over the last ``hold_s``."""
         observer = observer or self.truth
-        if not self.states or self.states[-1].values.get('inputs_fresh') != 1.0 or observer.last_ns is None:
+        last = observer.last_s
+        if not self.states or self.states[-1].values.get('inputs_fresh') != 1.0 or last is None:
             return False
-        recent = self.error_since(observer, observer.last_ns * 1e-9 - hold_s)
-        return bool(recent) and recent[0][0] <= observer.last_ns * 1e-9 - hold_s + 0.05 and all(e < tol for _, e in recent)
+        recent = self.error_since(observer, last - hold_s)
+        return recent[0][0] <= last - hold_s + 0.05 and all(e < tol for _, e in recent)
 
-    def wait_tracking(self, procs: Iterable[NodeProcess], observer: TrackingObserver | None = None, timeout: float = 60.0) -> None:
+    def wait_tracking(self, procs: Iterable[NodeProcess], observer: ErrorObserver | None = None,
+                      timeout: float = 60.0) -> None:
+        observer = observer or self.truth
         assert self.spin_until(lambda: self.tracking(observer), timeout, procs), (
-            f'not tracking: last error {self.error_since(observer or self.truth, 0.0)[-1:]}, '
-            f'state {self.last_state()}'
+            f'not tracking: last error {observer.errors[-1:]}, state {self.last_state()}'
         )
 
-    def recover(self, t_from: float, procs: Iterable[NodeProcess], observer: TrackingObserver | None = None,
+    def recover(self, t_from: float, procs: Iterable[NodeProcess], observer: ErrorObserver | None = None,
                 timeout: float = 60.0) -> float:
         """Wait until tracking again; returns the time [s] from ``t_from`` to the start of the good stretch."""
         observer = observer or self.truth
         self.wait_tracking(procs, observer, timeout)
-        errors = self.error_since(observer, t_from)
-        bad = [t for t, e in errors if e >= TRACKING_TOL]
+        bad = [t for t, e in self.error_since(observer, t_from) if e >= TRACKING_TOL]
         return (max(bad) if bad else t_from) - t_from
+
+    def settle(self, procs: Iterable[NodeProcess] = (), timeout: float = 10.0) -> None:
+        """Spin until every recorded stream has caught up with the clock (all stamps within two steps)."""
+        def caught_up() -> bool:
+            now = self.now_s()
+            streams = [self.cmds, self.states, self.odom_in]
+            return all(x and (x[-1].t if not isinstance(x[-1], OdomIn) else x[-1].record.stamp_ns * 1e-9) >= now - 0.03
+                       for x in streams)
+
+        assert self.spin_until(caught_up, timeout, procs), 'the monitor fell behind the loop'
 
     def cmds_between(self, t0: float, t1: float = math.inf) -> list[Cmd]:
         return [c for c in self.cmds if t0 <= c.t <= t1]

@@ -8,13 +8,15 @@ messages. Each fault acts inside its window ``[start_s, start_s + duration_s)`` 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
+import yaml
 
 from unicycle_abc_ros.errors import ConfigError
 
-__all__ = ['FAULT_KINDS', 'Fault', 'FaultInjector', 'OdomRecord']
+__all__ = ['FAULT_KINDS', 'STREAMS', 'Fault', 'FaultInjector', 'OdomRecord', 'faults_from_dicts', 'parse_faults']
 
 #: kind -> what it does
 FAULT_KINDS = {
@@ -31,6 +33,9 @@ FAULT_KINDS = {
 }
 
 _FIELDS = ('x', 'y', 'qx', 'qy', 'qz', 'qw', 'v', 'omega')
+
+#: The streams an injector relays; a fault names its stream with the key ``stream`` (default odom).
+STREAMS = ('odom', 'reference')
 
 
 @dataclass(frozen=True)
@@ -145,3 +150,41 @@ class FaultInjector:
             held, self._held = self._held, None
             out = [(t_s + out_delay, held), *out]
         return out
+
+
+def faults_from_dicts(items: Sequence[Mapping[str, object]]) -> dict[str, list[Fault]]:
+    """``{stream: [Fault, ...]}`` from dicts of :class:`Fault` fields plus an optional ``stream``.
+
+    Raises :class:`ConfigError` naming the offending entry.
+    """
+    names = {f.name for f in fields(Fault)}
+    out: dict[str, list[Fault]] = {stream: [] for stream in STREAMS}
+    for i, item in enumerate(items):
+        if not isinstance(item, Mapping):
+            msg = f'fault {i} must be a mapping of Fault fields, got {item!r}'
+            raise ConfigError(msg)
+        entry = dict(item)
+        stream = entry.pop('stream', STREAMS[0])
+        unknown = set(entry) - names
+        if stream not in STREAMS or unknown:
+            msg = f'fault {i}: stream must be one of {", ".join(STREAMS)} and keys Fault fields; got {item!r}'
+            raise ConfigError(msg)
+        try:
+            out[stream].append(Fault(**entry))
+        except TypeError as err:
+            msg = f'fault {i}: {err}'
+            raise ConfigError(msg) from err
+    return out
+
+
+def parse_faults(text: str) -> dict[str, list[Fault]]:
+    """:func:`faults_from_dicts` of a YAML (or JSON) list; an empty string means no faults."""
+    try:
+        items = yaml.safe_load(text) if text.strip() else []
+    except yaml.YAMLError as err:
+        msg = f'faults is not YAML/JSON: {err}'
+        raise ConfigError(msg) from err
+    if not isinstance(items, list):
+        msg = f'faults must be a list of mappings, got {items!r}'
+        raise ConfigError(msg)
+    return faults_from_dicts(items)

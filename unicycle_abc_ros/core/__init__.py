@@ -15,6 +15,7 @@ from unicycle_abc_ros.core.geometry import error_dynamics, robot_pose_from_error
 from unicycle_abc_ros.core.kinematics import (
     SaturatedTwist,
     integrate_unicycle,
+    motion_residual,
     saturate,
     twist_from_wheels,
     wheel_speeds,
@@ -75,6 +76,7 @@ __all__ = [
     'integrate_unicycle',
     'make_law',
     'make_reference',
+    'motion_residual',
     'robot_pose_from_error',
     'safe_inverse',
     'saturate',

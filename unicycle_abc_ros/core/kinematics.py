@@ -8,7 +8,7 @@ from typing import NamedTuple
 from unicycle_abc_ros.core.geometry import wrap_angle
 from unicycle_abc_ros.core.types import Limits, Pose2D, Twist2D, WheelGeometry, WheelSpeeds
 
-__all__ = ['SaturatedTwist', 'integrate_unicycle', 'saturate', 'twist_from_wheels', 'wheel_speeds']
+__all__ = ['SaturatedTwist', 'integrate_unicycle', 'motion_residual', 'saturate', 'twist_from_wheels', 'wheel_speeds']
 
 
 def wheel_speeds(twist: Twist2D, geometry: WheelGeometry) -> WheelSpeeds:
@@ -88,3 +88,16 @@ def integrate_unicycle(pose: Pose2D, twist: Twist2D, dt: float) -> Pose2D:
         pose.y + chord * math.sin(mid),
         wrap_angle(pose.theta + 2.0 * half),
     )
+
+
+def motion_residual(previous: Pose2D, twist: Twist2D, dt: float, current: Pose2D) -> tuple[float, float]:
+    """How far ``current`` lies from where ``previous`` would be after driving ``twist`` for ``dt`` [s].
+
+    Returns ``(distance [m], heading [rad])``, the heading difference wrapped to ``[0, pi]``. For
+    consecutive samples of a unicycle that reports the twist it drove, both are zero (exactly, for
+    a twist held over ``dt``); a sample that jumped (a teleport, a relocalisation, a corrupted pose)
+    shows the size of the jump however fast the robot was moving.
+    """
+    predicted = integrate_unicycle(previous, twist, dt)
+    distance = math.hypot(current.x - predicted.x, current.y - predicted.y)
+    return distance, abs(wrap_angle(current.theta - predicted.theta))

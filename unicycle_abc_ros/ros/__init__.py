@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-__all__ = ['spin_node']
+__all__ = ['spin_node', 'spin_until_signalled']
 
 
 def spin_node(make_node: Callable[[], object], args: list[str] | None = None) -> int:
@@ -45,4 +45,54 @@ def spin_node(make_node: Callable[[], object], args: list[str] | None = None) ->
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    return code
+
+
+def spin_until_signalled(
+    prog: str,
+    make_node: Callable[[], object],
+    args: list[str] | None,
+    finished: Callable[[object], bool] | None = None,
+) -> int:
+    """Spin a node that holds a bag open (the recorder, the player) until SIGINT/SIGTERM or ``finished``.
+
+    rclpy's signal handlers would raise KeyboardInterrupt inside a callback, half way through a
+    write; these only set a flag, which the loop checks between callbacks. The node's
+    ``destroy_node`` then closes what it holds. ``finished(node)`` ends the loop early.
+    """
+    import signal
+    import sys
+
+    import rclpy
+    from rclpy.exceptions import ParameterException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    from unicycle_abc_ros.errors import UnicycleAbcError
+
+    stopped: list[int] = []
+    handlers = {sig: signal.signal(sig, lambda signum, frame: stopped.append(signum))
+                for sig in (signal.SIGINT, signal.SIGTERM)}  # fmt: skip
+    node = None
+    code = 0
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        node = make_node()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stopped and rclpy.ok() and not (finished is not None and finished(node)):
+            executor.spin_once(timeout_sec=0.1)
+        if stopped:
+            node.get_logger().info(f'{signal.Signals(stopped[0]).name}: closing the bag')
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (UnicycleAbcError, ParameterException) as err:
+        print(f'{prog}: error: {err}', file=sys.stderr)
+        code = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
     return code

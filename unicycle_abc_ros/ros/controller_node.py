@@ -2,20 +2,40 @@
 
 A thin shell around :class:`~unicycle_abc_ros.core.TrackingController`: a timer at ``rate_hz``
 runs one control step with ``dt = 1/rate_hz``. Everything a real base needs from the shell lives
-here: it brakes to zero and freezes adaptation until both inputs are fresh, rejects non-finite
-inputs, never publishes a non-finite command, and swaps parameter sets atomically between two
-steps (timers, subscriptions and the parameter service share one executor thread).
+here: it brakes to zero and freezes adaptation until both inputs are fresh, never publishes a
+non-finite command, and swaps parameter sets atomically between two steps (timers, subscriptions
+and the parameter service share one executor thread).
+
+Input faults (RELIABILITY.md measures each one). Every warning names its fault and is throttled
+per fault, with the count of what the throttle held back:
+
+- **rejected** messages, never used: a non-finite position, orientation or twist; a quaternion
+  whose norm is more than ``quaternion_tolerance`` from 1 (within it, normalised); a
+  ``header.frame_id`` other than ``expected_frame_id``; a stamp not newer than the last accepted
+  one of that topic (out of order or duplicate); a stamp more than ``input_timeout_s`` ahead of the
+  node clock.
+- **stale** inputs brake: nothing accepted for ``input_timeout_s`` (a dropout, a dead publisher, a
+  frozen stamp), or an accepted message whose stamp is older than that (delayed).
+- **jumps** (a message far from where the previous one and its twist predict) are used, with the
+  warning ``odom jumped`` or ``reference jumped``: a teleport looks exactly like fast motion.
+- **clock jumped back** (a restarted simulation or bag): the inputs are dropped, and the node brakes
+  until fresh ones arrive on the new time line.
+- **clock stalled**: a wall-clock watchdog publishes zeros once no control step has run for
+  ``input_timeout_s`` of wall time, which happens when ``/clock`` stops under ``use_sim_time``.
 """
 
 from __future__ import annotations
 
 import math
+import time
+from collections import Counter
 from typing import NamedTuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -36,6 +56,7 @@ from unicycle_abc_ros.contract import (
 )
 from unicycle_abc_ros.core.controller import ControllerConfig, ControlStep, TrackingController
 from unicycle_abc_ros.core.geometry import tracking_error
+from unicycle_abc_ros.core.kinematics import motion_residual
 from unicycle_abc_ros.core.types import TrackingError, Twist2D, WheelSpeeds
 from unicycle_abc_ros.errors import ConfigError, SingularityError
 from unicycle_abc_ros.ros import params, spin_node
@@ -44,6 +65,7 @@ from unicycle_abc_ros.ros.conversions import (
     config_msg,
     controller_state_msg,
     float64_array_msg,
+    odometry_problem,
     odometry_sample,
     twist_msg,
     twist_stamped_msg,
@@ -58,8 +80,9 @@ INPUT_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
 #: Late joiners (a recorder, replay) get the configuration in force.
 CONFIG_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-_WARN_PERIOD_S = 2.0  # throttle for repeated warnings [s, wall clock]
+_WARN_PERIOD_S = 2.0  # throttle for repeated warnings of one fault [s, wall clock]
 _DIAGNOSTICS_PERIOD_S = 1.0  # [s, node clock]
+_WATCHDOG_PERIOD_S = 0.1  # how often the stalled-clock watchdog looks [s, wall clock]
 _ZERO = Twist2D(0.0, 0.0)
 _ZERO_WHEELS = WheelSpeeds(0.0, 0.0)
 
@@ -78,7 +101,26 @@ class _Counters:
         self.saturated = 0
         self.in_band = 0
         self.singular = 0
-        self.rejected = {TOPIC_ODOM: 0, TOPIC_REFERENCE: 0}
+        self.rejected = {TOPIC_ODOM: Counter(), TOPIC_REFERENCE: Counter()}  # topic -> fault -> messages
+
+
+class _FaultWarnings:
+    """Warnings throttled per fault, so that one fault cannot hide another; each says how often it recurred."""
+
+    def __init__(self, logger, period_s: float) -> None:
+        self._logger = logger
+        self._period_s = period_s
+        self._last: dict[str, float] = {}  # fault -> monotonic time of its last warning [s]
+        self._held: Counter = Counter()  # fault -> occurrences since its last warning
+
+    def warn(self, fault: str, text: str) -> None:
+        self._held[fault] += 1
+        now = time.monotonic()
+        if now - self._last.get(fault, -math.inf) < self._period_s:
+            return
+        n, self._held[fault] = self._held[fault], 0
+        self._last[fault] = now
+        self._logger.warning(text if n == 1 else f'{text} [{n} times since the last warning]')
 
 
 class ControllerNode(Node):
@@ -91,7 +133,7 @@ class ControllerNode(Node):
         self._controller = TrackingController(params.controller_config_from_values(values))
         self._rate_hz = float(values['rate_hz'])
         self._dt = 1.0 / self._rate_hz
-        self._timeout_ns = _seconds_to_ns(values['input_timeout_s'])
+        self._read_input_checks(values)
         self._stamped = bool(values['stamped_cmd_vel'])
         self._joint_names = list(values['wheel_joint_names'])
         if len(self._joint_names) != 2:
@@ -106,13 +148,14 @@ class ControllerNode(Node):
         self._config_pub = self.create_publisher(String, TOPIC_CONTROLLER_CONFIG, CONFIG_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
 
-        self._odom: _Input | None = None
-        self._reference: _Input | None = None
+        self._inputs: dict[str, _Input | None] = {TOPIC_ODOM: None, TOPIC_REFERENCE: None}
         self._was_fresh = False
-        self._frames: dict[str, str] = {}
-        self._frames_warned = False
         self._counters = _Counters()
         self._last_reasons: list[str] = []
+        self._warnings = _FaultWarnings(self.get_logger(), _WARN_PERIOD_S)
+        self._latest_ns: int | None = None  # the latest node-clock time seen, to detect backward jumps
+        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._last_step_wall_ns: int | None = None
 
         self.create_subscription(Odometry, TOPIC_ODOM, self._on_odom, INPUT_QOS)
         self.create_subscription(Odometry, TOPIC_REFERENCE, self._on_reference, INPUT_QOS)
@@ -123,6 +166,7 @@ class ControllerNode(Node):
 
         self.create_timer(self._dt, self._on_timer)
         self.create_timer(_DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
+        self.create_timer(_WATCHDOG_PERIOD_S, self._on_watchdog, clock=self._wall)
         self._publish_config()
         self.get_logger().info(
             f'law={self.config.law} at {self._rate_hz:g} Hz, cmd_vel as '
@@ -141,48 +185,94 @@ class ControllerNode(Node):
 
     # --- inputs --------------------------------------------------------------------------------
 
+    @property
+    def _odom(self) -> _Input | None:
+        return self._inputs[TOPIC_ODOM]
+
+    @property
+    def _reference(self) -> _Input | None:
+        return self._inputs[TOPIC_REFERENCE]
+
+    def _read_input_checks(self, values: dict[str, object]) -> None:
+        self._timeout_ns = _seconds_to_ns(values['input_timeout_s'])
+        self._frame_id = str(values['expected_frame_id'])
+        self._quaternion_tolerance = float(values['quaternion_tolerance'])
+        self._jump_distance_m = float(values['jump_warn_distance_m'])
+        self._jump_angle_rad = float(values['jump_warn_angle_rad'])
+
+    def _now(self) -> Time:
+        """The node clock; a backward jump drops the inputs, which belong to the old time line."""
+        now = self.get_clock().now()
+        if self._latest_ns is not None and now.nanoseconds < self._latest_ns:
+            back_s = (self._latest_ns - now.nanoseconds) * 1e-9
+            self._inputs = dict.fromkeys(self._inputs)
+            self._warnings.warn(
+                'clock jumped back',
+                f'clock jumped back by {back_s:.3f} s: dropped odom and reference, braking until fresh ones arrive',
+            )
+        self._latest_ns = now.nanoseconds
+        return now
+
     def _on_odom(self, msg: Odometry) -> None:
-        self._odom = self._accept(msg, TOPIC_ODOM) or self._odom
+        self._accept(msg, TOPIC_ODOM)
 
     def _on_reference(self, msg: Odometry) -> None:
-        self._reference = self._accept(msg, TOPIC_REFERENCE) or self._reference
+        self._accept(msg, TOPIC_REFERENCE)
 
-    def _accept(self, msg: Odometry, topic: str) -> _Input | None:
-        sample = odometry_sample(msg)
-        if sample is None:
-            self._counters.rejected[topic] += 1
-            self.get_logger().warning(
-                f'rejected a {topic} message with a non-finite pose, orientation or twist field',
-                throttle_duration_sec=_WARN_PERIOD_S,
-            )
-            return None
-        self._frames[topic] = msg.header.frame_id
-        if not self._frames_warned and len(set(self._frames.values())) > 1:
-            # Both poses must be in one frame for the error to mean anything; say so once.
-            self._frames_warned = True
-            self.get_logger().warning(
-                f'odom is in frame {self._frames[TOPIC_ODOM]!r} but reference in '
-                f'{self._frames[TOPIC_REFERENCE]!r}: the tracking error mixes frames'
-            )
-        return _Input(sample, self.get_clock().now().nanoseconds)
+    def _accept(self, msg: Odometry, topic: str) -> None:
+        now_ns = self._now().nanoseconds
+        problem = odometry_problem(msg, self._quaternion_tolerance)
+        if problem is None and self._frame_id and msg.header.frame_id != self._frame_id:
+            problem = 'wrong frame', f'frame_id {msg.header.frame_id!r}, expected {self._frame_id!r}'
+        sample = odometry_sample(msg) if problem is None else None
+        last = self._inputs[topic]
+        if sample is not None:
+            if last is not None and sample.stamp_ns <= last.sample.stamp_ns:
+                problem = 'out-of-order or duplicate stamp', (
+                    f'stamp {sample.stamp_ns * 1e-9:.3f} s is not newer than the last accepted '
+                    f'{last.sample.stamp_ns * 1e-9:.3f} s'
+                )
+            elif sample.stamp_ns - now_ns > self._timeout_ns:
+                problem = 'stamp in the future', (
+                    f'stamp {sample.stamp_ns * 1e-9:.3f} s is {(sample.stamp_ns - now_ns) * 1e-9:.3f} s ahead '
+                    'of the node clock (> input_timeout_s)'
+                )
+        if problem is not None:
+            fault, detail = problem
+            self._counters.rejected[topic][fault] += 1
+            self._warnings.warn(f'{topic}: {fault}', f'rejected {topic}: {fault}: {detail}')
+            return
+        if last is not None and sample.stamp_ns - last.sample.stamp_ns <= self._timeout_ns:
+            # Between consecutive fresh messages only: after a gap the robot may have done anything.
+            dt_s = (sample.stamp_ns - last.sample.stamp_ns) * 1e-9
+            distance, angle = motion_residual(last.sample.pose, last.sample.twist, dt_s, sample.pose)
+            if distance > self._jump_distance_m or angle > self._jump_angle_rad:
+                self._warnings.warn(
+                    f'{topic} jumped',
+                    f'{topic} jumped by {distance:.3f} m and {angle:.3f} rad in {dt_s:.3f} s beyond what its '
+                    'twist explains (a teleport or relocalisation?); using it',
+                )
+        self._inputs[topic] = _Input(sample, now_ns)
 
     def _stale_reasons(self, now_ns: int) -> list[str]:
         reasons = []
-        for name, inp in ((TOPIC_ODOM, self._odom), (TOPIC_REFERENCE, self._reference)):
+        for name, inp in self._inputs.items():
             if inp is None:
                 reasons.append(f'no {name} received yet')
                 continue
             age_ns = now_ns - inp.received_ns
-            if age_ns < 0:
-                reasons.append(f'{name} received in the future (the clock jumped back)')
-            elif age_ns > self._timeout_ns:
-                reasons.append(f'{name} is stale ({age_ns * 1e-9:.2f} s > input_timeout_s)')
+            stamp_age_ns = now_ns - inp.sample.stamp_ns
+            if age_ns > self._timeout_ns:
+                reasons.append(f'{name} is stale (last accepted {age_ns * 1e-9:.2f} s ago > input_timeout_s)')
+            elif stamp_age_ns > self._timeout_ns:
+                reasons.append(f'{name} is delayed (its stamp is {stamp_age_ns * 1e-9:.2f} s old > input_timeout_s)')
         return reasons
 
     # --- the control step ------------------------------------------------------------------------
 
     def _on_timer(self) -> None:
-        now = self.get_clock().now()
+        now = self._now()
+        self._last_step_wall_ns = self._wall.now().nanoseconds
         reasons = self._stale_reasons(now.nanoseconds)
         if reasons:
             self._brake(now, reasons)
@@ -213,12 +303,11 @@ class ControllerNode(Node):
         self._counters.braking += 1
         never = self._odom is None or self._reference is None
         text = '; '.join(reasons)
-        if never:  # start-up: expected for a moment, not worth a warning
+        if never:  # start-up, or after a clock jump (warned already): expected for a moment
             self.get_logger().info(f'publishing zero commands: {text}', throttle_duration_sec=5.0)
-        else:
-            self.get_logger().warning(
-                f'braking to zero, adaptation frozen: {text}', throttle_duration_sec=_WARN_PERIOD_S
-            )
+        else:  # throttled per set of reasons, numbers left out: 'odom is stale', 'reference is delayed'
+            fault = '; '.join(r.split(' (')[0] for r in reasons)
+            self._warnings.warn(fault, f'braking to zero, adaptation frozen: {text}')
         self._was_fresh = False
         self._last_reasons = reasons
         state = self._state_values(error, None)
@@ -228,6 +317,23 @@ class ControllerNode(Node):
             e = tracking_error(self._odom.sample.pose, self._reference.sample.pose)
             state.update(x_e=e.x_e, y_e=e.y_e, theta_e=e.theta_e)
         self._publish(now, _ZERO, _ZERO_WHEELS, state)
+
+    def _on_watchdog(self) -> None:
+        """Wall clock: publish zero when control steps stopped (the node clock stalled) after they had run."""
+        if self._last_step_wall_ns is None:
+            return  # under use_sim_time, no /clock yet: nothing was ever commanded
+        idle_ns = self._wall.now().nanoseconds - self._last_step_wall_ns
+        if idle_ns <= self._timeout_ns:
+            return
+        source = '/clock has not advanced' if self.get_parameter('use_sim_time').value else 'the control timer stopped'
+        self._warnings.warn(
+            'clock stalled',
+            f'clock stalled: no control step for {idle_ns * 1e-9:.2f} s of wall time ({source}); publishing zero',
+        )
+        self._counters.braking += 1
+        self._was_fresh = False
+        self._last_reasons = ['clock stalled']
+        self._publish(self.get_clock().now(), _ZERO, _ZERO_WHEELS, self._state_values(None, None))
 
     def _state_values(self, error: TrackingError | None, step: ControlStep | None) -> dict[str, float]:
         est = step.estimates if step is not None else self._controller.estimates
@@ -279,7 +385,7 @@ class ControllerNode(Node):
     def _apply_parameters(self, changed: list[Parameter]) -> None:
         # Runs on the executor thread, so it falls between two control steps: atomic.
         values = params.values_of(self, self._specs)
-        self._timeout_ns = _seconds_to_ns(values['input_timeout_s'])
+        self._read_input_checks(values)
         config = params.controller_config_from_values(values)
         if config != self.config:
             self._controller.reconfigure(config)
@@ -315,9 +421,10 @@ class ControllerNode(Node):
             problems.append(f'w_bar inside the singularity band in {c.in_band} steps')
         if c.saturated:
             problems.append(f'saturated in {c.saturated} steps')
-        for topic, n in c.rejected.items():
-            if n:
-                problems.append(f'rejected {n} non-finite {topic} messages')
+        for topic, faults in c.rejected.items():
+            if faults:
+                kinds = ', '.join(f'{n} {fault}' for fault, n in faults.most_common())
+                problems.append(f'rejected {sum(faults.values())} {topic} messages ({kinds})')
         if problems:
             level = DiagnosticStatus.WARN
         est = self._controller.estimates
@@ -332,8 +439,8 @@ class ControllerNode(Node):
                 KeyValue(key='steps_braking', value=str(c.braking)),
                 KeyValue(key='steps_saturated', value=str(c.saturated)),
                 KeyValue(key='steps_in_singularity_band', value=str(c.in_band)),
-                KeyValue(key='rejected_odom', value=str(c.rejected[TOPIC_ODOM])),
-                KeyValue(key='rejected_reference', value=str(c.rejected[TOPIC_REFERENCE])),
+                KeyValue(key='rejected_odom', value=str(sum(c.rejected[TOPIC_ODOM].values()))),
+                KeyValue(key='rejected_reference', value=str(sum(c.rejected[TOPIC_REFERENCE].values()))),
                 KeyValue(key='v_hat', value=f'{est.v_hat:.6g}'),
                 KeyValue(key='omega_hat', value=f'{est.omega_hat:.6g}'),
             ],

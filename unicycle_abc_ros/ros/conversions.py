@@ -8,6 +8,7 @@ child (body) frame.
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 from collections.abc import Mapping, Sequence
@@ -23,6 +24,7 @@ from std_msgs.msg import Float64MultiArray, String
 from unicycle_abc_ros.contract import CONTROLLER_STATE_FIELDS
 from unicycle_abc_ros.core.controller import ControllerConfig, config_to_dict
 from unicycle_abc_ros.core.types import Pose2D, Twist2D, WheelSpeeds
+from unicycle_abc_ros.faults import OdomRecord
 
 __all__ = [
     'OdometrySample',
@@ -32,7 +34,10 @@ __all__ = [
     'controller_state_msg',
     'float64_array_msg',
     'ns_to_time_msg',
+    'odom_record',
+    'odometry_from_record',
     'odometry_msg',
+    'odometry_problem',
     'odometry_sample',
     'pose_covariance',
     'quaternion_from_yaw',
@@ -103,6 +108,63 @@ def odometry_sample(msg: Odometry) -> OdometrySample | None:
         return None
     pose = Pose2D(p.x, p.y, yaw_from_quaternion(q.x, q.y, q.z, q.w))
     return OdometrySample(pose, Twist2D(lin.x, ang.z), time_msg_to_ns(msg.header.stamp))
+
+
+def odometry_problem(msg: Odometry, quaternion_tolerance: float) -> tuple[str, str] | None:
+    """Why a controller must not use ``msg``, as ``(fault, detail)``; ``None`` when it is usable.
+
+    The fault names the field family: ``non-finite position``, ``non-finite orientation``,
+    ``non-finite twist`` (any of the three, or six, axes), or ``non-unit quaternion`` when
+    ``| |q| - 1 |`` exceeds ``quaternion_tolerance``. Within the tolerance the quaternion is
+    usable: :func:`yaw_from_quaternion` is homogeneous, so the yaw is that of ``q / |q|``.
+    """
+    p = msg.pose.pose.position
+    q = msg.pose.pose.orientation
+    lin = msg.twist.twist.linear
+    ang = msg.twist.twist.angular
+    for family, values in (
+        ('position', (p.x, p.y, p.z)),
+        ('orientation', (q.x, q.y, q.z, q.w)),
+        ('twist', (lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)),
+    ):
+        if not all(math.isfinite(v) for v in values):
+            return f'non-finite {family}', f'{family} {tuple(values)}'
+    norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
+    if not abs(norm - 1.0) <= quaternion_tolerance:
+        return 'non-unit quaternion', f'|q| = {norm:.4g}, more than quaternion_tolerance = {quaternion_tolerance:g} from 1'
+    return None
+
+
+def odom_record(msg: Odometry) -> OdomRecord:
+    """The fields of ``msg`` that :mod:`unicycle_abc_ros.faults` acts on."""
+    p = msg.pose.pose.position
+    q = msg.pose.pose.orientation
+    return OdomRecord(
+        time_msg_to_ns(msg.header.stamp),
+        msg.header.frame_id,
+        p.x,
+        p.y,
+        q.x,
+        q.y,
+        q.z,
+        q.w,
+        msg.twist.twist.linear.x,
+        msg.twist.twist.angular.z,
+    )
+
+
+def odometry_from_record(record: OdomRecord, template: Odometry) -> Odometry:
+    """A copy of ``template`` with the fields of ``record``; every other field is kept."""
+    msg = copy.deepcopy(template)
+    msg.header.stamp = ns_to_time_msg(record.stamp_ns)
+    msg.header.frame_id = record.frame_id
+    p = msg.pose.pose.position
+    q = msg.pose.pose.orientation
+    p.x, p.y = float(record.x), float(record.y)
+    q.x, q.y, q.z, q.w = float(record.qx), float(record.qy), float(record.qz), float(record.qw)
+    msg.twist.twist.linear.x = float(record.v)
+    msg.twist.twist.angular.z = float(record.omega)
+    return msg
 
 
 def pose_covariance(position_std: float, heading_std: float) -> list[float]:

@@ -24,7 +24,7 @@ from typing import Any, NamedTuple
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 
-from unicycle_abc_ros.contract import WHEEL_JOINTS
+from unicycle_abc_ros.contract import ODOM_FRAME, WHEEL_JOINTS
 from unicycle_abc_ros.core.controller import ControllerConfig
 from unicycle_abc_ros.core.laws import LAW_NAMES
 from unicycle_abc_ros.core.reference import (
@@ -243,9 +243,41 @@ def controller_shell_specs() -> list[ParamSpec]:
         ParamSpec(
             'input_timeout_s',
             0.5,
-            'odom or reference older than this on the node clock [s] brakes to zero and freezes '
-            'adaptation. Too short: braking on normal jitter; too long: driving blind after a sensor dies.',
+            'odom or reference older than this on the node clock [s], by receipt or by header stamp, brakes '
+            'to zero and freezes adaptation; also the wall-clock time without a control step (a stalled '
+            'clock) after which zeros are published. Too short: braking on normal jitter; too long: '
+            'driving blind after a sensor dies. Stamp ages need the publishers\' clocks in sync.',
             (1e-3, 60.0),
+        ),
+        ParamSpec(
+            'expected_frame_id',
+            ODOM_FRAME,
+            'header.frame_id that odom and reference must carry; other messages are rejected with a '
+            "warning. Wrong: every message is rejected and the robot never moves. Empty: no check, and a "
+            'pose in another frame is tracked as if it were in this one.',
+        ),
+        ParamSpec(
+            'quaternion_tolerance',
+            0.01,
+            'odom or reference whose orientation quaternion norm differs from 1 by more than this is '
+            'rejected; within it the quaternion is normalised. Too large: a corrupted orientation is '
+            'used; too small: float32 round-off in a driver rejects good messages.',
+            (1e-9, 1.0),
+        ),
+        ParamSpec(
+            'jump_warn_distance_m',
+            0.25,
+            'Warn that odom (or reference) jumped when a message lies farther than this [m] from where the '
+            'previous one, driven with its twist, predicts. Warning only: the message is used. Too small: '
+            'warnings on noisy odometry; too large: a relocalisation goes unreported.',
+            (1e-6, 1e6),
+        ),
+        ParamSpec(
+            'jump_warn_angle_rad',
+            0.5,
+            'Warn that odom (or reference) jumped when its yaw differs by more than this [rad] from the '
+            'prediction of the previous message. Warning only, as jump_warn_distance_m.',
+            (1e-6, 3.2),
         ),
         ParamSpec(
             'stamped_cmd_vel',

@@ -17,26 +17,22 @@ played.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 from pathlib import Path
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.exceptions import ParameterException, ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from unicycle_abc_ros.analysis.bag_reader import iter_raw_messages
-from unicycle_abc_ros.errors import ConfigError, UnicycleAbcError
-from unicycle_abc_ros.ros import params
+from unicycle_abc_ros.errors import ConfigError
+from unicycle_abc_ros.ros import params, spin_until_signalled
 from unicycle_abc_ros.ros.recorder_node import message_class, qos_to_rclpy
 
 __all__ = ['PlayerNode', 'main', 'player_specs']
@@ -186,29 +182,7 @@ def main(args: list[str] | None = None) -> int:
         overrides = _cli_overrides(remove_ros_args(argv)[1:])
     except SystemExit as exc:
         return int(exc.code or 0)
-    stopped: list[int] = []
-    previous = {s: signal.signal(s, lambda signum, frame: stopped.append(signum)) for s in (signal.SIGINT, signal.SIGTERM)}
-    node = None
-    code = 0
-    try:
-        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-        node = PlayerNode(parameter_overrides=overrides)
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while not stopped and not node.finished.done() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (UnicycleAbcError, ParameterException) as err:
-        print(f'player: error: {err}', file=sys.stderr)
-        code = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-    return code
+    return spin_until_signalled('player', lambda: PlayerNode(parameter_overrides=overrides), argv, finished=lambda node: node.finished.done())
 
 
 if __name__ == '__main__':

@@ -38,20 +38,15 @@ import argparse
 import functools
 import importlib
 import os
-import signal
 import sys
 import time
 from datetime import datetime
 from pathlib import Path
 
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.rosbag2.errors import WriterError
@@ -59,8 +54,8 @@ from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.typesys import Stores, get_typestore
 
 from unicycle_abc_ros.contract import DEFAULT_RECORD_TOPICS
-from unicycle_abc_ros.errors import BagError, ConfigError, UnicycleAbcError
-from unicycle_abc_ros.ros import params
+from unicycle_abc_ros.errors import BagError, ConfigError
+from unicycle_abc_ros.ros import params, spin_until_signalled
 
 __all__ = [
     'BagWriter',
@@ -464,33 +459,7 @@ def main(args: list[str] | None = None) -> int:
         overrides = _cli_overrides(remove_ros_args(argv)[1:])
     except SystemExit as exc:  # argparse: --help or a usage error
         return int(exc.code or 0)
-    stopped: list[int] = []
-    previous = {s: signal.signal(s, lambda signum, frame: stopped.append(signum)) for s in (signal.SIGINT, signal.SIGTERM)}
-    node = None
-    code = 0
-    try:
-        # rclpy's own handlers would raise KeyboardInterrupt inside a write; ours only set a flag,
-        # which the spin loop checks between callbacks.
-        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-        node = RecorderNode(parameter_overrides=overrides)
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while not stopped and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-        if stopped:
-            node.get_logger().info(f'{signal.Signals(stopped[0]).name}: closing the bag')
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (UnicycleAbcError, ParameterException) as err:
-        print(f'recorder: error: {err}', file=sys.stderr)
-        code = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-    return code
+    return spin_until_signalled('recorder', lambda: RecorderNode(parameter_overrides=overrides), argv)
 
 
 if __name__ == '__main__':
