@@ -221,7 +221,13 @@ def test_sequence_gaps_count_exactly_the_messages_missing_from_the_bag(ros, spaw
     _spin(ex, 1.0)
     assert rec.stop(signal.SIGINT, timeout=15.0) == 0
     log = rec.log_path.read_text()
-    recorded = len(_raw_by_topic(bag)['/chatter'])
+    with AnyReader([bag]) as r:
+        texts = [r.deserialize(raw, c.msgtype).data for c, _, raw in r.messages()]
+    recorded = len(texts)
     assert recorded < n + 1, 'nothing was dropped: the test did not exercise the counter'
-    assert f'dropped: /chatter {n + 1 - recorded}' in log
+    # Messages are numbered 0 ('first') to n ('burst n-1'). A loss is visible only once a later
+    # message arrives, so what can be counted is every gap up to the last recorded number L:
+    # (L + 1) - recorded. On an idle machine L = n (depth 1 always keeps the newest).
+    last = 0 if texts[-1] == 'first' else int(texts[-1].split()[1]) + 1
+    assert f'dropped: /chatter {last + 1 - recorded}' in log
     assert 'publication sequence gap' in log
