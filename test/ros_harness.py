@@ -1,15 +1,13 @@
 """Helpers for tests that start nodes: isolated DDS environments and node processes ended by PID.
 
 Every process gets its own ``ROS_DOMAIN_ID``, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and
-the project's Fast DDS profile (loopback UDPv4 + SHM only), so no packet leaves the machine.
+the project's Fast DDS profile (loopback UDPv4 + SHM only), so no packet leaves the machine
+(see :mod:`unicycle_abc_ros.dds`).
 """
 
 from __future__ import annotations
 
-import fcntl
-import itertools
 import os
-import tempfile
 import signal
 import subprocess
 import sys
@@ -17,56 +15,33 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from unicycle_abc_ros import dds
+from unicycle_abc_ros.dds import DomainLease, acquire_domain_id
+
 REPO = Path(__file__).resolve().parents[1]
-DDS_PROFILE = REPO / 'config' / 'fastdds_localhost.xml'
+DDS_PROFILE = dds.profile_path()
 BIN = Path(sys.executable).parent
 
-# Domain ids 1..100. Each one in use is held under an exclusive flock, so two suites (or a suite
-# and a benchmark) running at once on this machine never share a domain.
-_domain_ids = itertools.count((os.getpid() % 50) * 2)
-_LOCK_DIR = Path(tempfile.gettempdir()) / 'unicycle_abc_ros_domain_locks'
-_held: dict[int, object] = {}
+# Domain ids in use are held under an exclusive flock, so two suites (or a suite and a
+# benchmark) running at once on this machine never share a domain.
+_leases: dict[int, DomainLease] = {}
 
 
 def next_domain_id() -> int:
     """A domain id that no other process of this machine holds; held until :func:`release_domain_id`."""
-    _LOCK_DIR.mkdir(exist_ok=True)
-    start = next(_domain_ids)
-    for i in range(100):
-        domain = 1 + (start + i) % 100
-        if domain in _held:
-            continue
-        handle = (_LOCK_DIR / f'{domain}.lock').open('w')
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            handle.close()
-            continue
-        _held[domain] = handle
-        return domain
-    msg = 'all ROS domain ids 1..100 are held by other test processes on this machine'
-    raise RuntimeError(msg)
+    lease = acquire_domain_id(skip=set(_leases))
+    _leases[lease.domain_id] = lease
+    return lease.domain_id
 
 
 def release_domain_id(domain: int) -> None:
-    handle = _held.pop(domain, None)
-    if handle is not None:
-        handle.close()  # closing drops the flock
+    lease = _leases.pop(domain, None)
+    if lease is not None:
+        lease.release()
 
 
 def ros_env(domain_id: int, **extra: str) -> dict[str, str]:
-    env = dict(os.environ)
-    env.update(
-        ROS_DOMAIN_ID=str(domain_id),
-        ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-        FASTDDS_DEFAULT_PROFILES_FILE=str(DDS_PROFILE),
-        # Jazzy ships Fast DDS 2.14, which reads only the FASTRTPS_ name of this variable.
-        FASTRTPS_DEFAULT_PROFILES_FILE=str(DDS_PROFILE),
-        RMW_IMPLEMENTATION='rmw_fastrtps_cpp',
-        PYTHONUNBUFFERED='1',
-    )
-    env.update(extra)
-    return env
+    return dds.ros_env(domain_id, **extra)
 
 
 def executable(name: str) -> str:

@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -33,6 +32,7 @@ from typing import NamedTuple
 from unicycle_abc_ros.core.geometry import robot_pose_from_error, tracking_error
 from unicycle_abc_ros.core.kinematics import integrate_unicycle
 from unicycle_abc_ros.core.types import Pose2D, TrackingError
+from unicycle_abc_ros.dds import DomainLease, acquire_domain_id
 
 __all__ = [
     'PAPER',
@@ -202,16 +202,23 @@ def extra_processes(args: argparse.Namespace) -> list[ProcessSpec]:
     return specs
 
 
-def find_free_domain_id(attempts: int = 6, listen_s: float = 0.4) -> int:
-    """A ROS domain id in 1..100 on which no other participant on this machine is heard."""
+def find_free_domain_id(attempts: int = 6, listen_s: float = 0.4) -> tuple[int, DomainLease | None]:
+    """A ROS domain id in 1..100 that no process of ours holds and on which no participant is heard.
+
+    The id is held (a flock, see :mod:`unicycle_abc_ros.dds`) until the returned lease is released,
+    so a test suite or benchmark started meanwhile picks another one.
+    """
     import rclpy
     from rclpy.context import Context
     from rclpy.node import Node
 
-    candidates = random.sample(range(1, 101), attempts)
-    for domain_id in candidates:
+    tried: set[int] = set()
+    lease = None
+    for _ in range(attempts):
+        lease = acquire_domain_id(skip=tried)
+        tried.add(lease.domain_id)
         ctx = Context()
-        rclpy.init(context=ctx, domain_id=domain_id)
+        rclpy.init(context=ctx, domain_id=lease.domain_id)
         try:
             node = Node('_domain_probe', context=ctx, start_parameter_services=False)
             deadline = time.monotonic() + listen_s
@@ -223,8 +230,9 @@ def find_free_domain_id(attempts: int = 6, listen_s: float = 0.4) -> int:
         finally:
             rclpy.shutdown(context=ctx)
         if not busy:
-            return domain_id
-    return candidates[-1]
+            return lease.domain_id, lease
+        lease.release()
+    return lease.domain_id, None
 
 
 # --- observer ------------------------------------------------------------------------------------
@@ -395,7 +403,11 @@ def run(args: argparse.Namespace) -> int:
     for key, val in child_env(0).items():
         if key in ('ROS_AUTOMATIC_DISCOVERY_RANGE', *_PROFILE_VARIABLES):
             os.environ.setdefault(key, val)
-    domain_id = args.domain_id if args.domain_id is not None else find_free_domain_id()
+    lease = None
+    if args.domain_id is not None:
+        domain_id = args.domain_id
+    else:
+        domain_id, lease = find_free_domain_id()
     env = child_env(domain_id)
     log_dir = Path(tempfile.mkdtemp(prefix='unicycle_demo_'))
     sim = not args.real_time
@@ -468,6 +480,8 @@ def run(args: argparse.Namespace) -> int:
         for child in reversed(children):
             child.stop()
         rclpy.try_shutdown(context=ctx)
+        if lease is not None:
+            lease.release()
     return code
 
 
