@@ -64,7 +64,8 @@ def test_player_publishes_selected_topics_with_clock_at_twice_the_speed(ros, spa
     node.create_subscription(String, 'controller_config', config.append, LATCHED, raw=True)
     node.create_subscription(Clock, '/clock', lambda m: clock.append(m.clock.sec * 10**9 + m.clock.nanosec), 1000)
 
-    player = spawn('player', str(bag), '--topics', 'odom', 'controller_config', '--rate', '2', '--delay', '1.5')
+    player = spawn('player', str(bag), '--topics', 'odom', 'controller_config', '--rate', '2', '--delay', '0.5',
+                   '--ros-args', '-p', 'wait_for_subscribers:=1')  # the test node subscribes both
     done = wait_until(lambda: not player.alive(), 30.0, spin=lambda: ex.spin_once(timeout_sec=0.02))
     assert done, 'player did not finish'
     end = time.monotonic() + 0.5
@@ -116,8 +117,10 @@ def test_controller_runs_against_a_played_bag_and_reproduces_its_commands(ros, s
     node.create_subscription(Twist, 'cmd_vel', lambda m: got.append((m.linear.x, m.angular.z)), qos_profile_sensor_data)
     controller = spawn('controller', '--ros-args', '-p', 'use_sim_time:=true')
     assert wait_until(lambda: node.count_publishers('cmd_vel') > 0, 20.0, spin=lambda: ex.spin_once(0.05))
-    # /clock at 400 Hz of wall time = 200 Hz of bag time, so no 10 ms control tick is skipped.
-    player = spawn('player', str(live), '--topics', 'odom', 'reference', '--rate', '2.0', '--ros-args', '-p', 'clock_hz:=400.0')
+    # /clock at 400 Hz of wall time = 200 Hz of bag time, so no 10 ms control tick is skipped; the
+    # bag starts only once the controller subscribes both topics (else it misses the start).
+    player = spawn('player', str(live), '--topics', 'odom', 'reference', '--rate', '2.0',
+                   '--ros-args', '-p', 'clock_hz:=400.0', '-p', 'wait_for_subscribers:=1')  # fmt: skip
     assert wait_until(lambda: not player.alive(), 90.0, spin=lambda: ex.spin_once(0.05)), 'player did not finish'
     ex.spin_once(0.2)
     moving = [v for v, _ in got if abs(v) > 1e-9]

@@ -67,12 +67,22 @@ def player_specs() -> list[params.ParamSpec]:
             (1.0, 1000.0), read_only=True,
         ),
         params.ParamSpec(
+            'wait_for_subscribers', 0,
+            'Hold playback (and /clock) until every played topic has at least this many subscribers, '
+            'for at most 30 s; then start_delay_s runs. 0: do not wait. With too few, a consumer that '
+            'is discovered late misses the start of the bag.',
+            (0, 100), read_only=True,
+        ),
+        params.ParamSpec(
             'start_delay_s', 1.0,
             'Wall time to wait before the first message, so that subscribers can be discovered; with '
             'too little, the first messages reach no one.',
             (0.0, 60.0), read_only=True,
         ),
     ]  # fmt: skip
+
+
+_SUBSCRIBER_WAIT_S = 30.0  # [s, wall], cap on wait_for_subscribers
 
 
 class PlayerNode(Node):
@@ -107,7 +117,10 @@ class PlayerNode(Node):
             self._pubs[name] = self.create_publisher(message_class(info.msgtype), name.lstrip('/'), qos)
         self._clock_pub = self.create_publisher(ClockMsg, '/clock', _CLOCK_QOS) if values['clock'] else None
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._wall_start = self._steady.now().nanoseconds + round(values['start_delay_s'] * 1e9)
+        self._start_delay_ns = round(values['start_delay_s'] * 1e9)
+        self._wait_for = int(values['wait_for_subscribers'])
+        self._wait_deadline = self._steady.now().nanoseconds + round(_SUBSCRIBER_WAIT_S * 1e9)
+        self._wall_start = None if self._wait_for else self._steady.now().nanoseconds + self._start_delay_ns
         self._bag_start = summary.start_ns
         self._next = next(self._messages, None)
         self.published = 0
@@ -121,6 +134,13 @@ class PlayerNode(Node):
         if self.finished.done():
             return
         wall = self._steady.now().nanoseconds
+        if self._wall_start is None:
+            ready = all(pub.get_subscription_count() >= self._wait_for for pub in self._pubs.values())
+            if not ready and wall < self._wait_deadline:
+                return
+            if not ready:
+                self.get_logger().warning(f'fewer than {self._wait_for} subscribers after {_SUBSCRIBER_WAIT_S:g} s: playing anyway')
+            self._wall_start = wall + self._start_delay_ns
         if wall < self._wall_start:
             return
         # Bag time now; it stops at the last message, so /clock never runs past the recording.
