@@ -26,7 +26,7 @@ test: $(STAMP)
 	$(PY) -m pytest
 
 bench: $(STAMP)
-	$(PY) -m unicycle_abc_ros.bench
+	$(PY) -m unicycle_abc_ros.bench --out BENCHMARKS.md --notes unicycle_abc_ros/bench/notes.md
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache

@@ -1,10 +1,10 @@
 """Benchmark 3: the live control loop over DDS (rate, jitter, CPU, odom-to-command latency).
 
 For each loop rate it starts the real ``plant``, ``reference`` and ``controller`` processes, plus a
-*probe* process that subscribes ``cmd_vel`` (TwistStamped), ``controller_state`` and ``odom`` raw
-and keeps, per message, the middleware's receive timestamp and the header stamp. The plant runs
-on wall time (no ``/clock``), so the odom header stamp, the controller's stamps and the receive
-timestamps all read one clock (CLOCK_REALTIME).
+*probe* process that subscribes ``cmd_vel`` (TwistStamped) and ``controller_state`` raw and keeps,
+per message, the middleware's receive timestamp and the header stamp. The plant runs on wall time
+(no ``/clock``), so the odom header stamp, the controller's stamps and the receive timestamps all
+read one clock (CLOCK_REALTIME). The plant runs ``BEAT_HZ`` slower than the controller, see there.
 
 * **Rate and jitter**: ``cmd_vel`` receive timestamps in the window; jitter is ``|period - 1/R|``.
 * **CPU**: ``utime + stime`` of each process from ``/proc/<pid>/stat`` over the window, in % of one core.
@@ -15,11 +15,13 @@ timestamps all read one clock (CLOCK_REALTIME).
 Baselines, same run, same rates: a bare rclpy timer node publishing a ``std_msgs/Header`` (what
 rclpy itself holds), and a raw echo (pinger -> echo node -> probe), which is the same two DDS
 hops through a Python process that odom -> controller -> probe takes, with no waiting and no law.
+The bare timer's own baseline is a paced ``time.sleep`` loop in the bench process (no ROS).
 
 The controller runs once as the installed executable (``rclpy.spin``: SingleThreadedExecutor) and
-once in this module's launcher with ``rclpy.experimental.events_executor.EventsExecutor``; at one
-rate also odom-triggered (the step runs on odom arrival instead of on the timer), to show what the
-timer-driven design costs in latency.
+once in this module's launcher with ``rclpy.experimental.events_executor.EventsExecutor``; at 500 Hz
+also odom-triggered (the step runs on odom arrival instead of on the timer), to show what the
+timer-driven design costs in latency, and, where this user may, once more with every process under
+SCHED_FIFO (``chrt -f 10``), to show what the code does when the OS lets it run on time.
 
 This module doubles as the launcher of those helper processes:
 ``python -m unicycle_abc_ros.bench.loop {probe,pinger,echo,controller} ...``.
@@ -28,6 +30,8 @@ This module doubles as the launcher of those helper processes:
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
 import itertools
 import os
 import select
@@ -42,53 +46,52 @@ from pathlib import Path
 import numpy as np
 
 from unicycle_abc_ros.bench.stats import Figure, Sample
+from unicycle_abc_ros.dds import acquire_domain_id, ros_env
 from unicycle_abc_ros.paths import config_file
 
-__all__ = ['NodeProc', 'bench_loop', 'cpu_seconds', 'next_domain_id', 'ros_env']
+__all__ = ['NodeProc', 'bench_loop', 'cpu_seconds', 'executable']
 
 # --- processes ---------------------------------------------------------------------------------
 
 BIN = Path(sys.executable).parent
-# Domain ids 1..101 (the ports of higher ids fall into the ephemeral range), offset from the test
-# harness's sequence (which starts at (pid % 50) * 2) so that a bench inside pytest meets no test.
-_domain_ids = itertools.count((os.getpid() % 50) * 2 + 51)
 _STOP_TIMEOUT_S = 5.0
-
-
-def next_domain_id() -> int:
-    return 1 + next(_domain_ids) % 101
-
-
-def ros_env(domain_id: int) -> dict[str, str]:
-    """Environment of every process the benchmarks start: own domain, DDS on loopback/SHM only."""
-    profile = str(config_file('fastdds_localhost.xml'))
-    env = dict(os.environ)
-    env.update(
-        ROS_DOMAIN_ID=str(domain_id),
-        ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-        FASTDDS_DEFAULT_PROFILES_FILE=profile,
-        FASTRTPS_DEFAULT_PROFILES_FILE=profile,  # the only name Jazzy's Fast DDS 2.14 reads
-        RMW_IMPLEMENTATION='rmw_fastrtps_cpp',
-        PYTHONUNBUFFERED='1',
-    )
-    return env
+#: The plant runs this much slower than the controller [Hz], so that the phase between an odom
+#: message and the controller's next tick sweeps the whole period every 1 / BEAT_HZ seconds, as it
+#: does between any two unsynchronised clocks. With equal rates the phase would stay frozen at
+#: whatever the start order gave, and the latency would be a random number between the processing
+#: time and the processing time plus one period.
+BEAT_HZ = 0.5
 
 
 class NodeProc:
-    """A process started by a benchmark, ended by its PID: SIGINT, then SIGKILL after a bound."""
+    """A process started by a benchmark, ended by its PID: SIGINT, then SIGKILL after a bound.
 
-    def __init__(self, name: str, argv: Sequence[str], env: dict[str, str], log_dir: Path, pipe: bool = False) -> None:
+    With ``pipe`` its stdout is read here (``wait_line``, ``next_line``); with ``stdin`` it takes
+    lines from ``send``. Everything else it writes goes to ``<log_dir>/<name>.log``.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        argv: Sequence[str],
+        env: dict[str, str],
+        log_dir: Path,
+        pipe: bool = False,
+        stdin: bool = False,
+    ) -> None:
         self.name = name
         self.log_path = log_dir / f'{name}.log'
         self._log = self.log_path.open('wb')
         self.proc = subprocess.Popen(
             list(argv),
             env=env,
+            stdin=subprocess.PIPE if stdin else subprocess.DEVNULL,
             stdout=subprocess.PIPE if pipe else self._log,
             stderr=self._log,
             start_new_session=True,
         )
         self._buf = b''
+        self._eof = False
 
     @property
     def pid(self) -> int:
@@ -97,20 +100,42 @@ class NodeProc:
     def alive(self) -> bool:
         return self.proc.poll() is None
 
-    def wait_line(self, text: str, timeout_s: float) -> bool:
-        """Wait (bounded) until the process prints a line containing ``text`` on its piped stdout."""
-        deadline = time.monotonic() + timeout_s
+    def _fill(self, deadline: float) -> bool:
+        """Read what stdout has, waiting until ``deadline`` at most; False at end of file."""
+        if self._eof:
+            return False
         fd = self.proc.stdout.fileno()
-        while time.monotonic() < deadline:
-            if text.encode() in self._buf:
-                return True
-            ready, _, _ = select.select([fd], [], [], max(0.0, min(0.2, deadline - time.monotonic())))
-            if ready:
-                chunk = os.read(fd, 65536)
-                if not chunk:
-                    return False  # exited
-                self._buf += chunk
+        ready, _, _ = select.select([fd], [], [], max(0.0, min(0.2, deadline - time.monotonic())))
+        if ready:
+            chunk = os.read(fd, 65536)
+            if not chunk:
+                self._eof = True
+                return False
+            self._buf += chunk
+        return True
+
+    def wait_line(self, text: str, timeout_s: float) -> bool:
+        """Wait (bounded) until the process has printed ``text`` on its piped stdout."""
+        deadline = time.monotonic() + timeout_s
+        while text.encode() not in self._buf and time.monotonic() < deadline:
+            if not self._fill(deadline):
+                break
         return text.encode() in self._buf
+
+    def next_line(self, timeout_s: float) -> str | None:
+        """The next whole line not yet taken from stdout, waiting (bounded) for it; None on timeout or exit."""
+        deadline = time.monotonic() + timeout_s
+        while b'\n' not in self._buf and time.monotonic() < deadline:
+            if not self._fill(deadline):
+                break
+        if b'\n' not in self._buf:
+            return None
+        line, self._buf = self._buf.split(b'\n', 1)
+        return line.decode(errors='replace')
+
+    def send(self, line: str) -> None:
+        self.proc.stdin.write(line.encode() + b'\n')
+        self.proc.stdin.flush()
 
     def stop(self, timeout_s: float = _STOP_TIMEOUT_S) -> int | None:
         if self.alive():
@@ -120,8 +145,10 @@ class NodeProc:
             except subprocess.TimeoutExpired:
                 os.kill(self.proc.pid, signal.SIGKILL)
                 self.proc.wait(timeout=timeout_s)
-        if self.proc.stdout is not None:
-            self.proc.stdout.close()
+        for stream in (self.proc.stdin, self.proc.stdout):
+            if stream is not None:
+                with contextlib.suppress(OSError):  # a pipe the process already broke
+                    stream.close()
         self._log.close()
         return self.proc.returncode
 
@@ -165,19 +192,33 @@ def _make_executor(kind: str):
     return SingleThreadedExecutor()
 
 
-def _spin(node, executor_kind: str, stopped: list[int] | None = None) -> None:
-    """Spin ``node``; with ``stopped``, until a signal lands in it (our handler), else until SIGINT."""
+def _init_rclpy(args: list[str] | None = None) -> list[int]:
+    """``rclpy.init`` with our own SIGINT/SIGTERM handlers, which only record the signal."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    stopped: list[int] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, frame: stopped.append(signum))
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    return stopped
+
+
+def _spin(node, executor_kind: str, stopped: list[int]) -> None:
+    """Spin ``node`` with one executor until a signal lands in ``stopped``.
+
+    A ``spin_once`` loop, for both executors: it is what ``rclpy.spin`` does for the
+    SingleThreadedExecutor, and ``EventsExecutor.spin()`` of rclpy 7.1.5 runs no callback at all
+    here (it busy-waits and ignores SIGINT; ``spin_once`` and ``spin_until_future_complete`` work).
+    """
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
     executor = _make_executor(executor_kind)
     executor.add_node(node)
     try:
-        if stopped is None:
-            executor.spin()
-        else:
-            while not stopped and rclpy.ok():
-                executor.spin_once(timeout_sec=0.05)
+        while not stopped and rclpy.ok():
+            executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -190,12 +231,21 @@ def _run_controller(args: argparse.Namespace, ros_args: list[str]) -> int:
 
     from unicycle_abc_ros.ros.controller_node import ControllerNode
 
-    rclpy.init(args=['controller', *ros_args])
+    stopped = _init_rclpy(['controller', *ros_args])
     node = None
+    profile = None
     try:
         node = _odom_triggered(ControllerNode)() if args.trigger == 'odom' else ControllerNode()
-        _spin(node, args.executor)
+        if args.profile:
+            import cProfile
+
+            profile = cProfile.Profile()
+            profile.enable()
+        _spin(node, args.executor, stopped)
     finally:
+        if profile is not None:
+            profile.disable()
+            profile.dump_stats(args.profile)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
@@ -206,7 +256,7 @@ def _odom_triggered(base: type) -> type:
     """Prototype of an odom-triggered step: no rate timer, the step runs in the odom callback.
 
     Only for measuring what the timer costs in latency; the law still integrates dt = 1/rate_hz,
-    which equals the plant's period here.
+    within 0.1 % of the plant's period here.
     """
 
     class OdomTriggered(base):
@@ -230,7 +280,7 @@ def _run_pinger(args: argparse.Namespace) -> int:
     from rclpy.node import Node
     from std_msgs.msg import Header
 
-    rclpy.init()
+    stopped = _init_rclpy()
     node = Node('bench_pinger')
     pub = node.create_publisher(Header, 'ping', 10)
     clock = node.get_clock()
@@ -242,7 +292,7 @@ def _run_pinger(args: argparse.Namespace) -> int:
 
     node.create_timer(1.0 / args.rate, tick)
     try:
-        _spin(node, args.executor)
+        _spin(node, args.executor, stopped)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
@@ -256,13 +306,14 @@ def _run_echo(args: argparse.Namespace) -> int:
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Header
 
-    rclpy.init()
+    stopped = _init_rclpy()
     node = Node('bench_echo')
     pub = node.create_publisher(Header, 'pong', 10)
     # Best effort as the controller's inputs are, so that the hop is the same kind.
-    node.create_subscription(Header, 'ping', pub.publish, QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
+    best_effort = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
+    node.create_subscription(Header, 'ping', pub.publish, best_effort, raw=True)
     try:
-        _spin(node, args.executor)
+        _spin(node, args.executor, stopped)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
@@ -271,8 +322,8 @@ def _run_echo(args: argparse.Namespace) -> int:
 
 _PROBE_TOPICS = {
     # topic: (message type, what it is for)
-    'loop': {'cmd_vel': 'geometry_msgs/msg/TwistStamped', 'controller_state': 'sensor_msgs/msg/JointState',
-             'odom': 'nav_msgs/msg/Odometry'},
+    # Not odom: every subscription costs the probe CPU that the loop under test then lacks.
+    'loop': {'cmd_vel': 'geometry_msgs/msg/TwistStamped', 'controller_state': 'sensor_msgs/msg/JointState'},
     'base': {'ping': 'std_msgs/msg/Header', 'pong': 'std_msgs/msg/Header'},
 }  # fmt: skip
 
@@ -284,12 +335,8 @@ def _run_probe(args: argparse.Namespace) -> int:
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rclpy.serialization import deserialize_message
-    from rclpy.signals import SignalHandlerOptions
 
-    stopped: list[int] = []
-    signal.signal(signal.SIGINT, lambda signum, frame: stopped.append(signum))
-    signal.signal(signal.SIGTERM, lambda signum, frame: stopped.append(signum))
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    stopped = _init_rclpy()
     node = rclpy.create_node('bench_probe')
     topics = _PROBE_TOPICS[args.mode]
     classes = {}
@@ -313,7 +360,7 @@ def _run_probe(args: argparse.Namespace) -> int:
             ready_timer.cancel()
 
     ready_timer = node.create_timer(0.05, ready_check)
-    _spin(node, 'single', stopped)
+    _spin(node, 'single', stopped)  # the EventsExecutor cannot take raw messages with their info
     out: dict[str, np.ndarray] = {}
     for topic, rows in got.items():
         recv = np.array([r for r, _ in rows], dtype=np.int64)
@@ -348,6 +395,7 @@ def helper_main(argv: list[str] | None = None) -> int:
     c = sub.add_parser('controller', help='ControllerNode spun by --executor (then --ros-args ...)')
     c.add_argument('--executor', choices=('single', 'events'), default='single')
     c.add_argument('--trigger', choices=('timer', 'odom'), default='timer')
+    c.add_argument('--profile', metavar='FILE', help='cProfile the spin loop into FILE (for notes.md)')
     for role in ('pinger', 'echo'):
         s = sub.add_parser(role)
         s.add_argument('--executor', choices=('single', 'events'), default='single')
@@ -367,30 +415,29 @@ def helper_main(argv: list[str] | None = None) -> int:
 class Window:
     """What one configuration measured: per-chunk statistics and CPU per process."""
 
-    def __init__(self, chunks: dict[str, list[float]], cpu: dict[str, float], info: dict[str, float]) -> None:
+    def __init__(self, chunks: dict[str, list[float]], cpu: dict[str, list[float]], info: dict[str, float]) -> None:
         self.chunks = chunks  # figure key -> one value per chunk of the window
-        self.cpu = cpu  # process name -> % of one core over the window
+        self.cpu = cpu  # process name -> % of one core, per chunk
         self.info = info  # whole-window extras (counts, decomposition)
 
 
-def _chunk_stats(recv: np.ndarray, t0: int, t1: int, n_chunks: int, rate: float) -> dict[str, list[float]]:
+def _chunk_stats(recv: np.ndarray, edges: np.ndarray, rate: float) -> dict[str, list[float]]:
+    """Rate [Hz] and period jitter ``|period - 1/rate|`` p50/p99/max [ms] of ``recv`` [ns] per chunk."""
     period_ns = 1e9 / rate
-    edges = np.linspace(t0, t1, n_chunks + 1)
     out: dict[str, list[float]] = {'rate': [], 'jit50': [], 'jit99': [], 'jitmax': []}
     for a, b in itertools.pairwise(edges):
-        r = recv[(recv >= a) & (recv < b)]
+        r = np.sort(recv[(recv >= a) & (recv < b)])
         out['rate'].append(len(r) / ((b - a) * 1e-9))
         if len(r) < 3:
             continue
-        jit = np.abs(np.diff(r) - period_ns) * 1e-6  # [ms]
+        jit = np.abs(np.diff(r) - period_ns) * 1e-6
         out['jit50'].append(float(np.percentile(jit, 50)))
         out['jit99'].append(float(np.percentile(jit, 99)))
         out['jitmax'].append(float(jit.max()))
     return out
 
 
-def _latency_chunks(recv: np.ndarray, lat_ms: np.ndarray, t0: int, t1: int, n_chunks: int) -> dict[str, list[float]]:
-    edges = np.linspace(t0, t1, n_chunks + 1)
+def _latency_chunks(recv: np.ndarray, lat_ms: np.ndarray, edges: np.ndarray) -> dict[str, list[float]]:
     out: dict[str, list[float]] = {'lat50': [], 'lat99': []}
     for a, b in itertools.pairwise(edges):
         v = lat_ms[(recv >= a) & (recv < b)]
@@ -400,11 +447,41 @@ def _latency_chunks(recv: np.ndarray, lat_ms: np.ndarray, t0: int, t1: int, n_ch
     return out
 
 
+def _paced_sleep(duration_s: float, rate: float, wakes: list[int]) -> None:
+    """Sleep ``duration_s`` in steps of 1/rate on absolute deadlines; append each wake-up (wall clock [ns])."""
+    period = 1.0 / rate
+    start = time.monotonic()
+    k = 1
+    while k * period <= duration_s:
+        delay = start + k * period - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        wakes.append(time.time_ns())
+        k += 1
+
+
+def machine_ticks() -> tuple[int, int]:
+    """(busy, total) clock ticks of all cores so far, from the first line of /proc/stat."""
+    fields = [int(v) for v in Path('/proc/stat').read_text().split('\n', 1)[0].split()[1:]]
+    idle = fields[3] + fields[4]  # idle + iowait
+    return sum(fields[:8]) - idle, sum(fields[:8])
+
+
+def _foreign_cpu(first, last) -> float:
+    """CPU the whole machine was busy with, minus our processes, over the window [% of one core]."""
+    (busy0, total0), (busy1, total1) = first[3], last[3]
+    wall = last[1] - first[1]
+    machine = 100.0 * (os.cpu_count() or 1) * (busy1 - busy0) / max(1, total1 - total0)
+    ours = sum(100.0 * (last[2][n] - first[2][n]) / wall for n in first[2])
+    return max(0.0, machine - ours)  # tick granularity can make the difference slightly negative
+
+
 def _loop_latency(d) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(cmd receive time, odom stamp -> cmd receipt [ms], odom stamp -> cmd stamp [ms]) per fresh command."""
-    state = dict(zip(d['controller_state_stamp'].tolist(), zip(d['controller_state_odom'], d['controller_state_fresh'])))
+    odom_fresh = zip(d['controller_state_odom'], d['controller_state_fresh'], strict=True)
+    state = dict(zip(d['controller_state_stamp'].tolist(), odom_fresh, strict=True))
     recv, lat, wait = [], [], []
-    for r, s in zip(d['cmd_vel_recv'].tolist(), d['cmd_vel_stamp'].tolist()):
+    for r, s in zip(d['cmd_vel_recv'].tolist(), d['cmd_vel_stamp'].tolist(), strict=True):
         hit = state.get(s)
         if hit is None or not hit[1] >= 1.0 or not hit[0] > 0:
             continue
@@ -415,74 +492,100 @@ def _loop_latency(d) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.array(recv, dtype=np.int64), np.array(lat), np.array(wait)
 
 
-def run_config(variant: str, rate: float, window_s: float, n_chunks: int, log_root: Path) -> Window:
+def run_config(
+    variant: str,
+    rate: float,
+    window_s: float,
+    n_chunks: int,
+    log_root: Path,
+    controller_args: Sequence[str] = (),
+    prefix: Sequence[str] = (),
+) -> Window:
     """Start one configuration, measure ``window_s`` seconds, end every process; see the module docstring.
 
     ``variant``: ``base`` (pinger + echo), ``single`` (controller executable), ``events`` (launcher,
-    EventsExecutor), ``events_odom`` (launcher, EventsExecutor, odom-triggered step).
+    EventsExecutor), ``events_odom`` (launcher, EventsExecutor, odom-triggered step), ``single_launcher``
+    (launcher, SingleThreadedExecutor). ``controller_args`` go to the launcher (e.g. ``--profile FILE``);
+    ``prefix`` goes before every command line (e.g. ``nice -n -10``, for the notes' experiments).
     """
+
+    def start(name: str, argv: list[str], pipe: bool = False) -> NodeProc:
+        procs[name] = NodeProc(name, [*prefix, *argv], env, log_dir, pipe=pipe)
+        return procs[name]
+
     log_dir = Path(tempfile.mkdtemp(prefix=f'{variant}_{rate:g}_', dir=log_root))
-    env = ros_env(next_domain_id())
     out = log_dir / 'probe.npz'
     procs: dict[str, NodeProc] = {}
+    lease = acquire_domain_id()  # held under flock until every process of this configuration ended
+    env = ros_env(lease.domain_id)
     rate_arg = f'rate_hz:={float(rate)!r}'
+    plant_rate = rate - BEAT_HZ
     try:
         if variant == 'base':
-            procs['echo'] = NodeProc('echo', _helper('echo'), env, log_dir)
-            procs['pinger'] = NodeProc('pinger', _helper('pinger', '--rate', str(rate)), env, log_dir)
+            start('echo', _helper('echo'))
+            start('pinger', _helper('pinger', '--rate', str(rate)))
         else:
-            procs['plant'] = NodeProc(
-                'plant', [executable('plant'), '--ros-args', '-p', rate_arg, '-p', 'stamped_cmd_vel:=true'], env, log_dir
-            )
-            procs['reference'] = NodeProc('reference', [executable('reference')], env, log_dir)
+            plant_params = ['-p', f'rate_hz:={plant_rate!r}', '-p', 'stamped_cmd_vel:=true']
+            start('plant', [executable('plant'), '--ros-args', *plant_params])
+            start('reference', [executable('reference')])
             ros = ['--ros-args', '--params-file', str(config_file('controller.yaml')), '-p', rate_arg,
                    '-p', 'stamped_cmd_vel:=true']  # fmt: skip
             if variant == 'single':
                 argv = [executable('controller'), *ros]
             else:
                 trigger = 'odom' if variant == 'events_odom' else 'timer'
-                argv = _helper('controller', '--executor', 'events', '--trigger', trigger, *ros)
-            procs['controller'] = NodeProc('controller', argv, env, log_dir)
-        probe = NodeProc('probe', _helper('probe', '--mode', 'base' if variant == 'base' else 'loop', '--out', str(out)),
-                         env, log_dir, pipe=True)  # fmt: skip
-        procs['probe'] = probe
+                kind = 'single' if variant == 'single_launcher' else 'events'
+                argv = _helper('controller', '--executor', kind, '--trigger', trigger, *controller_args, *ros)
+            start('controller', argv)
+        mode = 'base' if variant == 'base' else 'loop'
+        probe = start('probe', _helper('probe', '--mode', mode, '--out', str(out)), pipe=True)
         if not probe.wait_line('READY', 30.0):
+            time.sleep(0.5)
             dead = {n: p.log_tail() for n, p in procs.items() if not p.alive()}
             msg = f'loop bench {variant} at {rate:g} Hz: no traffic within 30 s; exited: {dead or "none"}'
             raise RuntimeError(msg)
         time.sleep(min(1.0, window_s / 3))  # settle: inputs fresh, caches warm
-        cpu0 = {n: cpu_seconds(p.pid) for n, p in procs.items()}
-        t0 = time.time_ns()
-        w0 = time.monotonic()
-        time.sleep(window_s)
-        t1 = time.time_ns()
-        wall = time.monotonic() - w0
-        cpu1 = {n: cpu_seconds(p.pid) for n, p in procs.items()}
-        cpu = {n: 100.0 * (cpu1[n] - cpu0[n]) / wall for n in procs}
+        marks = []  # (wall clock [ns], monotonic [s], CPU seconds per process, machine ticks) per chunk edge
+        wakes: list[int] = []  # base only: this process's own paced time.sleep loop at the same rate
+        for k in range(n_chunks + 1):
+            if k and variant == 'base':
+                _paced_sleep(window_s / n_chunks, rate, wakes)
+            elif k:
+                time.sleep(window_s / n_chunks)
+            marks.append((time.time_ns(), time.monotonic(), {n: cpu_seconds(p.pid) for n, p in procs.items()},
+                          machine_ticks()))  # fmt: skip
         probe.stop(timeout_s=30.0)  # it decodes and saves on SIGINT
     finally:
         for p in procs.values():
             p.stop()
+        lease.release()
     d = np.load(out)
-    info: dict[str, float] = {}
+    edges = np.array([m[0] for m in marks], dtype=np.int64)
+    t0, t1 = int(edges[0]), int(edges[-1])
+    cpu = {n: [100.0 * (b[2][n] - a[2][n]) / (b[1] - a[1]) for a, b in itertools.pairwise(marks)] for n in procs}
+    info: dict[str, float] = {'foreign_cpu': _foreign_cpu(marks[0], marks[-1])}
+    tick: dict[str, list[float]] = {}
     if variant == 'base':
-        chunks = _chunk_stats(d['ping_recv'], t0, t1, n_chunks, rate)
+        chunks = _chunk_stats(d['ping_recv'], edges, rate)
         recv, stamp = d['pong_recv'], d['pong_stamp']
-        sel = (recv >= t0) & (recv < t1)
-        chunks |= _latency_chunks(recv[sel], (recv[sel] - stamp[sel]) * 1e-6, t0, t1, n_chunks)
+        chunks |= _latency_chunks(recv, (recv - stamp) * 1e-6, edges)
+        tick = _chunk_stats(d['ping_stamp'], edges, rate)
+        sleep = _chunk_stats(np.array(wakes, dtype=np.int64), edges, rate)
+        chunks['sleep_jit99'] = sleep['jit99']
     else:
-        chunks = _chunk_stats(d['cmd_vel_recv'], t0, t1, n_chunks, rate)
-        odom = _chunk_stats(d['odom_recv'], t0, t1, n_chunks, rate)
-        chunks['odom_rate'] = odom['rate']
+        period_of = plant_rate if variant == 'events_odom' else rate
+        chunks = _chunk_stats(d['cmd_vel_recv'], edges, period_of)
+        tick = _chunk_stats(d['cmd_vel_stamp'], edges, period_of)
         recv, lat, wait = _loop_latency(d)
+        chunks |= _latency_chunks(recv, lat, edges)
         sel = (recv >= t0) & (recv < t1)
-        chunks |= _latency_chunks(recv[sel], lat[sel], t0, t1, n_chunks)
         if sel.any():
             info['wait_p50_ms'] = float(np.median(wait[sel]))
             info['out_p50_ms'] = float(np.median(lat[sel] - wait[sel]))
-            info['fresh_fraction'] = float(sel.sum() / max(1, ((d['cmd_vel_recv'] >= t0) & (d['cmd_vel_recv'] < t1)).sum()))
-        seq_ok = np.diff(np.sort(d['cmd_vel_stamp'])) > 0
-        info['duplicate_stamps'] = float((~seq_ok).sum())
+            in_window = (d['cmd_vel_recv'] >= t0) & (d['cmd_vel_recv'] < t1)
+            info['fresh_fraction'] = float(sel.sum() / max(1, in_window.sum()))
+    # The sender's own timer jitter, from the header stamps it took at the top of each callback.
+    info['tick_jit99_ms'] = float(np.median(tick['jit99'])) if tick.get('jit99') else float('nan')
     return Window(chunks, cpu, info)
 
 
@@ -493,9 +596,24 @@ def _sample(values: list[float], unit: str) -> Sample:
     return Sample(tuple(values) if values else (float('nan'),), unit)
 
 
+#: Real-time scheduling for the processes of one extra 500 Hz round: SCHED_FIFO priority 10.
+RT_PREFIX = ('chrt', '-f', '10')
+
+
+def rt_available() -> bool:
+    """Whether this user may start processes under SCHED_FIFO (root or CAP_SYS_NICE)."""
+    import shutil
+
+    if shutil.which('chrt') is None:
+        return False
+    return subprocess.run([*RT_PREFIX, 'true'], capture_output=True, check=False, timeout=10).returncode == 0
+
+
 def bench_loop(smoke: bool = False) -> list[Figure]:
     rates = (100.0,) if smoke else (100.0, 500.0, 1000.0)
-    window_s, n_chunks = (1.5, 3) if smoke else (6.0, 6)
+    # Chunks of one beat period (2 s), so that each chunk's latency covers every phase once.
+    window_s, n_chunks = (1.0, 1) if smoke else (6.0, 3)
+    rt = not smoke and rt_available()
     figs: list[Figure] = []
     with tempfile.TemporaryDirectory(prefix='bench_loop_') as tmp:
         root = Path(tmp)
@@ -505,6 +623,13 @@ def bench_loop(smoke: bool = False) -> list[Figure]:
                 variants.append('events_odom')
             res = {v: run_config(v, rate, window_s, n_chunks, root) for v in variants}
             figs += _figures(rate, res)
+            if rate == 500.0 and rt:
+                # The same, every process under SCHED_FIFO: what the code does when the OS lets it run.
+                res = {v: run_config(v, rate, window_s, n_chunks, root, prefix=RT_PREFIX) for v in variants[:3]}
+                figs += _figures(rate, res, ' under SCHED_FIFO')
+            elif rate == 500.0:
+                skipped = 'the SCHED_FIFO round was skipped: this user may not run chrt -f'
+                figs[-1] = dataclasses.replace(figs[-1], note='; '.join(n for n in (figs[-1].note, skipped) if n))
     return figs
 
 
@@ -515,60 +640,57 @@ _EXEC_NAME = {
 }
 
 
-def _figures(rate: float, res: dict[str, Window]) -> list[Figure]:
+def _figures(rate: float, res: dict[str, Window], suffix: str = '') -> list[Figure]:
     base = res['base']
     b = {k: _sample(v, 'Hz' if k == 'rate' else 'ms') for k, v in base.chunks.items()}
-    b_cpu = Sample((base.cpu['pinger'],), '% core')
+    b_cpu = _sample(base.cpu['pinger'], '% core')
     at500 = rate == 500.0
-    figs = []
+    figs = [Figure(f'{rate:g} Hz{suffix}, bare rclpy timer node: period jitter p99', b['jit99'],
+                   'time.sleep loop on absolute deadlines, no ROS', _sample(base.chunks['sleep_jit99'], 'ms'))]
     for variant, w in res.items():
         if variant == 'base':
             continue
-        s = {k: _sample(v, 'Hz' if 'rate' in k else 'ms') for k, v in w.chunks.items()}
-        name = f'{rate:g} Hz, {_EXEC_NAME[variant]}'
+        s = {k: _sample(v, 'Hz' if k == 'rate' else 'ms') for k, v in w.chunks.items()}
+        name = f'{rate:g} Hz{suffix}, {_EXEC_NAME[variant]}'
         timer = variant != 'events_odom'
-        held = s['rate'].median >= 0.99 * rate
         if timer:
             figs += [
                 Figure(f'{name}: cmd_vel rate', s['rate'], 'bare rclpy timer node', b['rate'],
-                       'held (≥ 99 %)' if at500 else '', held if at500 else None),
+                       '500 Hz held (≥ 99 %)' if at500 else '', s['rate'].median >= 0.99 * rate if at500 else None),
                 Figure(f'{name}: period jitter p50', s['jit50'], 'bare rclpy timer node', b['jit50']),
                 Figure(f'{name}: period jitter p99', s['jit99'], 'bare rclpy timer node', b['jit99'],
                        '< 1 ms' if at500 else '', s['jit99'].median < 1.0 if at500 else None),
                 Figure(f'{name}: period jitter max', s['jitmax'], 'bare rclpy timer node', b['jitmax']),
             ]  # fmt: skip
         else:
-            figs.append(Figure(f'{name}: cmd_vel rate (= odom rate)', s['rate'], 'bare rclpy timer node', b['rate']))
+            figs.append(Figure(f'{name}: cmd_vel rate (= odom rate, {rate - BEAT_HZ:g} Hz)', s['rate'],
+                               'bare rclpy timer node', b['rate']))  # fmt: skip
         figs += [
             Figure(f'{name}: latency odom stamp → cmd_vel receipt, p50', s['lat50'], 'raw echo round trip (2 hops)',
-                   b['lat50'], '< 1 ms' if at500 and timer else '', s['lat50'].median < 1.0 if at500 and timer else None),
+                   b['lat50'], '< 1 ms' if at500 else '', s['lat50'].median < 1.0 if at500 else None),
             Figure(f'{name}: latency odom stamp → cmd_vel receipt, p99', s['lat99'], 'raw echo round trip (2 hops)',
                    b['lat99']),
-            Figure(f'{name}: CPU, controller process', Sample((w.cpu['controller'],), '% core'),
+            Figure(f'{name}: CPU, controller process', _sample(w.cpu['controller'], '% core'),
                    'bare rclpy timer node', b_cpu),
         ]  # fmt: skip
         if variant == 'single':
-            figs.append(Figure(f'{rate:g} Hz: CPU, plant process', Sample((w.cpu['plant'],), '% core'),
-                               'bare rclpy timer node', b_cpu,
-                               note=_window_note(rate, res)))  # fmt: skip
+            note = _window_note(f'{rate:g} Hz{suffix}', res)
+            figs.append(Figure(f'{rate:g} Hz{suffix}: CPU, plant process', _sample(w.cpu['plant'], '% core'),
+                               'bare rclpy timer node', b_cpu, note=note))  # fmt: skip
     return figs
 
 
-def _window_note(rate: float, res: dict[str, Window]) -> str:
+def _window_note(label: str, res: dict[str, Window]) -> str:
     parts = []
     for variant, w in res.items():
-        if variant == 'base':
-            cpu = ', '.join(f'{n} {c:.0f} %' for n, c in w.cpu.items())
-            parts.append(f'baseline CPU: {cpu}')
-            continue
-        cpu = ', '.join(f'{n} {c:.0f} %' for n, c in w.cpu.items())
-        odom = np.median(w.chunks['odom_rate']) if w.chunks.get('odom_rate') else float('nan')
-        split = ''
+        cpu = ', '.join(f'{n} {np.median(c):.0f} %' for n, c in w.cpu.items())
+        text = (f'{variant}: CPU {cpu}; other load on the machine {w.info["foreign_cpu"]:.0f} % of a core; '
+                f'sender tick jitter p99 (header stamps) {w.info["tick_jit99_ms"]:.2f} ms')  # fmt: skip
         if 'wait_p50_ms' in w.info:
-            split = (f'; latency split (p50): odom stamp → controller stamp {w.info["wait_p50_ms"]:.3f} ms, '
-                     f'then → receipt {w.info["out_p50_ms"]:.3f} ms')  # fmt: skip
-        parts.append(f'{variant}: odom {odom:.0f} Hz, CPU {cpu}{split}')
-    return f'{rate:g} Hz windows — ' + ' | '.join(parts)
+            text += (f'; latency split (p50): odom stamp → controller tick {w.info["wait_p50_ms"]:.2f} ms, '
+                     f'tick → cmd_vel receipt {w.info["out_p50_ms"]:.2f} ms')  # fmt: skip
+        parts.append(text)
+    return f'{label} windows — ' + ' | '.join(parts)
 
 
 if __name__ == '__main__':

@@ -10,11 +10,28 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-__all__ = ['spin_node', 'spin_until_signalled']
+__all__ = ['make_executor', 'spin_node', 'spin_until_signalled']
 
 
-def spin_node(make_node: Callable[[], object], args: list[str] | None = None) -> int:
+def make_executor(kind: str):
+    """A new rclpy executor: ``single_threaded`` or ``events`` (EventsExecutor, rclpy >= 7.1.4)."""
+    if kind == 'events':
+        from rclpy.experimental.events_executor import EventsExecutor
+
+        return EventsExecutor()
+    from rclpy.executors import SingleThreadedExecutor
+
+    return SingleThreadedExecutor()
+
+
+def spin_node(
+    make_node: Callable[[], object], args: list[str] | None = None, executor_kind: Callable[[object], str] | None = None
+) -> int:
     """Initialise rclpy, spin the node that ``make_node`` builds, and shut down in one place.
+
+    ``executor_kind(node)`` names the executor (see :func:`make_executor`); default single_threaded.
+    It is spun with ``spin_once`` in a loop, which is what ``rclpy.spin`` does: in rclpy 7.1.5
+    ``EventsExecutor.spin()`` runs no callback at all, while its ``spin_once`` works.
 
     In Jazzy (rclpy 7.1) ``rclpy.init()`` returns ``None``, so ``with rclpy.init(args=args):``
     from newer ros2/examples cannot be used; this is the equivalent try/finally, written once.
@@ -35,7 +52,10 @@ def spin_node(make_node: Callable[[], object], args: list[str] | None = None) ->
     try:
         rclpy.init(args=args)
         node = make_node()
-        rclpy.spin(node)
+        executor = make_executor(executor_kind(node) if executor_kind is not None else 'single_threaded')
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ConfigError, ParameterException) as err:
