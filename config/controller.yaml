@@ -13,6 +13,7 @@
     singularity_threshold: 0.1  # [rad/s], (0, 10]; keep below |omega_r|
     rate_hz: 100.0  # [Hz], [1, 1000], read-only; equal to the plant's rate_hz in lockstep sim time
     input_timeout_s: 0.5  # [s], (0, 60]; older odom or reference brakes to zero
+    warning_period_s: 2.0  # [s], (0, 3600]; least wall time between two warnings of one fault
     expected_frame_id: odom  # header.frame_id of odom and reference; others are rejected; '' = no check
     quaternion_tolerance: 0.01  # reject | |q| - 1 | above this; normalise below
     jump_warn_distance_m: 0.25  # [m], warn 'odom jumped' beyond this from the twist's prediction
@@ -20,6 +21,7 @@
     stamped_cmd_vel: false  # read-only; true for Jazzy's diff_drive_controller (TwistStamped)
     wheel_joint_names: [wheel_left_joint, wheel_right_joint]  # read-only, (left, right)
     joint_group_topic: ''  # read-only; e.g. wheel_velocity_controller/commands; empty = off
+    executor: single_threaded  # read-only; single_threaded | events (EventsExecutor: 25-50 % less CPU)
     gains:  # adaptive laws, paper Eqs. 6, 7, 10, 11
       k1: 1.25  # [1/s], (0, 100]
       k2: 3.5  # [1/s], (0, 100]

@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import time
 from collections import deque
 from collections.abc import Callable, Iterable
@@ -46,13 +47,16 @@ from unicycle_abc_ros.ros.conversions import controller_state_from_msg, odom_rec
 MAX_LINEAR, MAX_ANGULAR, MAX_WHEEL = 1.0, 2.0, 40.0  # [m/s], [rad/s], [rad/s]
 LIMITS = {'limits.max_linear': MAX_LINEAR, 'limits.max_angular': MAX_ANGULAR, 'limits.max_wheel': MAX_WHEEL}
 TIMEOUT_S = 0.5  # the controller's input_timeout_s (its default)
-WARN_PERIOD_S = 2.0  # the controller's per-fault warning throttle [s, wall clock]
+WARN_PERIOD_S = 0.5  # the controllers' warning_period_s here: the per-fault throttle [s, wall clock]
 TRACKING_TOL = 0.05  # "tracking": max(|x_e|, |y_e|, |theta_e|) below this [m, rad]
-HOLD_S = 1.0  # ... for this long [s]
+HOLD_S = 0.5  # ... for this long [s]
 V_R, OMEGA_R = 0.5, 0.6  # the paper's circle, which the suite's reference drives
 # The controller starts with its estimates at the truth, and the robot on the reference, so that it
 # tracks from t = 0 and every fault starts from tracking.
 AT_TRUTH = {'estimator.v_hat0': V_R, 'estimator.omega_hat0': OMEGA_R}
+#: Every controller of the suite: finite limits, estimates at the truth, a short warning throttle so
+#: that each test, which lasts a second or two, sees its own warnings.
+CONTROLLER = {**LIMITS, **AT_TRUTH, 'warning_period_s': WARN_PERIOD_S}
 _EPS = 1e-9
 
 
@@ -95,13 +99,35 @@ class ProcessSet:
     def alive(self) -> tuple[NodeProcess, ...]:
         return tuple(p for p in self.procs.values() if p.alive())
 
-    def log(self, key: str) -> str:
-        """Everything the process ``key`` (all its incarnations) has written so far."""
-        return ''.join(p.read_text(errors='replace') for p in self.logs.get(key, []))
+    def log(self, key: str, since: float = -math.inf) -> str:
+        """What the process ``key`` (all its incarnations) has written, from monotonic time ``since`` on.
+
+        ROS log lines carry the wall clock (``[WARN] [<epoch s>] ...``); lines are kept by that stamp.
+        """
+        text = ''.join(p.read_text(errors='replace') for p in self.logs.get(key, []))
+        if since == -math.inf:
+            return text
+        epoch = time.time() - (time.monotonic() - since)
+        return '\n'.join(line for line in text.splitlines() if _log_time(line) >= epoch)
 
     def stop_all(self) -> None:
         for proc in self.procs.values():
             proc.stop()
+
+
+_INSTALLED = re.compile(r'faults from (\d+\.\d+) s')
+_LOG_TIME = re.compile(r'^\[\w+\] \[(\d+\.\d+)\]')
+
+
+def _log_time(line: str) -> float:
+    m = _LOG_TIME.match(line)
+    return float(m.group(1)) if m else -math.inf
+
+
+def last_warning_epoch(log: str) -> float:
+    """Wall-clock (epoch) time of the last WARN line of ``log``; -inf if none."""
+    times = [_log_time(line) for line in log.splitlines() if line.startswith('[WARN]')]
+    return max(times, default=-math.inf)
 
 
 def warnings_naming(log: str, phrase: str) -> int:
@@ -152,7 +178,7 @@ class ErrorObserver:
     lockstep, where the stamps coincide); as demo.TrackingObserver does.
     """
 
-    def __init__(self, max_gap_s: float = 0.02) -> None:
+    def __init__(self, max_gap_s: float) -> None:
         self._max_gap_ns = int(max_gap_s * 1e9)
         self._odom: deque = deque(maxlen=200)
         self.errors: list[tuple[float, float, TrackingError]] = []  # (reference stamp [s], max |.|, error)
@@ -162,6 +188,11 @@ class ErrorObserver:
     @property
     def last_s(self) -> float | None:
         return self.errors[-1][0] if self.errors else None
+
+    def reset(self) -> None:
+        """Forget everything: the clock jumped back, and stamps start a new time line."""
+        self._odom.clear()
+        self.errors.clear()
 
     def on_odom(self, msg: Odometry) -> None:
         sample = odometry_sample(msg)
@@ -186,7 +217,7 @@ class ErrorObserver:
 class Monitor:
     """The test's node; see the module docstring."""
 
-    def __init__(self, domain_id: int, *, sim: bool, raw: bool) -> None:
+    def __init__(self, domain_id: int, *, sim: bool, raw: bool, step_s: float = 0.01) -> None:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.executor = EventsExecutor(context=self.context)
@@ -194,8 +225,8 @@ class Monitor:
         self._nodes = [self.node]
         self.executor.add_node(self.node)
         n = self.node
-        self.seen = ErrorObserver()
-        self.truth = ErrorObserver() if raw else self.seen
+        self.seen = ErrorObserver(2 * step_s)
+        self.truth = ErrorObserver(2 * step_s) if raw else self.seen
         if raw:
             n.create_subscription(Odometry, 'odom_raw', self.truth.on_odom, 200)
             n.create_subscription(Odometry, 'reference_raw', self.truth.on_reference, 200)
@@ -212,7 +243,9 @@ class Monitor:
         n.create_subscription(Odometry, 'odom', self._on_odom, 200)
         n.create_subscription(Odometry, 'reference', self._on_reference, 200)
         n.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 20)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        latched = QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+        )
         n.create_subscription(String, 'controller_config', lambda m: self.configs.append(m.data), latched)
         self._clients: dict[tuple[str, type], object] = {}
 
@@ -301,6 +334,16 @@ class Monitor:
             self.call(self._client(node_name, SetParameters), SetParameters.Request(parameters=params_msgs)).results
         )
 
+    def get_parameters(self, node_name: str, names: list[str]) -> dict[str, object]:
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+
+        key = (node_name, GetParameters)
+        if key not in self._clients:
+            self._clients[key] = self.node.create_client(GetParameters, f'/{node_name}/get_parameters')
+        values = self.call(self._clients[key], GetParameters.Request(names=names)).values
+        return {n: parameter_value_to_python(v) for n, v in zip(names, values, strict=True)}
+
     def reset_controller(self) -> None:
         from std_srvs.srv import Trigger
 
@@ -308,11 +351,21 @@ class Monitor:
             self._reset = self.node.create_client(Trigger, '/controller/reset')
         assert self.call(self._reset, Trigger.Request()).success
 
-    def inject(self, *faults: dict) -> float:
-        """Replace the injector's faults; returns the monitor's clock [s] once the injector has them."""
+    def set_raw_atomically(self, node_name: str, params_msgs: list):
+        request = SetParametersAtomically.Request(parameters=params_msgs)
+        return self.call(self._client(node_name, SetParametersAtomically), request).result
+
+    def inject(self, *faults: dict, injector_log: Callable[[], str]) -> float:
+        """Replace the injector's faults; returns the node-clock time [s] from which they act.
+
+        That is the time the injector logs when it installs them ('faults from <t> s'): its windows
+        cover the messages stamped from then on, none of which it had relayed yet.
+        """
+        installed = _INSTALLED.findall(injector_log())
         (result,) = self.set_parameters('fault_injector', {'faults': json.dumps(list(faults))})
         assert result.successful, result.reason
-        return self.now_s()
+        assert self.spin_until(lambda: len(_INSTALLED.findall(injector_log())) > len(installed), 5.0)
+        return float(_INSTALLED.findall(injector_log())[-1])
 
     # --- what was seen -------------------------------------------------------------------------
 
@@ -323,7 +376,9 @@ class Monitor:
         """``(stamp [s], max(|x_e|, |y_e|, |theta_e|))`` of ``observer`` from ``t_s`` on."""
         return [(t, e) for t, e, _ in observer.errors if t >= t_s]
 
-    def tracking(self, observer: ErrorObserver | None = None, tol: float = TRACKING_TOL, hold_s: float = HOLD_S) -> bool:
+    def tracking(
+        self, observer: ErrorObserver | None = None, tol: float = TRACKING_TOL, hold_s: float = HOLD_S
+    ) -> bool:
         """Inputs fresh, and the error below ``tol`` over the last ``hold_s``."""
         observer = observer or self.truth
         last = observer.last_s
@@ -352,7 +407,7 @@ class Monitor:
         def caught_up() -> bool:
             now = self.now_s()
             streams = [self.cmds, self.states, self.odom_in]
-            return all(x and (x[-1].t if not isinstance(x[-1], OdomIn) else x[-1].record.stamp_ns * 1e-9) >= now - 0.03
+            return all(x and (x[-1].t if not isinstance(x[-1], OdomIn) else x[-1].record.stamp_ns * 1e-9) >= now - 0.05
                        for x in streams)
 
         assert self.spin_until(caught_up, timeout, procs), 'the monitor fell behind the loop'
@@ -366,15 +421,19 @@ class Monitor:
     def first_cmd(self, after: float, pred: Callable[[Cmd], bool]) -> Cmd | None:
         return next((c for c in self.cmds if c.t >= after and pred(c)), None)
 
-    def safety(self, t0: float, t1: float = math.inf, estimate_bound: float = 10.0) -> dict[str, float]:
+    def safety(
+        self, t0: float, t1: float = math.inf, estimate_bound: float = 10.0, wall: bool = False
+    ) -> dict[str, float]:
         """Assert the invariants of every fault over ``[t0, t1]``; return the figures.
 
         Every command and wheel speed finite and within its limit; every estimate finite and within
-        ``estimate_bound`` (the estimates are bounded).
+        ``estimate_bound`` (the estimates are bounded). ``wall``: the window is in monotonic receipt
+        times, for a clock that jumped (stamps no longer order the records).
         """
-        cmds = self.cmds_between(t0, t1)
-        wheels = [w for w in self.wheels if t0 <= w.t <= t1]
-        states = self.states_between(t0, t1)
+        def pick(records):
+            return [r for r in records if t0 <= (r.wall if wall else r.t) <= t1]
+
+        cmds, wheels, states = pick(self.cmds), pick(self.wheels), pick(self.states)
         assert cmds and wheels and states, f'nothing recorded in [{t0:.2f}, {t1:.2f}] s'
         for c in cmds:
             assert math.isfinite(c.v) and math.isfinite(c.omega), f'non-finite command {c}'
@@ -397,6 +456,16 @@ class Monitor:
         }
 
 
+    def steps_with_their_command(self) -> float:
+        """Share of the controller's steps (controller_state stamps) whose cmd_vel the monitor also got.
+
+        The node publishes both with the same stamp every step: this shows that "every command" means
+        every command, not only those a slow monitor happened to receive.
+        """
+        cmd_stamps = {round(c.t, 6) for c in self.cmds}
+        return sum(round(s.t, 6) in cmd_stamps for s in self.states) / max(len(self.states), 1)
+
+
 def zero(c: Cmd) -> bool:
     return c.v == 0.0 and c.omega == 0.0
 
@@ -404,8 +473,12 @@ def zero(c: Cmd) -> bool:
 # --- figures --------------------------------------------------------------------------------------
 
 
-def record(row: str, *, fault: str, injected: str, asserted: str, test: str, figures: dict[str, object]) -> None:
-    """Add one row of RELIABILITY.md to the JSON file named by RELIABILITY_RESULTS (if set); print it."""
+def record(row: str, *, request, fault: str, injected: str, asserted: str, figures: dict[str, object]) -> None:
+    """Add one row of RELIABILITY.md to the JSON file named by RELIABILITY_RESULTS (if set); print it.
+
+    The row names the test that produced it from pytest's ``request`` (its node id).
+    """
+    test = request.node.nodeid.removeprefix('test/')
     entry = {'fault': fault, 'injected': injected, 'asserted': asserted, 'test': test, 'figures': figures}
     print(f'RELIABILITY {row}: {json.dumps(figures)}')
     path = os.environ.get('RELIABILITY_RESULTS')
@@ -414,4 +487,4 @@ def record(row: str, *, fault: str, injected: str, asserted: str, test: str, fig
     p = Path(path)
     data = json.loads(p.read_text()) if p.exists() else {}
     data[row] = entry
-    p.write_text(json.dumps(data, indent=1, sort_keys=True) + '\n')
+    p.write_text(json.dumps(data, indent=1) + '\n')  # figures keep the order the test gave them

@@ -50,10 +50,24 @@ def test_duplicate_publishes_the_same_stamp_twice():
     assert [r.stamp_ns // 10_000_000 for _, r in out] == [0, 0, 1, 1, 2, 3]
 
 
-def test_teleport_persists_after_its_window_opens():
+def test_teleport_shift_persists_after_its_window_opens():
+    _, out = _run([Fault('teleport', start_s=0.1, duration_s=0.01, dx=1.0, dy=-0.5)], n=15)
+    dxs = [r.x - 0.1 * (r.stamp_ns // 10_000_000) for _, r in out]
+    dys = [r.y for _, r in out]
+    assert dxs[:10] == pytest.approx([0.0] * 10) and dxs[10:] == pytest.approx([1.0] * 5)
+    assert dys == [0.0] * 10 + [-0.5] * 5
+    assert all((r.qz, r.qw) == (0.0, 1.0) for _, r in out)
+
+
+def test_teleport_turn_is_a_rigid_frame_change_about_the_jump_pose():
+    # The robot drives +x at 0.1 m per message. Turned by pi about its pose at the jump (x = 1.0 at
+    # message 10) and shifted by dx = 1: message k >= 10 lies at 1 + 1 - (0.1 k - 1) = 3 - 0.1 k, so
+    # the jumped stream drives -x, along its jumped heading (yaw pi), at the same speed.
     _, out = _run([Fault('teleport', start_s=0.1, duration_s=0.01, dx=1.0, dtheta=math.pi)], n=15)
-    xs = [r.x - 0.1 * (r.stamp_ns // 10_000_000) for _, r in out]
-    assert xs[:10] == pytest.approx([0.0] * 10) and xs[10:] == pytest.approx([1.0] * 5)
+    xs = [r.x for _, r in out]
+    assert xs[:10] == pytest.approx([0.1 * k for k in range(10)])
+    assert xs[10:] == pytest.approx([3.0 - 0.1 * k for k in range(10, 15)])
+    assert all(r.y == pytest.approx(0.0, abs=1e-12) for _, r in out)
     # Rotating the identity by pi about z gives (0, 0, 1, 0).
     assert (out[-1][1].qz, out[-1][1].qw) == pytest.approx((1.0, 0.0), abs=1e-12)
 

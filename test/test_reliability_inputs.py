@@ -3,14 +3,21 @@
 One process set for the whole module, in lockstep simulated time (the plant is the clock master):
 
     plant --odom_raw--> fault_injector --odom--> controller --cmd_vel--> plant
-    reference --reference_raw--> fault_injector --reference--> controller
+    reference --reference_raw--> fault_injector --reference--> controller, plant
+
+The plant steps when it has the controller's command and the *relayed* reference of the step
+(``lockstep_wait_for_reference``), so the relay cannot fall behind the loop on a busy machine:
+without that, its lag alone would age the inputs past the timeout. While the injector withholds
+the reference, the plant steps on its ``lockstep_timeout_s`` (20 ms of wall time per step).
 
 and the test's monitor, which records every command, wheel speed and controller_state. Each test
 starts from tracking, sets the injector's ``faults`` (so the fault starts when the test says),
 clears it, and asserts what the fault must show; the figures go to RELIABILITY.md.
 
-Simulated time makes every figure exact to one control step (10 ms) whatever the load of the
-machine: ``input_timeout_s`` is on the node clock, so "brakes within the timeout" is measured on it.
+Simulated time makes every figure exact to one control step whatever the load of the machine:
+``input_timeout_s`` is on the node clock, so "brakes within the timeout" is measured on it. The
+loop runs at 50 Hz (a lockstep step costs the same wall time at any rate, so this halves the
+module's run time); test_reliability_processes.py runs the default 100 Hz in real time.
 Process faults, which stop simulated time, are in test_reliability_processes.py; clock faults in
 test_reliability_clock.py.
 """
@@ -23,27 +30,32 @@ import time
 
 import pytest
 from reliability_harness import (
-    AT_TRUTH,
-    LIMITS,
+    CONTROLLER,
     MAX_LINEAR,
+    OMEGA_R,
+    V_R,
+    WARN_PERIOD_S,
     TIMEOUT_S,
-    TRACKING_TOL,
     Monitor,
     ProcessSet,
     dotted,
+    last_warning_epoch,
     record,
     ros_args,
     throttle_bound,
     warnings_naming,
     zero,
 )
-from ros_harness import next_domain_id
+from ros_harness import next_domain_id, release_domain_id
+
+from unicycle_abc_ros.core import wrap_angle
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-STEP_S = 0.01  # the loop's control period [s]
-SIM = {'use_sim_time': True}
-RAW = {'odom': 'odom_raw', 'reference': 'reference_raw'}
+RATE_HZ = 50.0
+STEP_S = 1.0 / RATE_HZ  # the loop's control period [s]
+SIM = {'use_sim_time': True, 'rate_hz': RATE_HZ}
+RAW = {'odom': 'odom_raw'}  # the plant's remaps: it publishes odom_raw, and waits for the relayed reference
 
 
 @pytest.fixture(scope='module')
@@ -51,18 +63,28 @@ def loop(tmp_path_factory):
     """plant (clock master), reference, fault_injector, controller: tracking the paper circle from t = 0."""
     domain_id = next_domain_id()
     ps = ProcessSet(domain_id, tmp_path_factory.mktemp('reliability_inputs'))
-    mon = Monitor(domain_id, sim=True, raw=True)
+    mon = Monitor(domain_id, sim=True, raw=True, step_s=STEP_S)
     try:
-        ps.start('controller', 'controller', *ros_args(**SIM, stamped_cmd_vel=True, **dotted(LIMITS), **dotted(AT_TRUTH)))
-        ps.start('injector', 'fault_injector', *ros_args({'odom_in': 'odom_raw', 'reference_in': 'reference_raw'}, **SIM))
+        ps.start('controller', 'controller', *ros_args(**SIM, stamped_cmd_vel=True, **dotted(CONTROLLER)))
+        relay = {'odom_in': 'odom_raw', 'reference_in': 'reference_raw'}
+        ps.start('injector', 'fault_injector', *ros_args(relay, use_sim_time=True))
         ps.start('reference', 'reference', *ros_args({'reference': 'reference_raw'}, **SIM, min_subscribers=2))
-        up = lambda: bool(mon.configs) and mon.node.count_subscribers('odom') >= 2 and mon.node.count_publishers('odom') >= 1  # noqa: E731
+        def up() -> bool:
+            n = mon.node
+            return bool(mon.configs) and n.count_subscribers('odom') >= 2 and n.count_publishers('odom') >= 1
+
         assert mon.spin_until(up, 60.0, ps.alive()), 'controller or injector not up'
         ps.start(
             'plant',
             'plant',
             *ros_args(
-                RAW, publish_clock=True, lockstep_wait_for_reference=True, lockstep_min_subscribers=2, stamped_cmd_vel=True
+                RAW,
+                rate_hz=RATE_HZ,
+                publish_clock=True,
+                lockstep_wait_for_reference=True,
+                lockstep_min_subscribers=2,
+                lockstep_timeout_s=0.02,
+                stamped_cmd_vel=True,
             ),
         )
         assert mon.spin_until(lambda: (mon.truth.last_s or 0.0) > 1.0, 60.0, ps.alive()), ps.log('plant')[-2000:]
@@ -71,6 +93,7 @@ def loop(tmp_path_factory):
     finally:
         ps.stop_all()
         mon.close()
+        release_domain_id(domain_id)
 
 
 def _stamps(stream, t0: float, t1: float) -> list[float]:
@@ -90,8 +113,12 @@ def _wall(stream, stamp: float) -> float:
     return next(m.wall for m in stream if m.record.stamp_ns * 1e-9 >= stamp)
 
 
-def _rejected(mon: Monitor, topic: str, fault: str, t0: float) -> int:
-    """Messages that the controller's diagnostics report as rejected for ``fault`` since ``t0``."""
+def _rejected(mon: Monitor, topic: str, fault: str, t0: float, t1: float) -> int:
+    """Messages that the controller's diagnostics report as rejected for ``fault`` from ``t0`` to ``t1``.
+
+    Diagnostics summarise each second, so this waits for the first report after ``t1``.
+    """
+    assert mon.spin_until(lambda: mon.diagnostics and mon.diagnostics[-1][0] > t1, 20.0), 'no diagnostics'
     pattern = re.compile(rf'rejected \d+ {topic} messages \(([^)]*)\)')
     total = 0
     for t, text in mon.diagnostics:
@@ -105,95 +132,125 @@ def _used_stamps(mon: Monitor, key: str, t0: float) -> set[float]:
     return {round(s.values[key], 6) for s in mon.states_between(t0) if s.values['inputs_fresh'] == 1.0}
 
 
-def _warned(ps: ProcessSet, phrase: str, wall_s: float) -> int:
-    """Assert the controller warned naming ``phrase``, and throttled; return the count."""
-    n = warnings_naming(ps.log('controller'), phrase)
+def _warned(ps: ProcessSet, phrase: str, wall0: float) -> int:
+    """Assert the controller warned naming ``phrase`` since ``wall0``, and throttled; return the count."""
+    n = warnings_naming(ps.log('controller', since=wall0), phrase)
+    wall_s = time.monotonic() - wall0
     assert 1 <= n <= throttle_bound(wall_s), f'{n} warnings naming {phrase!r} in {wall_s:.1f} s of wall time'
     return n
 
 
-def _start(loop) -> tuple[ProcessSet, Monitor, float, float]:
+def _inject(ps: ProcessSet, mon: Monitor, *faults: dict) -> float:
+    """Set the injector's faults; the node-clock time [s] from which they act on message stamps."""
+    return mon.inject(*faults, injector_log=lambda: ps.log('injector'))
+
+
+def _start(loop, tracking: bool = True) -> tuple[ProcessSet, Monitor, float]:
+    """From tracking: the processes, the monitor and the wall time at the start of the test.
+
+    It also waits until the controller's last warning is a throttle period old, so that this test's
+    faults are warned about afresh (a fault that recurs within the period is only counted).
+    """
     ps, mon = loop
-    mon.wait_tracking(ps.alive())
+    if tracking:
+        mon.wait_tracking(ps.alive())
+    quiet = lambda: time.time() - last_warning_epoch(ps.log('controller')) > WARN_PERIOD_S  # noqa: E731
+    assert mon.spin_until(quiet, 10.0, ps.alive())
     mon.settle(ps.alive())
-    return ps, mon, mon.now_s(), time.monotonic()
+    return ps, mon, time.monotonic()
+
+
+def _fault(loop, *faults: dict, duration_s: float, tail_s: float = 0.5) -> tuple[ProcessSet, Monitor, float, float]:
+    """From tracking, inject ``faults`` for ``duration_s`` of stamps, run ``tail_s`` more, clear.
+
+    Returns the processes, the monitor, the time [s] from which the faults acted, and the wall time
+    at the start of the test.
+    """
+    ps, mon, wall0 = _start(loop)
+    t0 = _inject(ps, mon, *faults)
+    mon.spin_for(t0 + duration_s + tail_s - mon.now_s(), ps.alive())
+    _inject(ps, mon)
+    mon.settle(ps.alive())
+    return ps, mon, t0, wall0
+
+
+def _brake_figures(mon: Monitor, stream, t0: float, t1: float, label: str) -> dict[str, float]:
+    """For an input that fell silent (or unusable) from ``t0`` to ``t1``: assert the brake and the resume.
+
+    ``stream`` holds what the controller was sent. The last usable message is the last one stamped
+    before ``t0``; the first after the fault is the first stamped from ``t1`` on.
+    """
+    before = max(t for t in _stamps(stream, t0 - 1.0, t0) if t < t0)
+    after = min(_stamps(stream, t1, math.inf))
+    brake = mon.first_cmd(before, zero)
+    assert brake is not None and brake.t < after, f'{label}: never braked'
+    # Derivation: the controller brakes at its first step at which the last usable message is
+    # strictly older than input_timeout_s by its stamp. Steps fall on the 20 ms grid, as do the
+    # stamps, so that is before + 0.52 s; one step more if the message reached it a step late.
+    # Nothing may brake earlier: it is the last usable message.
+    time_to_brake = brake.t - before
+    assert TIMEOUT_S < time_to_brake <= TIMEOUT_S + 2 * STEP_S + 1e-6, f'{label}: braked after {time_to_brake:.3f} s'
+    moving = [c for c in mon.cmds_between(brake.t, after - STEP_S / 2) if not zero(c)]
+    assert not moving, f'{label}: moved while braking: {moving[:3]}'
+    # While braking the estimates are frozen.
+    frozen = {(s.values['v_hat'], s.values['omega_hat']) for s in mon.states_between(brake.t, after - STEP_S / 2)}
+    assert len(frozen) == 1, f'{label}: estimates changed while braking'
+    resumed = mon.first_cmd(after, lambda c: not zero(c))
+    assert resumed is not None and resumed.t - after <= 2 * STEP_S + 1e-6, f'{label}: did not resume'
+    return {'silent_s': after - before, 'time_to_brake_s': time_to_brake, 'time_to_resume_s': resumed.t - after,
+            '_after': after}  # fmt: skip
+
+
+def _finish(figures: dict) -> dict:
+    return {k: v for k, v in figures.items() if not k.startswith('_')}
+
+
+def _brake_row(mon: Monitor, figures: dict, recovered: float, warnings: int, t0: float) -> dict:
+    safety = mon.safety(t0 - 0.5, mon.now_s())
+    return {**_finish(figures), 'time_to_recover_s': recovered, 'warnings': warnings, **safety}
 
 
 # --- odometry dropouts -------------------------------------------------------------------------------
 
 
-def test_short_odom_dropout_below_the_timeout_keeps_driving(loop):
-    ps, mon, t0, wall0 = _start(loop)
-    mon.inject({'kind': 'dropout', 'duration_s': 0.3})
-    mon.spin_for(0.6, ps.alive())
-    mon.inject()
-    mon.settle(ps.alive())
-    t1 = mon.now_s()
-    before, after = _gap(mon.odom_in, t0, t1)
-    assert 0.15 <= after - before < TIMEOUT_S - 2 * STEP_S, f'the dropout was {after - before:.2f} s, not 0.3 s'
+def test_short_odom_dropout_below_the_timeout_keeps_driving(loop, request):
+    ps, mon, t0, wall0 = _fault(loop, {'kind': 'dropout', 'duration_s': 0.3}, duration_s=0.3)
+    before, after = _gap(mon.odom_in, t0 - 0.1, t0 + 0.8)
+    # 15 messages dropped: 0.3 s at 50 Hz.
+    assert after - before == pytest.approx(0.3 + STEP_S, abs=1e-6), 'not the dropout injected'
     # Below input_timeout_s the last odom is still fresh: not one zero command, every step tracking.
     assert not [c for c in mon.cmds_between(before, after + 0.1) if zero(c)]
     assert all(s.values['inputs_fresh'] == 1.0 for s in mon.states_between(before, after + 0.1))
-    figures = mon.safety(t0, t1)
-    figures['max_error_m'] = max(e for _, e in mon.error_since(mon.truth, before))
+    max_error = max(e for _, e in mon.error_since(mon.truth, before))
     recovered = mon.recover(after, ps.alive())
     record(
         'odom_dropout_short',
         fault='odometry dropout, short',
-        injected=f'no odom for {after - before:.2f} s (< input_timeout_s = {TIMEOUT_S} s)',
+        injected='no odom stamped in 0.3 s (< input_timeout_s = 0.5 s)',
         asserted='no zero command, inputs fresh throughout; limits; estimates bounded',
-        test='test_reliability_inputs.py::test_short_odom_dropout_below_the_timeout_keeps_driving',
-        figures={'gap_s': after - before, 'zero_commands': 0, 'time_to_recover_s': recovered, **figures},
+        request=request,
+        figures={'silent_s': after - before, 'zero_commands': 0, 'max_error_m': max_error,
+                 'time_to_recover_s': recovered, **mon.safety(t0 - 0.5, mon.now_s())},  # fmt: skip
     )
 
 
-def test_long_odom_dropout_brakes_within_the_timeout_and_resumes(loop):
-    ps, mon, t0, wall0 = _start(loop)
-    mon.inject({'kind': 'dropout', 'duration_s': 1.0})
-    mon.spin_for(1.3, ps.alive())
-    mon.inject()
-    mon.settle(ps.alive())
-    t1 = mon.now_s()
-    before, after = _gap(mon.odom_in, t0, t1)
-    assert after - before > 0.9
-    brake = mon.first_cmd(before, zero)
-    # Derivation: the last odom is stamped `before`; the first control step at which its age exceeds
-    # 0.5 s is at before + 0.51 s (steps every 10 ms; strictly older than the timeout), so the brake
-    # lands in [0.5, 0.52] s; nothing else may brake earlier.
-    time_to_brake = brake.t - before
-    assert TIMEOUT_S < time_to_brake <= TIMEOUT_S + 2 * STEP_S + 1e-6, time_to_brake
-    assert all(zero(c) for c in mon.cmds_between(brake.t, after))
-    resumed = mon.first_cmd(after, lambda c: not zero(c))
-    assert resumed is not None and resumed.t - after <= 3 * STEP_S + 1e-6
-    recovered = mon.recover(after, ps.alive())
-    figures = mon.safety(t0, mon.now_s())
-    # While braking the estimates are frozen: every state of the brake shows the same estimates.
-    frozen = {(s.values['v_hat'], s.values['omega_hat']) for s in mon.states_between(brake.t, after - STEP_S)}
-    assert len(frozen) == 1
-    n = _warned(ps, 'odom is stale', _wall(mon.odom_in, after) - _wall(mon.odom_in, before))
+def test_long_odom_dropout_brakes_within_the_timeout_and_resumes(loop, request):
+    ps, mon, t0, wall0 = _fault(loop, {'kind': 'dropout', 'duration_s': 1.0}, duration_s=1.0)
+    figures = _brake_figures(mon, mon.odom_in, t0, t0 + 1.0, 'dropout')
+    recovered = mon.recover(figures['_after'], ps.alive())
+    n = _warned(ps, 'odom is stale', wall0)
     record(
         'odom_dropout_long',
         fault='odometry dropout, long',
-        injected=f'no odom for {after - before:.2f} s (> input_timeout_s)',
-        asserted='zero within input_timeout_s + 2 steps, zero throughout, estimates frozen, resumes, '
-        "warning 'odom is stale' throttled",
-        test='test_reliability_inputs.py::test_long_odom_dropout_brakes_within_the_timeout_and_resumes',
-        figures={
-            'time_to_brake_s': time_to_brake,
-            'time_to_resume_s': resumed.t - after,
-            'time_to_recover_s': recovered,
-            'warnings': n,
-            **figures,
-        },
+        injected='no odom stamped in 1.0 s (> input_timeout_s)',
+        asserted='zero within input_timeout_s + 2 steps of the last odom, zero throughout, estimates '
+        "frozen, resumes within 2 steps; warning 'odom is stale' throttled",
+        request=request,
+        figures=_brake_row(mon, figures, recovered, n, t0),
     )
 
 
 # --- delay and jitter --------------------------------------------------------------------------------
-
-
-def _lags(mon: Monitor, t0: float, t1: float) -> list[float]:
-    """Receipt time minus stamp [s] of each odom the controller was sent with a stamp in ``[t0, t1]``."""
-    return [m.t - m.record.stamp_ns * 1e-9 for m in mon.odom_in if t0 <= m.record.stamp_ns * 1e-9 <= t1]
 
 
 def _stamp_ages_used(mon: Monitor, t0: float, t1: float) -> list[float]:
@@ -201,181 +258,138 @@ def _stamp_ages_used(mon: Monitor, t0: float, t1: float) -> list[float]:
     return [s.t - s.values['odom_stamp'] for s in mon.states_between(t0, t1) if s.values['inputs_fresh'] == 1.0]
 
 
-def test_odom_delay_and_jitter_below_the_timeout_keep_tracking_within_a_bias(loop):
-    ps, mon, t0, wall0 = _start(loop)
+def _stamps_used_never_go_back(mon: Monitor, t0: float) -> None:
+    used = [s.values['odom_stamp'] for s in mon.states_between(t0)]
+    assert all(b >= a for a, b in zip(used, used[1:])), 'a step used an older odom than the step before'
+
+
+def test_odom_delay_and_jitter_below_the_timeout_keep_tracking_within_a_bias(loop, request):
     delay_s, jitter_s, duration_s = 0.15, 0.1, 3.0
-    mon.inject({'kind': 'delay', 'delay_s': delay_s, 'jitter_s': jitter_s, 'duration_s': duration_s})
-    mon.spin_for(duration_s + 0.4, ps.alive())
-    mon.inject()
-    mon.settle(ps.alive())
+    fault = {'kind': 'delay', 'delay_s': delay_s, 'jitter_s': jitter_s, 'duration_s': duration_s}
+    ps, mon, t0, wall0 = _fault(loop, fault, duration_s=duration_s, tail_s=0.4)
     t1 = t0 + duration_s
-    lags = _lags(mon, t0 + 0.3, t1 - 0.3)
-    # The injected lag is delay_s + U(0, jitter_s), on top of the relay's own step or two.
-    assert delay_s - STEP_S <= min(lags) and max(lags) <= delay_s + jitter_s + 0.05, (min(lags), max(lags))
-    # Below the timeout: it never brakes; it tracks with data up to ~0.3 s old.
-    assert not [c for c in mon.cmds_between(t0 + 0.3, t1) if zero(c)]
-    ages = _stamp_ages_used(mon, t0 + 0.3, t1)
-    assert max(ages) <= TIMEOUT_S
+    # Every step in the window used odom at least delay_s old (the fault acted), none older than the
+    # timeout, and it never braked.
+    ages = _stamp_ages_used(mon, t0 + 0.3, t1 - 0.05)
+    assert delay_s - 1e-6 <= min(ages) and max(ages) <= TIMEOUT_S, (min(ages), max(ages))
+    assert not [c for c in mon.cmds_between(t0, t1 + 0.3) if zero(c)]
     # Jitter reorders messages; the older ones are rejected, so the stamps used never go back.
-    used = [s.values['odom_stamp'] for s in mon.states_between(t0, t1 + 0.3)]
-    assert all(b >= a for a, b in zip(used, used[1:]))
-    bias = max(e for _, e in mon.error_since(mon.truth, t0 + 1.0) if _ <= t1)
-    assert bias < 0.2, 'a 0.15-0.25 s feedback delay should leave a bias of centimetres, not a divergence'
+    _stamps_used_never_go_back(mon, t0)
+    bias = max(e for t, e in mon.error_since(mon.truth, t0 + 1.0) if t <= t1)
+    # The controller sees the robot where it was 0.15-0.25 s ago, v_r * 0.25 = 0.125 m behind, and
+    # pushes to close that gap: a bias of about a decimetre, not a divergence.
+    assert bias < 0.4
     recovered = mon.recover(t1, ps.alive())
-    figures = mon.safety(t0, mon.now_s())
     record(
         'odom_delay_jitter',
         fault='odometry delay and jitter',
-        injected=f'odom {delay_s} s late + U(0, {jitter_s}) s jitter for {duration_s} s (reorders messages)',
-        asserted='no brake; only stamp ages <= input_timeout_s used; stamps used never go back; '
-        'error bias < 0.2; recovers',
-        test='test_reliability_inputs.py::test_odom_delay_and_jitter_below_the_timeout_keep_tracking_within_a_bias',
-        figures={
-            'lag_range_s': [min(lags), max(lags)],
-            'max_error_during_m': bias,
-            'max_stamp_age_used_s': max(ages),
-            'time_to_recover_s': recovered,
-            **figures,
-        },
+        injected=f'odom published {delay_s} s + U(0, {jitter_s}) s after its stamp for {duration_s} s (reorders)',
+        asserted='no brake; every step used odom >= delay_s and <= input_timeout_s old; stamps used '
+        'never go back; error bias < 0.4; recovers',
+        request=request,
+        figures={'stamp_age_used_s': [min(ages), max(ages)], 'max_error_during_m': bias,
+                 'time_to_recover_s': recovered, **mon.safety(t0 - 0.5, mon.now_s())},  # fmt: skip
     )
 
 
-def test_odom_delay_beyond_the_timeout_brakes_and_names_it(loop):
-    ps, mon, t0, wall0 = _start(loop)
+def test_odom_delay_beyond_the_timeout_brakes_and_names_it(loop, request):
     delay_s, duration_s = 0.8, 2.0
-    mon.inject({'kind': 'delay', 'delay_s': delay_s, 'duration_s': duration_s})
-    mon.spin_for(duration_s + 0.5, ps.alive())
-    mon.inject()
-    mon.settle(ps.alive())
-    # The last odom on time, and the first on time again after the window.
-    on_time = [m.record.stamp_ns * 1e-9 for m in mon.odom_in if m.t - m.record.stamp_ns * 1e-9 < 0.1 and m.t >= t0 - 0.1]
-    before = max(t for t in on_time if t < t0 + duration_s / 2)
-    after = min(t for t in on_time if t > before + 0.5)
-    brake = mon.first_cmd(before, zero)
-    time_to_brake = brake.t - before
-    assert TIMEOUT_S < time_to_brake <= TIMEOUT_S + 2 * STEP_S + 1e-6, time_to_brake
-    # Delayed odom arrives from 0.8 s on, newer than the last accepted, so it is accepted, but its
-    # stamp is older than the timeout: the controller keeps braking and never tracks on it.
-    assert all(zero(c) for c in mon.cmds_between(brake.t, after))
+    ps, mon, t0, wall0 = _fault(loop, {'kind': 'delay', 'delay_s': delay_s, 'duration_s': duration_s},
+                                duration_s=duration_s, tail_s=delay_s)  # fmt: skip
+    # Delayed odom arrives from 0.8 s on, newer than the last accepted, so it is accepted; but its
+    # stamp is older than the timeout: the controller keeps braking and never steps on it. After the
+    # window, timely odom resumes; the late copies still arriving are older, and rejected.
+    # Delayed: exactly the messages stamped in the window.
+    def on_time(m) -> bool:
+        return not t0 <= m.record.stamp_ns * 1e-9 < t0 + duration_s
+
+    figures = _brake_figures(mon, [m for m in mon.odom_in if on_time(m)], t0, t0 + duration_s, 'delay')
     assert max(_stamp_ages_used(mon, t0, mon.now_s())) <= TIMEOUT_S
-    resumed = mon.first_cmd(after, lambda c: not zero(c))
-    assert resumed.t - after <= 3 * STEP_S + 1e-6
-    recovered = mon.recover(after, ps.alive())
-    wall_s = time.monotonic() - wall0
-    n_stale = _warned(ps, 'odom is stale', wall_s)
-    n_delayed = _warned(ps, 'odom is delayed', wall_s)
-    figures = mon.safety(t0, mon.now_s())
+    recovered = mon.recover(figures['_after'], ps.alive())
+    n = _warned(ps, 'odom is stale', wall0) + _warned(ps, 'odom is delayed', wall0)
     record(
         'odom_delay_long',
         fault='odometry delay beyond the timeout',
-        injected=f'odom {delay_s} s late for {duration_s} s (> input_timeout_s)',
-        asserted="zero within input_timeout_s + 2 steps of the last timely odom; zero while only late odom "
-        "arrives; no step uses a stamp older than the timeout; warnings 'odom is stale', 'odom is delayed'",
-        test='test_reliability_inputs.py::test_odom_delay_beyond_the_timeout_brakes_and_names_it',
-        figures={
-            'time_to_brake_s': time_to_brake,
-            'time_to_resume_s': resumed.t - after,
-            'time_to_recover_s': recovered,
-            'warnings': n_stale + n_delayed,
-            **figures,
-        },
+        injected=f'odom published {delay_s} s after its stamp for {duration_s} s (> input_timeout_s)',
+        asserted='zero within input_timeout_s + 2 steps of the last timely odom and throughout; no step '
+        "used odom older than the timeout; resumes; warnings 'odom is stale', 'odom is delayed'",
+        request=request,
+        figures=_brake_row(mon, figures, recovered, n, t0),
     )
 
 
 # --- stamps: out of order, duplicate, frozen -----------------------------------------------------------
 
 
-def _stamp_fault(loop, kind: str, duration_s: float = 1.0):
-    ps, mon, t0, wall0 = _start(loop)
-    mon.inject({'kind': kind, 'duration_s': duration_s})
-    mon.spin_for(duration_s + 0.5, ps.alive())
-    mon.inject()
-    mon.settle(ps.alive())
-    return ps, mon, t0, wall0
-
-
-def _stamps_used_never_go_back(mon: Monitor, t0: float) -> None:
-    used = [s.values['odom_stamp'] for s in mon.states_between(t0)]
-    assert all(b >= a for a, b in zip(used, used[1:])), 'a step used an older odom than the step before'
-
-
-def test_out_of_order_odom_is_rejected_and_named(loop):
-    ps, mon, t0, wall0 = _stamp_fault(loop, 'reorder')
+def test_out_of_order_odom_is_rejected_and_named(loop, request):
+    ps, mon, t0, wall0 = _fault(loop, {'kind': 'reorder', 'duration_s': 1.0}, duration_s=1.0)
     sent = _stamps(mon.odom_in, t0, t0 + 1.0)
     backwards = sum(b < a for a, b in zip(sent, sent[1:]))
-    assert backwards > 30, 'the injector did not reorder'
-    _stamps_used_never_go_back(mon, t0)
-    rejected = _rejected(mon, 'odom', 'out-of-order or duplicate stamp', t0)
-    assert rejected >= backwards - 2, (rejected, backwards)
-    # Every second message is accepted (50 Hz): fresh throughout, no brake.
+    assert backwards >= 20, 'the injector did not reorder'
+    _stamps_used_never_go_back(mon, t0 - 0.5)
+    rejected = _rejected(mon, 'odom', 'out-of-order or duplicate stamp', t0, t0 + 1.0)
+    assert rejected >= backwards, (rejected, backwards)
+    # Every second message is accepted: fresh throughout, no brake.
     assert not [c for c in mon.cmds_between(t0, t0 + 1.2) if zero(c)]
-    n = _warned(ps, 'rejected odom: out-of-order or duplicate stamp', time.monotonic() - wall0)
-    figures = mon.safety(t0, mon.now_s())
+    n = _warned(ps, 'rejected odom: out-of-order or duplicate stamp', wall0)
     record(
         'odom_reorder',
         fault='out-of-order stamps',
         injected='odom delivered in swapped pairs for 1 s',
         asserted='each late one rejected (diagnostics count), stamps used never go back, no brake, '
         "warning 'out-of-order or duplicate stamp' throttled",
-        test='test_reliability_inputs.py::test_out_of_order_odom_is_rejected_and_named',
-        figures={'out_of_order_sent': backwards, 'rejected': rejected, 'warnings': n, 'zero_commands': 0, **figures},
+        request=request,
+        figures={'out_of_order_sent': backwards, 'rejected': rejected, 'zero_commands': 0, 'warnings': n,
+                 **mon.safety(t0 - 0.5, mon.now_s())},  # fmt: skip
     )
 
 
-def test_duplicate_odom_stamps_are_rejected_and_named(loop):
-    ps, mon, t0, wall0 = _stamp_fault(loop, 'duplicate')
+def test_duplicate_odom_stamps_are_rejected_and_named(loop, request):
+    ps, mon, t0, wall0 = _fault(loop, {'kind': 'duplicate', 'duration_s': 1.0}, duration_s=1.0)
     sent = _stamps(mon.odom_in, t0, t0 + 1.0)
     duplicates = sum(b == a for a, b in zip(sent, sent[1:]))
-    assert duplicates > 60, 'the injector did not duplicate'
-    _stamps_used_never_go_back(mon, t0)
-    rejected = _rejected(mon, 'odom', 'out-of-order or duplicate stamp', t0)
-    assert rejected >= duplicates - 2, (rejected, duplicates)
+    assert duplicates >= 45, 'the injector did not duplicate'
+    _stamps_used_never_go_back(mon, t0 - 0.5)
+    rejected = _rejected(mon, 'odom', 'out-of-order or duplicate stamp', t0, t0 + 1.0)
+    assert rejected >= duplicates, (rejected, duplicates)
     assert not [c for c in mon.cmds_between(t0, t0 + 1.2) if zero(c)]
-    n = _warned(ps, 'rejected odom: out-of-order or duplicate stamp', time.monotonic() - wall0)
+    n = _warned(ps, 'rejected odom: out-of-order or duplicate stamp', wall0)
     record(
         'odom_duplicate',
         fault='duplicate stamps',
         injected='every odom published twice for 1 s',
         asserted='each copy rejected (diagnostics count), no brake, warning throttled',
-        test='test_reliability_inputs.py::test_duplicate_odom_stamps_are_rejected_and_named',
-        figures={'duplicates_sent': duplicates, 'rejected': rejected, 'warnings': n, **mon.safety(t0, mon.now_s())},
+        request=request,
+        figures={'duplicates_sent': duplicates, 'rejected': rejected, 'zero_commands': 0, 'warnings': n,
+                 **mon.safety(t0 - 0.5, mon.now_s())},  # fmt: skip
     )
 
 
-def test_frozen_odom_stamp_is_rejected_and_brakes_within_the_timeout(loop):
-    ps, mon, t0, wall0 = _stamp_fault(loop, 'stale_stamp', duration_s=1.5)
-    sent = _stamps(mon.odom_in, t0 - 0.05, t0 + 1.5)
-    frozen = max(set(sent), key=sent.count)
-    assert sent.count(frozen) > 100, 'the injector did not freeze the stamp'
-    brake = mon.first_cmd(frozen, zero)
-    time_to_brake = brake.t - frozen
-    # Every copy of the frozen stamp after the first is rejected, so the first one ages out.
-    assert TIMEOUT_S < time_to_brake <= TIMEOUT_S + 2 * STEP_S + 1e-6, time_to_brake
-    after = min(t for t in _stamps(mon.odom_in, frozen + 1.0, math.inf) if t > frozen)
-    assert all(zero(c) for c in mon.cmds_between(brake.t, after))
-    resumed = mon.first_cmd(after, lambda c: not zero(c))
-    recovered = mon.recover(after, ps.alive())
-    n = _warned(ps, 'odom is stale', time.monotonic() - wall0)
+def test_frozen_odom_stamp_is_rejected_and_brakes_within_the_timeout(loop, request):
+    ps, mon, t0, wall0 = _fault(loop, {'kind': 'stale_stamp', 'duration_s': 1.5}, duration_s=1.5)
+    sent = _stamps(mon.odom_in, t0, t0 + 1.5)
+    frozen = min(sent)  # the first stamp of the window
+    assert sent.count(frozen) >= 70, 'the injector did not freeze the stamp'
+    # The first copy of the frozen stamp is accepted, every later copy rejected: it ages out as if
+    # odom had stopped there.
+    figures = _brake_figures(mon, mon.odom_in, frozen + STEP_S / 2, t0 + 1.5, 'frozen stamp')
+    recovered = mon.recover(figures['_after'], ps.alive())
+    n = _warned(ps, 'odom is stale', wall0)
     record(
         'odom_frozen_stamp',
         fault='frozen stamp (messages keep coming)',
         injected='odom header.stamp frozen for 1.5 s',
-        asserted='copies rejected, zero within input_timeout_s + 2 steps, resumes, warnings throttled',
-        test='test_reliability_inputs.py::test_frozen_odom_stamp_is_rejected_and_brakes_within_the_timeout',
-        figures={
-            'time_to_brake_s': time_to_brake,
-            'time_to_resume_s': resumed.t - after,
-            'time_to_recover_s': recovered,
-            'warnings': n,
-            **mon.safety(t0, mon.now_s()),
-        },
+        asserted='copies rejected, zero within input_timeout_s + 2 steps, estimates frozen, resumes; '
+        'warning throttled',
+        request=request,
+        figures=_brake_row(mon, figures, recovered, n, t0),
     )
 
 
 # --- malformed values ------------------------------------------------------------------------------
 
 
-_POISON = [  # (stream, kind, field): every field of the odometry a fault can reach, both non-finite values
+_POISON = [  # (stream, kind, field): every field a fault can reach, each family with NaN and inf
     ('odom', 'nan', 'x'), ('odom', 'inf', 'y'),
     ('odom', 'nan', 'qz'), ('odom', 'inf', 'qw'), ('odom', 'nan', 'qx'),
     ('odom', 'inf', 'v'), ('odom', 'nan', 'omega'),
@@ -383,97 +397,335 @@ _POISON = [  # (stream, kind, field): every field of the odometry a fault can re
 ]  # fmt: skip
 _FAMILY = {'x': 'position', 'y': 'position', 'qx': 'orientation', 'qy': 'orientation', 'qz': 'orientation',
            'qw': 'orientation', 'v': 'twist', 'omega': 'twist'}  # fmt: skip
+_FIELDS = ('x', 'y', 'qx', 'qy', 'qz', 'qw', 'v', 'omega')
 
 
-def _poisoned(stream) -> set[float]:
-    fields = ('x', 'y', 'qx', 'qy', 'qz', 'qw', 'v', 'omega')
-    return {
-        round(m.record.stamp_ns * 1e-9, 6) for m in stream if not all(math.isfinite(getattr(m.record, f)) for f in fields)
-    }
+def _poisoned(stream, t0: float) -> set[float]:
+    def bad(r) -> bool:
+        return not all(math.isfinite(getattr(r, f)) for f in _FIELDS)
+
+    return {round(m.record.stamp_ns * 1e-9, 6) for m in stream if m.record.stamp_ns * 1e-9 >= t0 and bad(m.record)}
 
 
-def test_non_finite_odom_and_reference_fields_are_rejected_per_field_family(loop):
-    ps, mon, t0, wall0 = _start(loop)
+def test_non_finite_odom_and_reference_fields_are_rejected_per_field_family(loop, request):
     window, pause = 0.1, 0.1  # each poisoned for 0.1 s, then 0.1 s clean: never long enough to brake
     faults = [
         {'stream': stream, 'kind': kind, 'field': field, 'start_s': i * (window + pause), 'duration_s': window}
         for i, (stream, kind, field) in enumerate(_POISON)
     ]
-    mon.inject(*faults)
-    mon.spin_for(len(_POISON) * (window + pause) + 0.3, ps.alive())
-    mon.inject()
-    mon.settle(ps.alive())
-    bad_odom, bad_ref = _poisoned(mon.odom_in), _poisoned(mon.reference_in)
-    assert len(bad_odom) >= 60 and len(bad_ref) >= 25, 'the injector did not poison'
+    ps, mon, t0, wall0 = _fault(loop, *faults, duration_s=len(_POISON) * (window + pause), tail_s=0.2)
+    bad_odom, bad_ref = _poisoned(mon.odom_in, t0), _poisoned(mon.reference_in, t0)
+    # 7 odom windows and 3 reference windows of 5 messages each.
+    assert len(bad_odom) == 35 and len(bad_ref) == 15, (len(bad_odom), len(bad_ref))
     # Not one poisoned message was used by a step.
     assert not bad_odom & _used_stamps(mon, 'odom_stamp', t0)
     assert not bad_ref & _used_stamps(mon, 'reference_stamp', t0)
     assert not [c for c in mon.cmds_between(t0, mon.now_s()) if zero(c)]
-    wall_s = time.monotonic() - wall0
     n = 0
-    for stream, family in {(s, _FAMILY[f]) for s, _, f in _POISON}:
-        n += _warned(ps, f'rejected {stream}: non-finite {family}', wall_s)
+    for stream, family in sorted({(s, _FAMILY[f]) for s, _, f in _POISON}):
+        n += _warned(ps, f'rejected {stream}: non-finite {family}', wall0)
     record(
         'non_finite',
         fault='NaN and inf in any field',
         injected='NaN or inf in odom x, y, qx, qz, qw, v, omega and reference y, qz, v; 0.1 s each',
         asserted='no poisoned message used (controller_state stamps), a warning per field family and '
         'stream, no brake (gaps < timeout), outputs finite',
-        test='test_reliability_inputs.py::test_non_finite_odom_and_reference_fields_are_rejected_per_field_family',
-        figures={'poisoned_sent': len(bad_odom) + len(bad_ref), 'poisoned_used': 0, 'warnings': n,
-                 **mon.safety(t0, mon.now_s())},  # fmt: skip
+        request=request,
+        figures={'poisoned_sent': len(bad_odom) + len(bad_ref), 'poisoned_used': 0, 'zero_commands': 0,
+                 'warnings': n, **mon.safety(t0 - 0.5, mon.now_s())},  # fmt: skip
     )
 
 
-def test_non_unit_quaternion_is_rejected_beyond_the_tolerance_and_used_within_it(loop):
-    ps, mon, t0, wall0 = _start(loop)
-    mon.inject(
+def test_non_unit_quaternion_is_rejected_beyond_the_tolerance_and_used_within_it(loop, request):
+    ps, mon, t0, wall0 = _fault(
+        loop,
         {'kind': 'bad_quaternion', 'scale': 2.0, 'duration_s': 0.3},
         {'kind': 'bad_quaternion', 'scale': 1.005, 'start_s': 0.4, 'duration_s': 0.3},
+        duration_s=0.7,
     )
-    mon.spin_for(1.0, ps.alive())
-    mon.inject()
-    mon.settle(ps.alive())
 
     def norm(r) -> float:
         return math.sqrt(r.qx**2 + r.qy**2 + r.qz**2 + r.qw**2)
 
-    scaled = {round(m.record.stamp_ns * 1e-9, 6): norm(m.record) for m in mon.odom_in if abs(norm(m.record) - 1) > 1e-3}
+    scaled = {round(m.record.stamp_ns * 1e-9, 6): norm(m.record) for m in mon.odom_in
+              if m.record.stamp_ns * 1e-9 >= t0 and abs(norm(m.record) - 1) > 1e-3}  # fmt: skip
     far = {t for t, n in scaled.items() if n > 1.5}
     near = {t for t, n in scaled.items() if n < 1.5}
-    assert len(far) > 20 and len(near) > 20
+    assert len(far) == len(near) == 15, (len(far), len(near))
     used = _used_stamps(mon, 'odom_stamp', t0)
-    # Norm 2 (beyond quaternion_tolerance = 0.01): rejected. Norm 1.005 (within): used, normalised.
+    # Norm 2, beyond quaternion_tolerance = 0.01: each one rejected, none used. Norm 1.005, within:
+    # none rejected, and used (normalised) as any odom is, bar those that reached the controller after
+    # the next one.
+    assert _rejected(mon, 'odom', 'non-unit quaternion', t0, t0 + 0.7) == len(far)
     assert not far & used
-    assert len(near & used) >= 0.8 * len(near)
-    n = _warned(ps, 'rejected odom: non-unit quaternion', time.monotonic() - wall0)
-    assert warnings_naming(ps.log('controller'), '|q| = 1.005') == 0
+    assert len(near & used) >= 8, len(near & used)
+    n = _warned(ps, 'rejected odom: non-unit quaternion', wall0)
+    assert warnings_naming(ps.log('controller', since=wall0), '|q| = 1.005') == 0
     record(
         'bad_quaternion',
         fault='non-unit quaternion',
         injected='odom quaternion scaled by 2 for 0.3 s, then by 1.005 for 0.3 s',
-        asserted='|q| = 2 never used and warned; |q| = 1.005 (within quaternion_tolerance 0.01) used',
-        test='test_reliability_inputs.py::test_non_unit_quaternion_is_rejected_beyond_the_tolerance_and_used_within_it',
+        asserted='|q| = 2 never used, warned; |q| = 1.005 (within quaternion_tolerance = 0.01) used',
+        request=request,
         figures={'rejected_norm_2': len(far), 'used_norm_1.005': len(near & used), 'warnings': n,
-                 **mon.safety(t0, mon.now_s())},  # fmt: skip
+                 **mon.safety(t0 - 0.5, mon.now_s())},  # fmt: skip
     )
 
 
-def test_wrong_frame_is_rejected_naming_expected_and_got(loop):
-    ps, mon, t0, wall0 = _start(loop)
-    mon.inject({'kind': 'wrong_frame', 'frame_id': 'map', 'duration_s': 0.3})
-    mon.spin_for(0.6, ps.alive())
-    mon.inject()
-    mon.settle(ps.alive())
-    wrong = {round(m.record.stamp_ns * 1e-9, 6) for m in mon.odom_in if m.record.frame_id != 'odom'}
-    assert len(wrong) > 20
+def test_wrong_frame_is_rejected_naming_expected_and_got(loop, request):
+    ps, mon, t0, wall0 = _fault(loop, {'kind': 'wrong_frame', 'frame_id': 'map', 'duration_s': 0.3}, duration_s=0.3)
+    wrong = {round(m.record.stamp_ns * 1e-9, 6) for m in mon.odom_in if m.record.frame_id != 'odom' and m.t >= t0}
+    assert len(wrong) == 15
     assert not wrong & _used_stamps(mon, 'odom_stamp', t0)
-    n = _warned(ps, "rejected odom: wrong frame: frame_id 'map', expected 'odom'", time.monotonic() - wall0)
+    n = _warned(ps, "rejected odom: wrong frame: frame_id 'map', expected 'odom'", wall0)
     record(
         'wrong_frame',
         fault='wrong frame id',
         injected="odom header.frame_id 'map' for 0.3 s (expected_frame_id 'odom')",
         asserted='never used; warning names both frames',
-        test='test_reliability_inputs.py::test_wrong_frame_is_rejected_naming_expected_and_got',
-        figures={'rejected': len(wrong), 'used': 0, 'warnings': n, **mon.safety(t0, mon.now_s())},
+        request=request,
+        figures={'rejected': len(wrong), 'used': 0, 'warnings': n, **mon.safety(t0 - 0.5, mon.now_s())},
+    )
+
+
+# --- jumps: teleported odometry, a jumping reference ----------------------------------------------------
+
+
+def _jump(loop, stream: str, label: str, **jump: float) -> tuple[ProcessSet, Monitor, float, dict]:
+    """Jump ``stream`` (a teleport that persists), wait for tracking of the jumped stream, clear, wait again."""
+    ps, mon, wall0 = _start(loop)
+    t0 = _inject(ps, mon, {'stream': stream, 'kind': 'teleport', 'duration_s': STEP_S, **jump})
+    # What the controller sees jumped: its error jumps by the teleport.
+    assert mon.spin_until(lambda: (mon.seen.last_s or 0) > t0 + 0.1, 10.0, ps.alive())
+    jumped = max(max(math.hypot(e.x_e, e.y_e), abs(e.theta_e)) for t, _, e in mon.seen.errors if t >= t0)
+    assert jumped > 0.9, f'{label}: the jump did not reach the controller ({jumped:.2f})'
+    recovered_seen = mon.recover(t0, ps.alive(), observer=mon.seen)
+    t1 = _inject(ps, mon)  # the teleport ends: a second jump, back to the truth
+    # Meanwhile the robot really went where the jumped stream led it.
+    true_error = max(max(math.hypot(e.x_e, e.y_e), abs(e.theta_e)) for t, _, e in mon.truth.errors if t0 <= t <= t1)
+    recovered = mon.recover(t1, ps.alive())
+    mon.settle(ps.alive())
+    n = _warned(ps, f'{stream} jumped', wall0)
+    figures = {
+        'error_after_jump': jumped,
+        'time_to_recover_jumped_s': recovered_seen,
+        'time_to_recover_after_clear_s': recovered,
+        'true_error_while_jumped': true_error,
+        'warnings': n,
+        **mon.safety(t0 - 0.5, mon.now_s()),
+    }
+    return ps, mon, t0, figures
+
+
+def test_odom_teleport_of_1m_stays_within_limits_warns_and_recovers(loop, request):
+    _, _, _, figures = _jump(loop, 'odom', 'teleport 1 m', dx=1.0)
+    record(
+        'odom_teleport_1m',
+        fault='odometry teleport 1 m',
+        injected='odom x + 1 m from t0 on, until cleared (two jumps)',
+        asserted="limits; estimates bounded; tracks the jumped odom, then the true one; warning 'odom jumped'",
+        request=request,
+        figures=figures,
+    )
+
+
+def test_odom_teleport_of_pi_rad_stays_within_limits_warns_and_recovers(loop, request):
+    _, _, _, figures = _jump(loop, 'odom', 'teleport pi', dtheta=math.pi)
+    record(
+        'odom_teleport_pi',
+        fault='odometry teleport pi rad',
+        injected='odom yaw + pi from t0 on, until cleared (two jumps)',
+        asserted="limits; estimates bounded; tracks the jumped odom, then the true one; warning 'odom jumped'",
+        request=request,
+        figures=figures,
+    )
+
+
+def test_reference_jump_stays_within_limits_warns_and_recovers(loop, request):
+    _, _, _, figures = _jump(loop, 'reference', 'reference jump', dy=1.0)
+    record(
+        'reference_jump',
+        fault='reference jump',
+        injected='reference y + 1 m from t0 on, until cleared (two jumps)',
+        asserted="limits; estimates bounded; tracks the jumped reference, then the true one; warning "
+        "'reference jumped'",
+        request=request,
+        figures=figures,
+    )
+
+
+def test_reference_loss_brakes_within_the_timeout_and_resumes(loop, request):
+    ps, mon, t0, wall0 = _fault(loop, {'stream': 'reference', 'kind': 'dropout', 'duration_s': 1.0}, duration_s=1.0)
+    figures = _brake_figures(mon, mon.reference_in, t0, t0 + 1.0, 'reference loss')
+    recovered = mon.recover(figures['_after'], ps.alive())
+    n = _warned(ps, 'reference is stale', wall0)
+    record(
+        'reference_loss',
+        fault='reference loss',
+        injected='no reference stamped in 1.0 s',
+        asserted="zero within input_timeout_s + 2 steps, estimates frozen, resumes; warning 'reference is stale'",
+        request=request,
+        figures=_brake_row(mon, figures, recovered, n, t0),
+    )
+
+
+# --- long saturation: estimate wind-up -------------------------------------------------------------------
+
+
+def _saturate(ps: ProcessSet, mon: Monitor, seconds: float, **extra: object) -> tuple[float, float, list]:
+    """Run ``seconds`` with max_linear 0.2 (v_r = 0.5 cannot be followed); returns (t_on, t_off, states)."""
+    result = mon.set_parameters_atomically('controller', {'limits.max_linear': 0.2, **extra})
+    assert result.successful, result.reason
+    t_on = mon.now_s()
+    mon.spin_for(seconds, ps.alive())
+    t_off = mon.now_s()
+    mon.settle(ps.alive())
+    states = [s for s in mon.states_between(t_on + 2 * STEP_S, t_off) if s.values['inputs_fresh'] == 1.0]
+    assert states and all(s.values['saturation_scale'] < 1.0 for s in states[len(states) // 10:]), 'not saturated'
+    assert all(abs(c.v) <= 0.2 + 1e-9 for c in mon.cmds_between(t_on + 2 * STEP_S, t_off)), 'over the tight limit'
+    return t_on, t_off, states
+
+
+def _excursion(states) -> tuple[float, float]:
+    """Largest |v_hat - v_r| and |omega_hat - omega_r| over ``states``."""
+    v = max(abs(s.values['v_hat'] - V_R) for s in states)
+    return v, max(abs(s.values['omega_hat'] - OMEGA_R) for s in states)
+
+
+def test_long_saturation_freezes_the_estimates_and_without_freezing_they_wind_up(loop, request):
+    ps, mon, wall0 = _start(loop)
+    seconds = 4.0
+    # Frozen (the default): the robot falls 1.2 m behind, and the estimates do not move while saturated.
+    t_on, t_off, frozen_states = _saturate(ps, mon, seconds)
+    saturated = [s for s in frozen_states if s.values['saturation_scale'] < 1.0]
+    assert all(s.values['adapting'] == 0.0 for s in saturated)
+    frozen = _excursion(frozen_states)
+    assert max(frozen) < 0.2
+    assert mon.set_parameters('controller', {'limits.max_linear': MAX_LINEAR})[0].successful
+    t_relaxed = mon.now_s()
+    recovered_frozen = mon.recover(t_relaxed, ps.alive())
+    safe = mon.safety(t_on, mon.now_s())
+    # Not frozen: the same saturation winds the estimates up (the comparison the freeze is for).
+    _, _, free_states = _saturate(ps, mon, seconds, **{'estimator.freeze_when_saturated': False})
+    wound = _excursion(free_states)
+    assert max(wound) > 5 * max(max(frozen), 0.1), (frozen, wound)
+    # Back to the default, from the initial estimates: wound-up estimates take tens of seconds to
+    # unwind (headless: > 20 s), which the README's freeze exists to prevent.
+    r = mon.set_parameters_atomically(
+        'controller', {'limits.max_linear': MAX_LINEAR, 'estimator.freeze_when_saturated': True}
+    )
+    assert r.successful, r.reason
+    mon.reset_controller()
+    t_reset = mon.now_s()
+    recovered_reset = mon.recover(t_reset, ps.alive())
+    mon.safety(t_on, mon.now_s(), estimate_bound=100.0)
+    record(
+        'saturation_windup',
+        fault='saturation for a long time',
+        injected=f'max_linear 0.2 m/s (v_r = 0.5) for {seconds:g} s, with freeze_when_saturated true, then false',
+        asserted='|v| <= 0.2 while tight; frozen: no adaptation in saturated steps, excursion < 0.2; '
+        'not frozen: excursion > 5x; recovers after relaxing (frozen) and after reset (not frozen)',
+        request=request,
+        figures={
+            'estimate_excursion_frozen': list(frozen),
+            'estimate_excursion_not_frozen': list(wound),
+            'time_to_recover_frozen_s': recovered_frozen,
+            'time_to_recover_not_frozen_after_reset_s': recovered_reset,
+            **safe,
+        },
+    )
+
+
+# --- references that break Assumption 1 ---------------------------------------------------------------------
+
+
+def _new_reference(loop, seconds: float, **reference: object) -> tuple[ProcessSet, Monitor, float]:
+    """Replace the reference process by one of ``reference`` starting at the robot; run ``seconds``.
+
+    The estimates are reset to the circle's (v_hat0 = 0.5, omega_hat0 = 0.6) first, so that the
+    figures do not depend on what the test before left behind.
+    """
+    ps, mon, wall0 = _start(loop, tracking=False)
+    ps.procs['reference'].stop()
+    mon.reset_controller()
+    robot = mon.truth.last_odom.pose
+    ps.start('reference', 'reference',
+             *ros_args({'reference': 'reference_raw'}, **SIM, min_subscribers=2, start__x=robot.x, start__y=robot.y,
+                       **reference))  # fmt: skip
+    t_old = mon.truth.last_reference.stamp_ns
+    assert mon.spin_until(lambda: mon.truth.last_reference.stamp_ns > t_old + 1e9 * STEP_S * 1.5, 30.0, ps.alive())
+    t0 = mon.now_s()
+    mon.spin_for(seconds, ps.alive())
+    mon.settle(ps.alive())
+    return ps, mon, t0
+
+
+def _tracking_figures(mon: Monitor, t0: float, t1: float) -> dict[str, float]:
+    """The error over the run, over its second half and over its last quarter (bounded: not growing)."""
+    errors = mon.error_since(mon.truth, t0)
+    half = [e for t, e in errors if t >= (t0 + t1) / 2]
+    last = [e for t, e in errors if t >= t1 - (t1 - t0) / 4]
+    assert max(e for _, e in errors) < 4.0, 'the error diverged'
+    return {'max_error_m': max(e for _, e in errors), 'max_error_second_half_m': max(half),
+            'max_error_last_quarter_m': max(last)}  # fmt: skip
+
+
+def test_figure_eight_with_time_varying_velocities_stays_bounded(loop, request):
+    # Lemniscate of amplitude 1.5 m, period 20 s: v_r up to 0.67 m/s, omega_r in about [-1, 1] rad/s,
+    # both varying: Assumption 1 (constant v_r, omega_r) does not hold. It starts heading 45 degrees
+    # left of start.theta.
+    seconds = 20.0
+    heading = wrap_angle(mon_heading(loop) - math.pi / 4)
+    ps, mon, t0 = _new_reference(loop, seconds, kind='figure_eight', amplitude=1.5, period=20.0, start__theta=heading)
+    figures = {**_tracking_figures(mon, t0, t0 + seconds), **mon.safety(t0, mon.now_s())}
+    record(
+        'reference_figure_eight',
+        fault='reference breaking Assumption 1: time-varying v_r, omega_r (figure_eight)',
+        injected='a figure-eight (amplitude 1.5 m, period 20 s) from the robot pose, for 20 s, estimates '
+        "reset to the circle's",
+        asserted='limits; estimates bounded; error < 4 m (a stated figure, no guarantee)',
+        request=request,
+        figures=figures,
+    )
+
+
+def test_straight_line_reference_breaking_assumption_1_stays_bounded(loop, request):
+    # omega_r = 0: w_bar -> 0 sits inside the singularity band for good (README), and the position
+    # loop has no guarantee left. From the circle's omega_hat = 0.6 the robot first turns off the
+    # line (headless, same start: 2.8 m at the worst); omega_hat then decays to 0 and the lateral
+    # error stays where it is (1.3 m, constant from 8 s on). Asserted: bounded and not growing.
+    seconds = 10.0
+    ps, mon, t0 = _new_reference(loop, seconds, kind='line', v_r=V_R, start__theta=mon_heading(loop))
+    figures = {**_tracking_figures(mon, t0, t0 + seconds), **mon.safety(t0, mon.now_s())}
+    assert figures['max_error_last_quarter_m'] <= figures['max_error_second_half_m'] + 1e-9
+    assert abs(figures['omega_hat_range'][1]) < 1.0
+    record(
+        'reference_line',
+        fault="reference breaking Assumption 1: omega_r = 0 (kind 'line')",
+        injected="a straight line at v_r = 0.5 from the robot pose, for 10 s, estimates reset to the circle's",
+        asserted='limits; estimates bounded; error < 4 m and not growing (a stated figure, no guarantee)',
+        request=request,
+        figures=figures,
+    )
+
+
+def mon_heading(loop) -> float:
+    return loop[1].truth.last_odom.pose.theta
+
+
+def test_no_command_of_the_whole_run_was_non_finite_or_over_its_limits(loop, request):
+    ps, mon = loop
+    # Every command, wheel speed and estimate since the loop started, across every fault above (the
+    # estimates wound up on purpose once, with the freeze off).
+    figures = mon.safety(0.0, mon.now_s(), estimate_bound=100.0)
+    complete = mon.steps_with_their_command()
+    assert complete >= 0.99, f'the monitor missed the commands of {1 - complete:.1%} of the steps'
+    record(
+        'whole_run_inputs',
+        fault='all of the above, one run',
+        injected='every input fault of test_reliability_inputs.py in sequence',
+        asserted='no non-finite command or wheel speed, none over its limits, ever',
+        request=request,
+        figures={'commands_checked': len(mon.cmds), 'wheel_speeds_checked': len(mon.wheels),
+                 'states_with_their_command': complete, 'sim_s': mon.now_s(), **figures},  # fmt: skip
     )

@@ -24,7 +24,7 @@ FAULT_KINDS = {
     'delay': 'publish each message delay_s (+ uniform jitter_s) late',
     'reorder': 'swap each pair of consecutive messages: stamps arrive out of order',
     'duplicate': 'publish each message twice with the same stamp',
-    'teleport': 'add (dx, dy, dtheta) to the pose, from the window start on (a jump)',
+    'teleport': 'jump the pose by (dx, dy) and turn it by dtheta about itself, from the window start on',
     'nan': 'set field `field` to NaN',
     'inf': 'set field `field` to +inf',
     'bad_quaternion': 'scale the orientation quaternion by `scale` (non-unit)',
@@ -94,11 +94,28 @@ def _rotate_quaternion_z(rec: OdomRecord, dtheta: float) -> tuple[float, float, 
     )
 
 
+def _teleport(rec: OdomRecord, anchor: tuple[float, float], f: Fault) -> OdomRecord:
+    # The frame change of a relocalisation: rotate by dtheta about the pose at the jump (anchor),
+    # then shift by (dx, dy). Motion after the jump stays consistent with the jumped heading.
+    c, s = math.cos(f.dtheta), math.sin(f.dtheta)
+    rx, ry = rec.x - anchor[0], rec.y - anchor[1]
+    qx, qy, qz, qw = _rotate_quaternion_z(rec, f.dtheta)
+    return replace(rec, x=anchor[0] + f.dx + c * rx - s * ry, y=anchor[1] + f.dy + s * rx + c * ry,
+                   qx=qx, qy=qy, qz=qz, qw=qw)  # fmt: skip
+
+
 class FaultInjector:
-    """Applies a list of faults to a stream. ``push`` returns ``[(publish_at_s, record), ...]``."""
+    """Applies a list of faults to a stream. ``push`` returns ``[(publish_at_s, record), ...]``.
+
+    A teleport is a jump of the pose estimate, as a relocalisation or a kidnapped robot makes it: at
+    its first message the pose moves by ``(dx, dy)`` and turns by ``dtheta`` about itself, and every
+    later pose is carried along by the same rigid frame change, so the motion that follows is
+    consistent with the jumped heading. It persists after its window opens.
+    """
 
     def __init__(self, faults: list[Fault], seed: int = 0) -> None:
         self.faults = list(faults)
+        self._anchors: dict[int, tuple[float, float]] = {}  # teleport index -> position at its jump
         self._rng = np.random.default_rng(seed)
         self._held: OdomRecord | None = None  # reorder: the message waiting for its successor
         self._frozen_stamp: int | None = None
@@ -108,11 +125,9 @@ class FaultInjector:
     def push(self, t_s: float, rec: OdomRecord) -> list[tuple[float, OdomRecord]]:
         """Feed one message that arrived at stream time ``t_s`` [s]."""
         active = [f for f in self.faults if f.active(t_s)]
-        for f in self.faults:
-            # A teleport is a jump: it persists after its window opens.
+        for i, f in enumerate(self.faults):
             if f.kind == 'teleport' and t_s >= f.start_s:
-                qx, qy, qz, qw = _rotate_quaternion_z(rec, f.dtheta)
-                rec = replace(rec, x=rec.x + f.dx, y=rec.y + f.dy, qx=qx, qy=qy, qz=qz, qw=qw)
+                rec = _teleport(rec, self._anchors.setdefault(i, (rec.x, rec.y)), f)
         if not any(f.kind == 'stale_stamp' for f in active):
             self._frozen_stamp = None
         if active:

@@ -18,8 +18,8 @@ per fault, with the count of what the throttle held back:
   frozen stamp), or an accepted message whose stamp is older than that (delayed).
 - **jumps** (a message far from where the previous one and its twist predict) are used, with the
   warning ``odom jumped`` or ``reference jumped``: a teleport looks exactly like fast motion.
-- **clock jumped back** (a restarted simulation or bag): the inputs are dropped, and the node brakes
-  until fresh ones arrive on the new time line.
+- **clock jumped back** (a restarted simulation or bag, a stepped system clock): the inputs are
+  dropped, and the node brakes until fresh ones arrive on the new time line.
 - **clock stalled**: a wall-clock watchdog publishes zeros once no control step has run for
   ``input_timeout_s`` of wall time, which happens when ``/clock`` stops under ``use_sim_time``.
 """
@@ -80,7 +80,6 @@ INPUT_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
 #: Late joiners (a recorder, replay) get the configuration in force.
 CONFIG_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-_WARN_PERIOD_S = 2.0  # throttle for repeated warnings of one fault [s, wall clock]
 _DIAGNOSTICS_PERIOD_S = 1.0  # [s, node clock]
 _WATCHDOG_PERIOD_S = 0.1  # how often the stalled-clock watchdog looks [s, wall clock]
 _ZERO = Twist2D(0.0, 0.0)
@@ -109,14 +108,14 @@ class _FaultWarnings:
 
     def __init__(self, logger, period_s: float) -> None:
         self._logger = logger
-        self._period_s = period_s
+        self.period_s = period_s
         self._last: dict[str, float] = {}  # fault -> monotonic time of its last warning [s]
         self._held: Counter = Counter()  # fault -> occurrences since its last warning
 
     def warn(self, fault: str, text: str) -> None:
         self._held[fault] += 1
         now = time.monotonic()
-        if now - self._last.get(fault, -math.inf) < self._period_s:
+        if now - self._last.get(fault, -math.inf) < self.period_s:
             return
         n, self._held[fault] = self._held[fault], 0
         self._last[fault] = now
@@ -133,8 +132,13 @@ class ControllerNode(Node):
         self._controller = TrackingController(params.controller_config_from_values(values))
         self._rate_hz = float(values['rate_hz'])
         self._dt = 1.0 / self._rate_hz
+        self._warnings = _FaultWarnings(self.get_logger(), float(values['warning_period_s']))
         self._read_input_checks(values)
         self._stamped = bool(values['stamped_cmd_vel'])
+        self.executor_kind = str(values['executor'])
+        if self.executor_kind not in params.EXECUTORS:
+            msg = f'executor must be one of {", ".join(params.EXECUTORS)}, got {self.executor_kind!r}'
+            raise ConfigError(msg)
         self._joint_names = list(values['wheel_joint_names'])
         if len(self._joint_names) != 2:
             msg = f'wheel_joint_names must name exactly (left, right), got {self._joint_names!r}'
@@ -152,7 +156,6 @@ class ControllerNode(Node):
         self._was_fresh = False
         self._counters = _Counters()
         self._last_reasons: list[str] = []
-        self._warnings = _FaultWarnings(self.get_logger(), _WARN_PERIOD_S)
         self._latest_ns: int | None = None  # the latest node-clock time seen, to detect backward jumps
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._last_step_wall_ns: int | None = None
@@ -195,6 +198,7 @@ class ControllerNode(Node):
 
     def _read_input_checks(self, values: dict[str, object]) -> None:
         self._timeout_ns = _seconds_to_ns(values['input_timeout_s'])
+        self._warnings.period_s = float(values['warning_period_s'])
         self._frame_id = str(values['expected_frame_id'])
         self._quaternion_tolerance = float(values['quaternion_tolerance'])
         self._jump_distance_m = float(values['jump_warn_distance_m'])
@@ -455,7 +459,7 @@ def _seconds_to_ns(seconds: float) -> int:
 
 
 def main(args: list[str] | None = None) -> int:
-    return spin_node(ControllerNode, args)
+    return spin_node(ControllerNode, args, executor_kind=lambda node: node.executor_kind)
 
 
 if __name__ == '__main__':

@@ -131,7 +131,7 @@ def odometry_problem(msg: Odometry, quaternion_tolerance: float) -> tuple[str, s
             return f'non-finite {family}', f'{family} {tuple(values)}'
     norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
     if not abs(norm - 1.0) <= quaternion_tolerance:
-        return 'non-unit quaternion', f'|q| = {norm:.4g}, more than quaternion_tolerance = {quaternion_tolerance:g} from 1'
+        return 'non-unit quaternion', f'|q| = {norm:.4g}, beyond quaternion_tolerance = {quaternion_tolerance:g} of 1'
     return None
 
 

@@ -8,8 +8,16 @@ It subscribes ``odom_in`` and ``reference_in`` and republishes each message on `
 :class:`~unicycle_abc_ros.faults.FaultInjector`: dropped, delayed, reordered, duplicated, or with
 fields altered. ``faults`` is a YAML (or JSON) list of :class:`~unicycle_abc_ros.faults.Fault`
 fields, each with an optional ``stream: odom | reference`` (default odom). It may be set at run
-time: each new list replaces the old, and its ``start_s`` count from the moment it was set on the
-node clock, so a test injects a fault exactly when it wants by setting ``faults``; ``[]`` clears.
+time: each new list replaces the old, and its ``start_s`` count from the moment it was set, so a
+test injects a fault exactly when it wants by setting ``faults``; ``[]`` clears.
+
+Stream time is the message's own **header stamp**, not its arrival, and "the moment it was set" is
+the node clock then, or just after the newest stamp already relayed if that is later (a busy relay
+may have relayed messages stamped ahead of its clock). A window then covers exactly the messages
+stamped in it, none of them relayed yet, and a delayed message is published ``delay_s`` after its
+stamp, however late the relay itself got it. So the node clock must read the stamps' clock (one
+machine, or ``use_sim_time`` with the publishers). The log line ``faults from <t> s`` gives that
+moment to the nanosecond.
 
 A thin shell: the fault models are pure and clock-free; this node only converts messages
 (:mod:`.conversions`), reads the node clock, and publishes what is due. Delayed messages wait in a
@@ -37,7 +45,9 @@ __all__ = ['FaultInjectorNode', 'fault_injector_specs', 'main']
 
 #: Reliable in, so that the relay itself loses nothing: every loss downstream is an injected one.
 RELAY_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+_PUBLISH_DEPTH = 100  # a slow subscriber may lag a second at 100 Hz before the writer drops for it
 _RELEASE_PERIOD_S = 0.005  # how often delayed messages are checked for release [s, node clock]
+_NEW_TIME_LINE_NS = 1_000_000_000  # a stamp this far behind the newest one starts a new time line
 _TOPICS = {'odom': ('odom_in', TOPIC_ODOM), 'reference': ('reference_in', TOPIC_REFERENCE)}
 
 
@@ -70,12 +80,14 @@ class FaultInjectorNode(Node):
         values = params.declare(self, self._specs)
         self._injectors: dict[str, FaultInjector] = {}
         self._t0_ns = 0
+        self._latest_stamp_ns = 0  # the newest header stamp relayed, any stream
         self._install(parse_faults(values['faults']), int(values['seed']))
-        self._pending: list[tuple[int, int, str, Odometry]] = []  # (publish at [ns], order, stream, msg)
+        # Per stream, so that one stream's delayed messages never hold up the other's: (due [ns], order, msg).
+        self._pending: dict[str, list[tuple[int, int, Odometry]]] = {stream: [] for stream in STREAMS}
         self._order = itertools.count()
         self._pubs = {}
         for stream, (topic_in, topic_out) in _TOPICS.items():
-            self._pubs[stream] = self.create_publisher(Odometry, topic_out, 10)
+            self._pubs[stream] = self.create_publisher(Odometry, topic_out, _PUBLISH_DEPTH)
             self.create_subscription(Odometry, topic_in, lambda m, s=stream: self._on_message(s, m), RELAY_QOS)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -88,32 +100,37 @@ class FaultInjectorNode(Node):
 
     def _install(self, faults: dict[str, list], seed: int) -> None:
         self._injectors = {stream: FaultInjector(faults[stream], seed=seed + i) for i, stream in enumerate(STREAMS)}
-        self._t0_ns = self.get_clock().now().nanoseconds
+        self._t0_ns = max(self.get_clock().now().nanoseconds, self._latest_stamp_ns + 1)
         summary = '; '.join(
             f'{stream}: {", ".join(f.kind for f in fs)}' for stream, fs in faults.items() if fs
         )
-        self.get_logger().info(f'faults from node-clock {self._t0_ns * 1e-9:.3f} s: {summary or "none"}')
+        sec, nsec = divmod(self._t0_ns, 1_000_000_000)
+        self.get_logger().info(f'faults from {sec}.{nsec:09d} s: {summary or "none"}')
 
     def _on_message(self, stream: str, msg: Odometry) -> None:
         now_ns = self.get_clock().now().nanoseconds
-        t_s = (now_ns - self._t0_ns) * 1e-9
         original = odom_record(msg)
+        if original.stamp_ns < self._latest_stamp_ns - _NEW_TIME_LINE_NS:  # the stamps' clock restarted
+            self._latest_stamp_ns = original.stamp_ns
+        self._latest_stamp_ns = max(self._latest_stamp_ns, original.stamp_ns)
+        t_s = (original.stamp_ns - self._t0_ns) * 1e-9
         for publish_at_s, record in self._injectors[stream].push(t_s, original):
             out = msg if record == original else odometry_from_record(record, msg)
             due_ns = self._t0_ns + int(round(publish_at_s * 1e9))
-            if due_ns <= now_ns and not self._pending:
+            pending = self._pending[stream]
+            if due_ns <= now_ns and not pending:  # in order behind any message of the stream still waiting
                 self._pubs[stream].publish(out)
             else:
-                heapq.heappush(self._pending, (due_ns, next(self._order), stream, out))
+                heapq.heappush(pending, (due_ns, next(self._order), out))
                 if self._release_timer.is_canceled():
                     self._release_timer.reset()
 
     def _release(self) -> None:
         now_ns = self.get_clock().now().nanoseconds
-        while self._pending and self._pending[0][0] <= now_ns:
-            _, _, stream, msg = heapq.heappop(self._pending)
-            self._pubs[stream].publish(msg)
-        if not self._pending:
+        for stream, pending in self._pending.items():
+            while pending and pending[0][0] <= now_ns:
+                self._pubs[stream].publish(heapq.heappop(pending)[2])
+        if not any(self._pending.values()):
             self._release_timer.cancel()
 
     def _validate_parameters(self, changed: list[Parameter]) -> SetParametersResult:

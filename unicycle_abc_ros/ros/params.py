@@ -37,6 +37,7 @@ from unicycle_abc_ros.errors import ConfigError
 from unicycle_abc_ros.sim.plant import PlantConfig
 
 __all__ = [
+    'EXECUTORS',
     'ParamSpec',
     'build_config',
     'controller_config_from_values',
@@ -230,6 +231,10 @@ _REFERENCE_DOCS: dict[str, _Doc] = {
 
 # --- parameters that belong to the shells, not to a core dataclass ----------------------------
 
+#: Values of the controller's ``executor`` parameter.
+EXECUTORS = ('single_threaded', 'events')
+
+
 def controller_shell_specs() -> list[ParamSpec]:
     return [
         ParamSpec(
@@ -248,6 +253,14 @@ def controller_shell_specs() -> list[ParamSpec]:
             'clock) after which zeros are published. Too short: braking on normal jitter; too long: '
             'driving blind after a sensor dies. Stamp ages need the publishers\' clocks in sync.',
             (1e-3, 60.0),
+        ),
+        ParamSpec(
+            'warning_period_s',
+            2.0,
+            'Least wall time between two warnings of one fault [s] (each fault has its own throttle, and '
+            'a warning counts the occurrences it held back). Too short: a lasting fault floods the log; '
+            'too long: a fault that recurs is reported late.',
+            (1e-3, 3600.0),
         ),
         ParamSpec(
             'expected_frame_id',
@@ -300,6 +313,16 @@ def controller_shell_specs() -> list[ParamSpec]:
             "topic, for a JointGroupVelocityController (e.g. 'wheel_velocity_controller/commands'). "
             'Empty: off.',
             read_only=True,
+        ),
+        ParamSpec(
+            'executor',
+            'single_threaded',
+            'rclpy executor that spins the node: single_threaded (SingleThreadedExecutor) or events '
+            '(rclpy.experimental.events_executor.EventsExecutor, rclpy >= 7.1.4; experimental in Jazzy). '
+            'events costs 25-50 % less CPU at the same rate and has lower latency (BENCHMARKS.md); with '
+            'single_threaded a busy machine makes the controller fall behind its rate sooner.',
+            read_only=True,
+            constraints='one of: ' + ', '.join(EXECUTORS),
         ),
     ]
 
