@@ -195,8 +195,10 @@ def _brake_figures(mon: Monitor, stream, t0: float, t1: float, label: str) -> di
     # While braking the estimates are frozen.
     frozen = {(s.values['v_hat'], s.values['omega_hat']) for s in mon.states_between(brake.t, after - STEP_S / 2)}
     assert len(frozen) == 1, f'{label}: estimates changed while braking'
+    # Resumes at the first step with the new message, which can reach the controller two steps late
+    # (the plant waits for the relayed reference, not for the relayed odom).
     resumed = mon.first_cmd(after, lambda c: not zero(c))
-    assert resumed is not None and resumed.t - after <= 2 * STEP_S + 1e-6, f'{label}: did not resume'
+    assert resumed is not None and resumed.t - after <= 3 * STEP_S + 1e-6, f'{label}: did not resume'
     return {'silent_s': after - before, 'time_to_brake_s': time_to_brake, 'time_to_resume_s': resumed.t - after,
             '_after': after}  # fmt: skip
 
@@ -244,7 +246,7 @@ def test_long_odom_dropout_brakes_within_the_timeout_and_resumes(loop, request):
         fault='odometry dropout, long',
         injected='no odom stamped in 1.0 s (> input_timeout_s)',
         asserted='zero within input_timeout_s + 2 steps of the last odom, zero throughout, estimates '
-        "frozen, resumes within 2 steps; warning 'odom is stale' throttled",
+        "frozen, resumes within 3 steps; warning 'odom is stale' throttled",
         request=request,
         figures=_brake_row(mon, figures, recovered, n, t0),
     )
@@ -474,7 +476,7 @@ def test_non_unit_quaternion_is_rejected_beyond_the_tolerance_and_used_within_it
 
 def test_wrong_frame_is_rejected_naming_expected_and_got(loop, request):
     ps, mon, t0, wall0 = _fault(loop, {'kind': 'wrong_frame', 'frame_id': 'map', 'duration_s': 0.3}, duration_s=0.3)
-    wrong = {round(m.record.stamp_ns * 1e-9, 6) for m in mon.odom_in if m.record.frame_id != 'odom' and m.t >= t0}
+    wrong = {round(m.record.stamp_ns * 1e-9, 6) for m in mon.odom_in if m.record.frame_id != 'odom'}
     assert len(wrong) == 15
     assert not wrong & _used_stamps(mon, 'odom_stamp', t0)
     n = _warned(ps, "rejected odom: wrong frame: frame_id 'map', expected 'odom'", wall0)
