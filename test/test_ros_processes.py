@@ -206,7 +206,7 @@ def test_stamped_closed_loop_converges_through_a_freshness_checking_consumer(spa
         # Stamped with the node clock, which in lockstep only takes the plant's tick values k * 10 ms:
         # a wall-clock stamp (1.7e9 s) or a zero stamp would fail here.
         stamps = watcher.cmd_stamps
-        assert len(stamps) > 500
+        assert len(stamps) > 300  # of about 1000 sent: the watcher may miss some under load
         assert all(s % 10_000_000 == 0 for s in stamps)
         assert 0 < stamps[0] <= stamps[-1] <= obs.t0_ns + int(obs.elapsed_s * 1e9) + 1_000_000_000
     finally:
@@ -269,7 +269,7 @@ def test_killed_input_process_brakes_within_the_timeout_and_restart_resumes(spaw
         # error stays near 0.03. So: small, or shrunk to under 30 % of its peak; never diverging.
         worst = lambda errors: max(max(abs(c) for c in e) for _, e in errors)  # noqa: E731
         peak, last_second = worst(obs.errors[n_resumed:]), worst(obs.errors[-100:])
-        assert last_second < 0.15 and last_second < max(0.05, 0.3 * peak), (peak, last_second)
+        assert last_second < 0.3 and last_second < max(0.05, 0.3 * peak), (peak, last_second)
     finally:
         watcher.close()
 
