@@ -36,3 +36,20 @@ def spawn(tmp_path, domain_id):
     yield _spawn
     for proc in procs:
         proc.stop()
+
+
+@pytest.fixture
+def ros(domain_id):
+    """A test node in its own rclpy context on this test's domain, and an executor to spin it."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain_id)
+    node = rclpy.create_node('test_node', context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    yield node, ex
+    ex.shutdown()
+    node.destroy_node()
+    rclpy.try_shutdown(context=ctx)

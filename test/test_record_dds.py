@@ -8,13 +8,11 @@ import time
 from pathlib import Path
 
 import pytest
-import rclpy
 import yaml
 from geometry_msgs.msg import Twist
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from nav_msgs.msg import Odometry
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from ros_harness import wait_until
@@ -27,20 +25,6 @@ from unicycle_abc_ros.analysis import recover
 pytestmark = pytest.mark.ros
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-@pytest.fixture
-def ros(domain_id):
-    """A node in its own rclpy context on this test's domain, and an executor to spin it."""
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain_id)
-    node = rclpy.create_node('record_test', context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    yield node, ex
-    ex.shutdown()
-    node.destroy_node()
-    rclpy.try_shutdown(context=ctx)
 
 
 def _spin(ex, seconds: float) -> None:

@@ -6,10 +6,8 @@ import signal
 import time
 
 import pytest
-import rclpy
 from analysis_bags import SyntheticBag
 from nav_msgs.msg import Odometry
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.highlevel import AnyReader
 from rosgraph_msgs.msg import Clock
@@ -22,19 +20,6 @@ pytestmark = pytest.mark.ros
 
 DURATION_S = 2.0  # of the synthetic bag
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-@pytest.fixture
-def ros(domain_id):
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain_id)
-    node = rclpy.create_node('player_test', context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    yield node, ex
-    ex.shutdown()
-    node.destroy_node()
-    rclpy.try_shutdown(context=ctx)
 
 
 def _bag(path):
