@@ -114,7 +114,7 @@ def test_random_invalid_parameter_sets_are_rejected_with_reasons_and_the_node_ke
     mon.wait_tracking(ps.alive())
     names = sorted({n for n, _ in _INVALID})
     before = mon.get_parameters('controller', names)
-    configs, cmds0 = len(mon.configs), len(mon.cmds)
+    configs = len(mon.configs)
     t0 = mon.now_s()
     rng = np.random.default_rng(6)
     reasons: set[str] = set()

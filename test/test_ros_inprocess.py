@@ -19,6 +19,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -172,6 +173,52 @@ def test_stale_odometry_brakes_to_zero_freezes_adaptation_and_resumes(probe):
     feed.odom_on = True
     assert probe.spin_until(lambda: probe.states[-1]['inputs_fresh'] == 1.0 and _nonzero(probe.cmds[-1]), 5.0)
     assert probe.spin_until(lambda: probe.states[-1]['v_hat'] != frozen[0], 5.0)  # adapting again
+
+
+def test_input_that_arrives_just_before_its_clock_tick_ages_from_its_stamp(probe):
+    """The plant publishes odom stamped t_k, then /clock = t_k: the controller can hold the message
+    while its clock still reads t_(k-1). It must brake input_timeout_s after the stamp, not one step early."""
+    rate_hz, timeout_s = 50.0, 0.5
+    probe.add(ControllerNode, params={'use_sim_time': True, 'rate_hz': rate_hz, 'input_timeout_s': timeout_s})
+    clock_pub = probe.node.create_publisher(Clock, '/clock', QoSProfile(depth=1))
+    odom_pub = probe.node.create_publisher(Odometry, 'odom', 10)
+    ref_pub = probe.node.create_publisher(Odometry, 'reference', 10)
+    fresh: dict[int, float] = {}  # step time [ns] -> inputs_fresh
+    probe.node.create_subscription(
+        JointState,
+        'controller_state',
+        lambda m: fresh.__setitem__(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
+                                    controller_state_from_msg(m)['inputs_fresh']),
+        100,
+    )  # fmt: skip
+    assert probe.spin_until(lambda: probe.node.count_subscribers('/clock') >= 1, 10.0)
+    assert probe.spin_until(lambda: probe.node.count_subscribers('odom') >= 1, 10.0)
+    step_ns = int(1e9 / rate_hz)
+
+    def inputs(t_ns: int) -> None:
+        stamp = ns_to_time_msg(t_ns)
+        odom_pub.publish(odometry_msg(ROBOT_POSE, Twist2D(0.0, 0.0), stamp, 'odom', 'base_link'))
+        ref_pub.publish(odometry_msg(REFERENCE_POSE, Twist2D(0.5, 0.6), stamp, 'odom', 'reference_link'))
+
+    def tick(t_ns: int) -> float:
+        clock_pub.publish(Clock(clock=ns_to_time_msg(t_ns)))
+        assert probe.spin_until(lambda: t_ns in fresh, 5.0), f'no control step at {t_ns * 1e-9:.2f} s'
+        return fresh[t_ns]
+
+    t_ns = 10**9
+    for _ in range(10):  # tracking, each input published with its tick
+        inputs(t_ns)
+        tick(t_ns)
+        t_ns += step_ns
+    assert fresh[t_ns - step_ns] == 1.0
+    last_ns = t_ns
+    inputs(last_ns)  # the last inputs, one step ahead of the clock
+    probe.spin_for(0.1)
+    while t_ns < last_ns + int(timeout_s * 1e9):
+        assert tick(t_ns) == 1.0, f'braked at {(t_ns - last_ns) * 1e-9:.2f} s after the last stamp'
+        t_ns += step_ns
+    assert tick(t_ns) == 1.0  # exactly input_timeout_s old: not yet stale
+    assert tick(t_ns + step_ns) == 0.0  # older: brakes
 
 
 @pytest.mark.parametrize(

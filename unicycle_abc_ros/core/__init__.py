@@ -83,4 +83,5 @@ __all__ = [
     'tracking_error',
     'twist_from_wheels',
     'wheel_speeds',
+    'wrap_angle',
 ]

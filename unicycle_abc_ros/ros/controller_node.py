@@ -88,7 +88,7 @@ _ZERO_WHEELS = WheelSpeeds(0.0, 0.0)
 
 class _Input(NamedTuple):
     sample: OdometrySample
-    received_ns: int  # node clock at receipt [ns]
+    received_ns: int  # node clock at receipt, or the stamp if up to one step later [ns]
 
 
 class _Counters:
@@ -256,7 +256,10 @@ class ControllerNode(Node):
                     f'{topic} jumped by {distance:.3f} m and {angle:.3f} rad in {dt_s:.3f} s beyond what its '
                     'twist explains (a teleport or relocalisation?); using it',
                 )
-        self._inputs[topic] = _Input(sample, now_ns)
+        # Under lockstep sim time a message can arrive just before the /clock tick that it is stamped
+        # for; counting its age from the stale clock would brake one step early. Credit at most one step.
+        step_ns = _seconds_to_ns(self._dt)
+        self._inputs[topic] = _Input(sample, max(now_ns, min(sample.stamp_ns, now_ns + step_ns)))
 
     def _stale_reasons(self, now_ns: int) -> list[str]:
         reasons = []
