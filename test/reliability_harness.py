@@ -312,11 +312,21 @@ class Monitor:
             self._clients[key] = self.node.create_client(srv, f'/{node_name}/{suffix}')
         return self._clients[key]
 
-    def call(self, client, request, timeout: float = 10.0):
+    def call(self, client, request, timeout: float = 10.0, attempts: int = 3):
+        """Call and wait for the answer; resend if none comes in ``timeout / attempts``.
+
+        wait_for_service sees the server's request reader, not whether its reply writer has matched
+        this client's reply reader yet: a request sent in between is answered into the void (rare,
+        seen once in ~30 runs on a loaded machine). Every request here is idempotent, so resending
+        is safe.
+        """
         assert client.wait_for_service(timeout_sec=timeout), f'{client.srv_name} not available'
-        future = client.call_async(request)
-        assert self.spin_until(future.done, timeout), f'{client.srv_name} did not answer'
-        return future.result()
+        for _ in range(attempts):
+            future = client.call_async(request)
+            if self.spin_until(future.done, timeout / attempts):
+                return future.result()
+            client.remove_pending_request(future)
+        raise AssertionError(f'{client.srv_name} did not answer {attempts} requests in {timeout} s')
 
     def set_parameters(self, node_name: str, values: dict[str, object]) -> list:
         """SetParameters: each value on its own; returns the results in order."""

@@ -52,3 +52,25 @@ def test_a_domain_held_by_another_process_is_not_handed_out():
         finally:
             other.kill()
             other.wait(timeout=10)
+
+
+def _fast_dds_errors(profile) -> str:
+    """Fast DDS's own XML parser errors for ``profile``: a node started in a fresh interpreter with it."""
+    code = "import rclpy; rclpy.init(); rclpy.create_node('profile_probe').destroy_node(); rclpy.shutdown()"
+    with dds.acquire_domain_id() as lease:
+        env = dds.ros_env(lease.domain_id)
+        env['FASTDDS_DEFAULT_PROFILES_FILE'] = env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(profile)
+        run = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0, run.stderr
+    return '\n'.join(line for line in (run.stdout + run.stderr).splitlines() if 'XMLPARSER' in line)
+
+
+def test_fast_dds_parses_the_shipped_profile_without_an_error(tmp_path):
+    # A profile that Fast DDS rejects is ignored with only a log line, and the node then runs on the
+    # builtin transports (every interface): so a parse error is a leak, not a cosmetic problem.
+    assert _fast_dds_errors(dds.profile_path()) == ''
+    bad = tmp_path / 'bad.xml'
+    bad.write_text(dds.profile_path().read_text().replace('<useBuiltinTransports>', '<useBuiltinTransport>', 1)
+                   .replace('</useBuiltinTransports>', '</useBuiltinTransport>', 1))
+    assert 'Error' in _fast_dds_errors(bad)  # the check sees a rejected profile
+

@@ -72,6 +72,22 @@ def _wall_of(stream, pred) -> float | None:
     return next((x.wall for x in stream if pred(x)), None)
 
 
+#: A node steps every 10 ms; a silence this long in its stamps means its one thread was held.
+BLOCKED_S = 0.5
+
+
+def _block(stamps: list[float], t0: float, t1: float) -> tuple[float, float] | None:
+    """The longest silence over BLOCKED_S in ``stamps`` (s, one node's output) within ``[t0, t1]``.
+
+    Fast DDS's shared-memory transport can hold a publishing thread for 1-2 s after a peer dies by
+    SIGKILL (3 of 54 runs here; see RELIABILITY.md). The node cannot act while it is
+    held, so the tests measure such a block, report it, and assert what the node does once freed.
+    """
+    ts = sorted(t for t in stamps if t0 <= t <= t1)
+    gaps = [(b - a, a, b) for a, b in zip(ts, ts[1:], strict=False) if b - a > BLOCKED_S]
+    return max(gaps)[1:] if gaps else None
+
+
 # --- parameter fuzzing ----------------------------------------------------------------------------------
 
 _NAN, _INF = math.nan, math.inf
@@ -222,7 +238,12 @@ def test_killed_plant_brakes_within_the_timeout_and_a_restarted_plant_resumes(lo
     last_odom = max(m.record.stamp_ns for m in mon.odom_in) * 1e-9
     brake = mon.first_cmd(last_odom, zero)
     time_to_brake = brake.t - last_odom
-    assert TIMEOUT_S < time_to_brake < TIMEOUT_S + SLACK_S, time_to_brake
+    assert time_to_brake > TIMEOUT_S, f'braked {time_to_brake:.3f} s after the last odom: too early'
+    block = _block([c.t for c in mon.cmds], last_odom, brake.t)
+    if block is None:
+        assert time_to_brake < TIMEOUT_S + SLACK_S, time_to_brake
+    else:  # the controller's thread was held: it must brake at its first step once free
+        assert brake.t == block[1], f'held from {block[0]:.3f} to {block[1]:.3f} s, braked at {brake.t:.3f} s'
     mon.spin_for(0.3)
     assert all(zero(c) for c in mon.cmds_between(brake.t))
     # Restarted where the robot stood: the robot of a real base does not move while its driver is down.
@@ -240,9 +261,11 @@ def test_killed_plant_brakes_within_the_timeout_and_a_restarted_plant_resumes(lo
         'plant_killed',
         fault='plant killed and restarted',
         injected='SIGKILL to the plant process; a new plant at the last pose',
-        asserted='zero within input_timeout_s + slack of the last odom, zero until odom is back, resumes',
+        asserted='zero within input_timeout_s + slack of the last odom (at its first step, if Fast DDS held the '
+        'controller), zero until odom is back, resumes',
         request=request,
         figures={'time_to_brake_s': time_to_brake, 'plant_down_s': back - killed,
+                 'controller_held_s': block[1] - block[0] if block else 0.0,
                  'moving_again_after_kill_wall_s': resumed - killed, 'time_to_recover_s': recovered,
                  **mon.safety(0.0, mon.now_s())},  # fmt: skip
     )
@@ -258,16 +281,29 @@ def test_killed_controller_lets_the_plant_timeout_stop_the_robot_and_a_fresh_con
     killed = time.monotonic()
     # The plant's command_timeout (0.5 s on its clock) stops the robot: odom twist zero.
     assert mon.spin_until(lambda: mon.truth.last_odom.twist == (0.0, 0.0), 5.0)
-    stopped = next(m for m in mon.odom_in if m.wall > killed - 1.0 and m.record.v == 0.0 and m.record.omega == 0.0)
+    # The stop: the last odom, in stamp order, with zero twist where the one before it moved. Once
+    # the controller is dead nothing moves the robot again, so that transition is the kill's. (Not the
+    # first zero twist near the kill: the plant's odom before its first command has one too.)
+    odom = sorted(mon.odom_in, key=lambda m: m.record.stamp_ns)
+    still = lambda m: m.record.v == 0.0 and m.record.omega == 0.0  # noqa: E731
+    stops = [i for i in range(1, len(odom)) if still(odom[i]) and not still(odom[i - 1])]
+    assert stops, f'no odom went from moving to still; last twists {[(m.record.v, m.record.omega) for m in odom[-5:]]}'
+    stopped, last_moving = odom[stops[-1]], odom[stops[-1] - 1]
+    assert stopped.wall > killed - 0.1, 'the robot stopped before the controller was killed'
     # Measured between stamps (one clock): from the last command the plant applied (odom reports the
     # twist it applied, which is that command exactly; the plant may have missed the very last ones
     # the monitor got) to the first odom with zero twist.
-    moving = [m for m in mon.odom_in if m.record.stamp_ns < stopped.record.stamp_ns and m.record.v != 0.0]
-    applied = max(c.t for c in mon.cmds if (c.v, c.omega) == (moving[-1].record.v, moving[-1].record.omega))
-    time_to_stop = stopped.record.stamp_ns * 1e-9 - applied
-    assert 0.5 < time_to_stop < 0.5 + SLACK_S, time_to_stop
+    applied = max(c.t for c in mon.cmds if (c.v, c.omega) == (last_moving.record.v, last_moving.record.omega))
+    t_stopped = stopped.record.stamp_ns * 1e-9
+    time_to_stop = t_stopped - applied
+    assert time_to_stop > 0.5, f'stopped {time_to_stop:.3f} s after the last command: too early'
+    block = _block([m.record.stamp_ns * 1e-9 for m in odom], applied, t_stopped)
     stop_after_kill = stopped.wall - killed
-    assert stop_after_kill < 0.5 + SLACK_S, stop_after_kill
+    if block is None:
+        assert time_to_stop < 0.5 + SLACK_S, time_to_stop
+        assert stop_after_kill < 0.5 + SLACK_S, stop_after_kill
+    else:  # the plant's thread was held: it must stop at its first step once free
+        assert t_stopped == block[1], f'held from {block[0]:.3f} to {block[1]:.3f} s, stopped at {t_stopped:.3f} s'
     n_before = len(mon.cmds)
     ps.start('controller', 'controller', *_controller_args())
     started = time.monotonic()
@@ -275,20 +311,26 @@ def test_killed_controller_lets_the_plant_timeout_stop_the_robot_and_a_fresh_con
     fresh = mon.cmds[n_before:]
     first_moving = next(i for i, c in enumerate(fresh) if not zero(c))
     assert mon.spin_until(lambda: any(s.values['inputs_fresh'] == 1.0 for s in mon.states_between(fresh[0].t)), 5.0)
-    first_fresh_state = next(s for s in mon.states_between(fresh[0].t) if s.values['inputs_fresh'] == 1.0)
-    # A fresh controller publishes zero until both inputs are fresh, then tracks.
+    # A fresh controller publishes zero until both inputs are fresh, then tracks. Checked step by step
+    # (command and state share a stamp): its state publisher may match the monitor a few steps after
+    # its cmd_vel publisher does, so the first state seen need not be its first.
     assert all(zero(c) for c in fresh[:first_moving])
-    assert all(c.t >= first_fresh_state.t for c in fresh[first_moving:])
+    state_at = {s.t: s for s in mon.states_between(fresh[0].t)}
+    paired = [(c, state_at[c.t]) for c in fresh if c.t in state_at]
+    assert any(not zero(c) for c, _ in paired), 'no moving command with its state'
+    assert all(zero(c) or s.values['inputs_fresh'] == 1.0 for c, s in paired), 'moved on stale inputs'
     t_back = mon.now_s()
     recovered = mon.recover(t_back, ps.alive())
     record(
         'controller_killed',
         fault='controller killed and restarted',
         injected='SIGKILL to the controller; a new controller process (estimates from v_hat0, omega_hat0)',
-        asserted="the plant's command_timeout stops the robot within 0.5 s + slack of the last command; the new "
-        'controller sends only zeros until its inputs are fresh, then tracks',
+        asserted="the plant's command_timeout stops the robot within 0.5 s + slack of the last command (at its "
+        'first step, if Fast DDS held the plant); the new controller sends only zeros until its inputs are '
+        'fresh, then tracks',
         request=request,
         figures={'time_to_stop_s': time_to_stop, 'robot_stopped_after_kill_wall_s': stop_after_kill,
+                 'plant_held_s': block[1] - block[0] if block else 0.0,
                  'zeros_from_new_controller': first_moving,
                  'controller_start_to_moving_s': fresh[first_moving].wall - started,
                  'controller_down_s': fresh[0].wall - killed if fresh else math.nan,

@@ -37,6 +37,8 @@ LABELS = {
     'time_to_brake_s': '**brake {} s**',
     'time_to_stop_s': '**robot stopped {} s** after the last command it applied',
     'robot_stopped_after_kill_wall_s': '{} s (wall) after the kill',
+    'controller_held_s': 'controller held by Fast DDS {} s',
+    'plant_held_s': 'plant held by Fast DDS {} s',
     'time_to_zero_wall_s': '**zero {} s** (wall) after the last tick',
     'time_to_resume_s': 'resume {} s',
     'time_to_resume_wall_s': 'resume {} s (wall)',
