@@ -74,17 +74,21 @@ def _wall_of(stream, pred) -> float | None:
 
 #: A node steps every 10 ms; a silence this long in its stamps means its one thread was held.
 BLOCKED_S = 0.5
+HELD_EARLY_S = 0.1
 
 
 def _block(stamps: list[float], t0: float, t1: float) -> tuple[float, float] | None:
-    """The longest silence over BLOCKED_S in ``stamps`` (s, one node's output) within ``[t0, t1]``.
+    """The longest silence over BLOCKED_S in ``stamps`` (s, one node's output) from about ``t0`` to ``(t0, t1]``.
 
-    Fast DDS's shared-memory transport can hold a publishing thread for 1-2 s after a peer dies by
-    SIGKILL (3 of 54 runs here; see RELIABILITY.md). The node cannot act while it is
+    It may begin up to HELD_EARLY_S before ``t0``: a node can be held from just before the kill that
+    ``t0`` marks. An older silence is something else (the monitor not yet hearing a restarted node).
+
+    Fast DDS's shared-memory transport can hold a publishing thread for 1-2.5 s around the death of a peer killed by
+    SIGKILL (4 of 76 runs here; see RELIABILITY.md). The node cannot act while it is
     held, so the tests measure such a block, report it, and assert what the node does once freed.
     """
-    ts = sorted(t for t in stamps if t0 <= t <= t1)
-    gaps = [(b - a, a, b) for a, b in zip(ts, ts[1:], strict=False) if b - a > BLOCKED_S]
+    ts = sorted(t for t in stamps if t <= t1)
+    gaps = [(b - a, a, b) for a, b in zip(ts, ts[1:], strict=False) if b - a > BLOCKED_S and b > t0 and a >= t0 - HELD_EARLY_S]
     return max(gaps)[1:] if gaps else None
 
 
