@@ -92,6 +92,17 @@ def _block(stamps: list[float], t0: float, t1: float) -> tuple[float, float] | N
     return max(gaps)[1:] if gaps else None
 
 
+def _acted_in_time(stamps: list[float], t_from: float, t_acted: float, bound_s: float, what: str) -> float:
+    """Assert that a node acted (braked, stopped) at ``t_acted`` within ``bound_s`` of ``t_from``, or,
+    if Fast DDS held it meanwhile (see :func:`_block`), at its first step once free. Returns the held time [s]."""
+    block = _block(stamps, t_from, t_acted)
+    if block is None:
+        assert t_acted - t_from < bound_s, f'{what} {t_acted - t_from:.3f} s after {t_from:.3f} s'
+        return 0.0
+    assert t_acted == block[1], f'held from {block[0]:.3f} to {block[1]:.3f} s, {what} at {t_acted:.3f} s'
+    return block[1] - block[0]
+
+
 # --- parameter fuzzing ----------------------------------------------------------------------------------
 
 _NAN, _INF = math.nan, math.inf
@@ -243,11 +254,7 @@ def test_killed_plant_brakes_within_the_timeout_and_a_restarted_plant_resumes(lo
     brake = mon.first_cmd(last_odom, zero)
     time_to_brake = brake.t - last_odom
     assert time_to_brake > TIMEOUT_S, f'braked {time_to_brake:.3f} s after the last odom: too early'
-    block = _block([c.t for c in mon.cmds], last_odom, brake.t)
-    if block is None:
-        assert time_to_brake < TIMEOUT_S + SLACK_S, time_to_brake
-    else:  # the controller's thread was held: it must brake at its first step once free
-        assert brake.t == block[1], f'held from {block[0]:.3f} to {block[1]:.3f} s, braked at {brake.t:.3f} s'
+    held = _acted_in_time([c.t for c in mon.cmds], last_odom, brake.t, TIMEOUT_S + SLACK_S, 'braked')
     mon.spin_for(0.3)
     assert all(zero(c) for c in mon.cmds_between(brake.t))
     # Restarted where the robot stood: the robot of a real base does not move while its driver is down.
@@ -269,7 +276,7 @@ def test_killed_plant_brakes_within_the_timeout_and_a_restarted_plant_resumes(lo
         'controller), zero until odom is back, resumes',
         request=request,
         figures={'time_to_brake_s': time_to_brake, 'plant_down_s': back - killed,
-                 'controller_held_s': block[1] - block[0] if block else 0.0,
+                 'controller_held_s': held,
                  'moving_again_after_kill_wall_s': resumed - killed, 'time_to_recover_s': recovered,
                  **mon.safety(0.0, mon.now_s())},  # fmt: skip
     )
@@ -301,13 +308,10 @@ def test_killed_controller_lets_the_plant_timeout_stop_the_robot_and_a_fresh_con
     t_stopped = stopped.record.stamp_ns * 1e-9
     time_to_stop = t_stopped - applied
     assert time_to_stop > 0.5, f'stopped {time_to_stop:.3f} s after the last command: too early'
-    block = _block([m.record.stamp_ns * 1e-9 for m in odom], applied, t_stopped)
+    held = _acted_in_time([m.record.stamp_ns * 1e-9 for m in odom], applied, t_stopped, 0.5 + SLACK_S, 'stopped')
     stop_after_kill = stopped.wall - killed
-    if block is None:
-        assert time_to_stop < 0.5 + SLACK_S, time_to_stop
+    if not held:
         assert stop_after_kill < 0.5 + SLACK_S, stop_after_kill
-    else:  # the plant's thread was held: it must stop at its first step once free
-        assert t_stopped == block[1], f'held from {block[0]:.3f} to {block[1]:.3f} s, stopped at {t_stopped:.3f} s'
     n_before = len(mon.cmds)
     ps.start('controller', 'controller', *_controller_args())
     started = time.monotonic()
@@ -334,7 +338,7 @@ def test_killed_controller_lets_the_plant_timeout_stop_the_robot_and_a_fresh_con
         'fresh, then tracks',
         request=request,
         figures={'time_to_stop_s': time_to_stop, 'robot_stopped_after_kill_wall_s': stop_after_kill,
-                 'plant_held_s': block[1] - block[0] if block else 0.0,
+                 'plant_held_s': held,
                  'zeros_from_new_controller': first_moving,
                  'controller_start_to_moving_s': fresh[first_moving].wall - started,
                  'controller_down_s': fresh[0].wall - killed if fresh else math.nan,

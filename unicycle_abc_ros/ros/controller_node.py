@@ -132,6 +132,7 @@ class ControllerNode(Node):
         self._controller = TrackingController(params.controller_config_from_values(values))
         self._rate_hz = float(values['rate_hz'])
         self._dt = 1.0 / self._rate_hz
+        self._step_ns = _seconds_to_ns(self._dt)
         self._warnings = _FaultWarnings(self.get_logger(), float(values['warning_period_s']))
         self._read_input_checks(values)
         self._stamped = bool(values['stamped_cmd_vel'])
@@ -258,8 +259,7 @@ class ControllerNode(Node):
                 )
         # Under lockstep sim time a message can arrive just before the /clock tick that it is stamped
         # for; counting its age from the stale clock would brake one step early. Credit at most one step.
-        step_ns = _seconds_to_ns(self._dt)
-        self._inputs[topic] = _Input(sample, max(now_ns, min(sample.stamp_ns, now_ns + step_ns)))
+        self._inputs[topic] = _Input(sample, max(now_ns, min(sample.stamp_ns, now_ns + self._step_ns)))
 
     def _stale_reasons(self, now_ns: int) -> list[str]:
         reasons = []
