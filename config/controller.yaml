@@ -13,6 +13,9 @@
     singularity_threshold: 0.1  # [rad/s], (0, 10]; keep below |omega_r|
     rate_hz: 100.0  # [Hz], [1, 1000], read-only; equal to the plant's rate_hz in lockstep sim time
     input_timeout_s: 0.5  # [s], (0, 60]; older odom or reference brakes to zero
+    trigger: timer  # read-only; timer (a step every 1/rate_hz) | odom (a step per odom message, sent at once)
+    latency_compensation: true  # carry odom (by the commands sent) and reference (by the estimates) to the step time
+    max_prediction_s: 0.5  # [s], (0, 60]; with compensation, an input stamped longer ago brakes; capped at input_timeout_s
     warning_period_s: 2.0  # [s], (0, 3600]; least wall time between two warnings of one fault
     expected_frame_id: odom  # header.frame_id of odom and reference; others are rejected; '' = no check
     quaternion_tolerance: 0.01  # reject | |q| - 1 | above this; normalise below

@@ -38,6 +38,7 @@ WHEEL_JOINTS = ('wheel_left_joint', 'wheel_right_joint')  # TurtleBot3 names
 #: Controller diagnostics, published as a stamped sensor_msgs/JointState whose ``name[i]``
 #: labels ``position[i]``. The order is fixed, so Foxglove plots ``/controller_state.position[2]``
 #: (theta_e), and any reader can look a value up by name. Units: m, rad, m/s, rad/s, 1.
+#: New fields are only ever appended, so that indices stay valid across versions.
 CONTROLLER_STATE_FIELDS = (
     'x_e',  # [m]
     'y_e',  # [m]
@@ -55,6 +56,11 @@ CONTROLLER_STATE_FIELDS = (
     'inputs_fresh',  # [1], 0 while braking on stale or missing input
     'odom_stamp',  # [s], header stamp of the odom message this step used (0 if none)
     'reference_stamp',  # [s], header stamp of the reference message this step used (0 if none)
+    'odom_age',  # [s], step instant (the message stamp) minus odom_stamp
+    'reference_age',  # [s], step instant minus reference_stamp
+    'odom_prediction',  # [m], how far latency compensation moved the odom pose to the step instant
+    'reference_prediction',  # [m], the same for the reference pose
+    'step_dt',  # [s], interval the estimates were integrated over (0 while braking)
 )
 
 TOPIC_TYPES = {

@@ -108,13 +108,14 @@ class RunBagWriter:
             ),
         )
 
-    def odom(self, t_ns: int, pose: Pose2D, twist: Twist2D) -> None:
+    def odom(self, t_ns: int, pose: Pose2D, twist: Twist2D, log_ns: int | None = None) -> None:
+        """Odometry stamped ``t_ns``, logged at ``log_ns`` (its arrival; default: the stamp)."""
         msg = self._odometry(t_ns, pose, twist, contract.CHILD_FRAME)
-        self._write(contract.TOPIC_ODOM, t_ns, msg, 'nav_msgs/msg/Odometry')
+        self._write(contract.TOPIC_ODOM, t_ns if log_ns is None else log_ns, msg, 'nav_msgs/msg/Odometry')
 
-    def reference(self, t_ns: int, pose: Pose2D, twist: Twist2D) -> None:
+    def reference(self, t_ns: int, pose: Pose2D, twist: Twist2D, log_ns: int | None = None) -> None:
         msg = self._odometry(t_ns, pose, twist, contract.REFERENCE_CHILD_FRAME)
-        self._write(contract.TOPIC_REFERENCE, t_ns, msg, 'nav_msgs/msg/Odometry')
+        self._write(contract.TOPIC_REFERENCE, t_ns if log_ns is None else log_ns, msg, 'nav_msgs/msg/Odometry')
 
     def cmd_vel(self, t_ns: int, twist: Twist2D) -> None:
         geo = 'geometry_msgs/msg/'

@@ -3,14 +3,20 @@
     replay bags/reference_live
     replay run/ --tolerance 1e-6 --json replay.json
 
-It rebuilds the controller from the bag's ``controller_config`` (``core.config_from_dict``;
-``dt = 1 / rate_hz``) and, for every ``controller_state`` step, picks the exact odom and
-reference messages that step used (its ``odom_stamp`` and ``reference_stamp``), runs one
-:meth:`~unicycle_abc_ros.core.TrackingController.step` (so the estimates integrate from step to
-step as in the node) and compares the command with the recorded ``cmd_vel`` of that step (a
+It rebuilds the controller and its timing model from the bag's ``controller_config``
+(``core.config_from_dict``; ``rate_hz``, ``trigger``, ``latency_compensation``) and, for every
+``controller_state`` step, picks the exact odom and reference messages that step used (its
+``odom_stamp`` and ``reference_stamp``), carries both to the step's instant (its stamp) with
+:func:`~unicycle_abc_ros.core.timing.predict` over the commands that replay itself recomputed,
+runs one :meth:`~unicycle_abc_ros.core.TrackingController.step` (so the estimates integrate from
+step to step as in the node, over the same ``dt``) and compares the command with the recorded ``cmd_vel`` of that step (a
 TwistStamped by its stamp, which equals the step's; a Twist as the last one received before the
 step's controller_state, which the node publishes right after it). A step whose inputs were
 stale (``inputs_fresh = 0``) must have sent zero and left the estimates alone.
+
+A bag that begins after the controller started lacks the commands its first predictions used:
+steps whose odometry is older than the first recorded step are replayed but not compared
+(``warm_up``), and the next step restarts from the recorded estimates.
 
 A maximum deviation of about 0 shows that the node computed exactly what the law says. The exit
 code is 1 when it exceeds ``--tolerance``, or when a step's input or command is missing from the
@@ -33,6 +39,7 @@ from unicycle_abc_ros.analysis.align import StampIndex, seconds_to_ns
 from unicycle_abc_ros.analysis.bag_reader import ConfigRecord, StateRecord, TopicNames, open_run, read_configs
 from unicycle_abc_ros.core.controller import TrackingController
 from unicycle_abc_ros.core.geometry import tracking_error
+from unicycle_abc_ros.core.timing import CommandHistory, InputSample, TimingConfig, predict, step_dt
 from unicycle_abc_ros.core.types import Twist2D
 from unicycle_abc_ros.errors import BagError, SingularityError, UnicycleAbcError
 
@@ -48,13 +55,17 @@ class ReplayResult(NamedTuple):
     inputs_missing: int  # fresh steps whose odom or reference message is not in the bag (the next step
     # then restarts from the recorded estimates, so that one lost message does not spoil the rest)
     cut_off: int  # last steps whose input came after the recording stopped (not replayed, not an error)
+    warm_up: int  # first steps predicted over commands sent before the recording began (replayed, not compared)
     commands_unpaired: int  # steps without a cmd_vel message to compare with
     config_changes: int  # controller_config changes applied during the run
     max_cmd_deviation: tuple[float, float]  # [m/s, rad/s], max |u_replayed - cmd_vel| of (u1, u2)
     max_estimate_deviation: tuple[float, float]  # [m/s, rad/s], of (v_hat, omega_hat) vs the diagnostics
     max_raw_deviation: tuple[float, float]  # [m/s, rad/s], of the law's raw (u1, u2) vs the diagnostics
+    max_dt_deviation: float  # [s], of the integration step vs the recorded step_dt (NaN: not recorded)
     law: str
     rate_hz: float
+    trigger: str = 'timer'
+    latency_compensation: bool = False
 
     @property
     def max_deviation(self) -> float:
@@ -70,7 +81,8 @@ class ReplayResult(NamedTuple):
         dv, dw = self.max_estimate_deviation
         r1, r2 = self.max_raw_deviation
         return [
-            f'law {self.law} at {self.rate_hz:g} Hz; {self.steps} steps: {self.tracking_steps} tracking, '
+            f'law {self.law} at {self.rate_hz:g} Hz, trigger {self.trigger}, latency compensation '
+            f'{"on" if self.latency_compensation else "off"}; {self.steps} steps: {self.tracking_steps} tracking, '
             f'{self.braking_steps} braking; {self.config_changes} config changes',
             f'max |u1 - cmd_vel.linear.x|  = {du1:.3e} m/s',
             f'max |u2 - cmd_vel.angular.z| = {du2:.3e} rad/s',
@@ -83,6 +95,10 @@ class ReplayResult(NamedTuple):
               if self.commands_unpaired else []),
             *([f'{self.cut_off} last steps not replayed: their input arrived after the recording stopped']
               if self.cut_off else []),
+            *([f'{self.warm_up} first steps not compared: their prediction used commands sent before the '
+               'recording began'] if self.warm_up else []),
+            *([f'max |dt - recorded step_dt|    = {self.max_dt_deviation:.3e} s']
+              if math.isfinite(self.max_dt_deviation) else []),
             f'{verdict}: max deviation {self.max_deviation:.3e} '
             f'{"<=" if within else ">"} tolerance {tolerance:g}',
         ]  # fmt: skip
@@ -99,9 +115,14 @@ class _Replayer:
             msg = f'controller_config has no valid rate_hz ({first.rate_hz!r}); replay needs dt = 1/rate_hz'
             raise BagError(msg)
         self.rate_hz = first.rate_hz
-        self.dt = 1.0 / first.rate_hz
+        self.timing = _timing_of(first)
         self.config = first.config  # the recorded config in force
         self.controller = TrackingController(first.config)
+        self.history = CommandHistory()  # the commands replay recomputed, for the odometry prediction
+        self._previous_odom_ns: int | None = None  # odometry stamp of the last tracking step
+        self._first_step_ns: int | None = None
+        self.warm_up = 0
+        self.dev_dt = math.nan
         self._resync = False  # after a step that could not be replayed, restart from the recorded estimates
         self._tol = tol_ns
         self.odom = StampIndex()
@@ -116,10 +137,8 @@ class _Replayer:
         self.dev_raw = [0.0, 0.0]
 
     def feed(self, role: str, rec) -> None:
-        if role == 'odom':
-            self.odom.add(rec.stamp_ns, rec.pose)
-        elif role == 'reference':
-            self.ref.add(rec.stamp_ns, (rec.pose, rec.twist))
+        if role in ('odom', 'reference'):
+            (self.odom if role == 'odom' else self.ref).add(rec.stamp_ns, InputSample(rec.pose, rec.twist, rec.stamp_ns))
         elif role == 'cmd_vel':
             if rec.stamp_ns is not None:
                 self.cmd_by_stamp.add(rec.stamp_ns, rec.command)
@@ -154,8 +173,9 @@ class _Replayer:
         while self._next_cfg < len(self._configs) and self._configs[self._next_cfg].log_ns <= log_ns:
             cfg = self._configs[self._next_cfg]
             self._next_cfg += 1
-            if cfg.config != self.config:
-                self.config = cfg.config
+            timing = _timing_of(cfg)
+            if cfg.config != self.config or timing != self.timing:
+                self.config, self.timing = cfg.config, timing
                 self.controller.reconfigure(cfg.config)
                 self.changes += 1
 
@@ -168,38 +188,58 @@ class _Replayer:
     def _replay(self, rec: StateRecord, cmd: Twist2D | None) -> None:
         self._apply_configs(rec.log_ns)
         self.steps += 1
+        if self._first_step_ns is None:
+            self._first_step_ns = rec.stamp_ns
         s = rec.state
         expected = _ZERO
+        tracked = False
         if s.inputs_fresh == 1.0:
             self.tracking += 1
             odom_ns, ref_ns = self._keys(rec)
-            pose = self.odom.nearest(odom_ns, self._tol)
+            odom = self.odom.nearest(odom_ns, self._tol)
             ref = self.ref.nearest(ref_ns, self._tol)
-            if pose is None or ref is None:
+            if odom is None or ref is None:
                 if _beyond(self.odom.latest_key, odom_ns) or _beyond(self.ref.latest_key, ref_ns):
                     self.cut_off += 1  # the recording ended before this step's input arrived
                 else:
                     self.missing += 1
                 self._resync = True
                 return
+            warm_up = self.timing.latency_compensation and odom.stamp_ns < self._first_step_ns < rec.stamp_ns
             if self._resync:
                 self._restart_from(s.v_hat, s.omega_hat)
             ctl = self.controller
-            error = tracking_error(pose, ref[0])
+            carry = ref.twist if ctl.needs_reference_twist else Twist2D(*ctl.estimates)
+            pred = predict(rec.stamp_ns, odom, ref, self.history, carry, self.timing.latency_compensation)
+            error = tracking_error(pred.robot, pred.reference)
+            dt = step_dt(self.timing, self._previous_odom_ns, odom.stamp_ns)
+            if math.isfinite(s.step_dt) and not warm_up:
+                self.dev_dt = abs(dt - s.step_dt) if math.isnan(self.dev_dt) else max(self.dev_dt, abs(dt - s.step_dt))
             try:
-                step = ctl.step(error, self.dt, ref[1] if ctl.needs_reference_twist else None)
+                step = ctl.step(error, dt, ref.twist if ctl.needs_reference_twist else None)
             except SingularityError:
                 step = None  # the node brakes here, and then reports inputs_fresh = 0
                 self._deviate(self.dev_raw, (math.inf, math.inf))
             if step is not None:
                 expected = step.command
                 est = step.estimates
-                self._deviate(self.dev_raw, (step.law.v - s.u1_raw, step.law.omega - s.u2_raw))
+                tracked = True
+                if not warm_up:
+                    self._deviate(self.dev_raw, (step.law.v - s.u1_raw, step.law.omega - s.u2_raw))
             else:
                 est = ctl.estimates
+            if warm_up:
+                self.warm_up += 1
+                self._resync = True
         else:
             self.braking += 1
             est = self.controller.estimates
+            warm_up = False
+        self.history.add(rec.stamp_ns, expected)
+        self.history.prune(rec.stamp_ns - round(2 * self.timing.input_timeout_s * 1e9))
+        self._previous_odom_ns = odom.stamp_ns if tracked else None
+        if warm_up:
+            return
         self._deviate(self.dev_est, (est.v_hat - s.v_hat, est.omega_hat - s.omega_hat))
         if len(self.cmd_by_stamp):  # TwistStamped: the node stamps cmd_vel and controller_state alike
             cmd = self.cmd_by_stamp.nearest(rec.stamp_ns, 0)
@@ -219,6 +259,18 @@ def _beyond(latest: int | None, key: int) -> bool:
     return latest is None or key > latest
 
 
+def _timing_of(cfg: ConfigRecord) -> TimingConfig:
+    """The recorded timing settings; a bag from before they existed ran uncompensated, on a timer."""
+    x = cfg.extra
+    return TimingConfig(
+        step_s=1.0 / cfg.rate_hz,
+        input_timeout_s=float(x.get('input_timeout_s', 0.5)),
+        latency_compensation=bool(x.get('latency_compensation', False)),
+        max_prediction_s=float(x.get('max_prediction_s', 0.5)),
+        trigger=str(x.get('trigger', 'timer')),
+    )
+
+
 def replay_bag(path: Path | str, names: TopicNames | None = None, stamp_tolerance_s: float = 5e-6) -> ReplayResult:
     """Replay every controller step of the bag at ``path``; see the module docstring."""
     require = ('odom', 'reference', 'cmd_vel', 'controller_state', 'controller_config')
@@ -235,8 +287,9 @@ def replay_bag(path: Path | str, names: TopicNames | None = None, stamp_toleranc
         msg = f'{path}: no controller_state steps to replay'
         raise BagError(msg)
     return ReplayResult(
-        rp.steps, rp.tracking, rp.braking, rp.missing, rp.cut_off, rp.unpaired, rp.changes,
-        tuple(rp.dev_cmd), tuple(rp.dev_est), tuple(rp.dev_raw), rp.config.law, rp.rate_hz,
+        rp.steps, rp.tracking, rp.braking, rp.missing, rp.cut_off, rp.warm_up, rp.unpaired, rp.changes,
+        tuple(rp.dev_cmd), tuple(rp.dev_est), tuple(rp.dev_raw), rp.dev_dt, rp.config.law, rp.rate_hz,
+        rp.timing.trigger, rp.timing.latency_compensation,
     )  # fmt: skip
 
 

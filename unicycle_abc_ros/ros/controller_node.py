@@ -1,7 +1,10 @@
 """The controller node: odom + reference in, cmd_vel, wheel speeds and diagnostics out.
 
-A thin shell around :class:`~unicycle_abc_ros.core.TrackingController`: a timer at ``rate_hz``
-runs one control step with ``dt = 1/rate_hz``. Everything a real base needs from the shell lives
+A thin shell around :class:`~unicycle_abc_ros.core.TrackingController` and the timing model
+:class:`~unicycle_abc_ros.core.timing.InputTiming`: with ``trigger: timer`` a timer at ``rate_hz``
+runs one control step with ``dt = 1/rate_hz``; with ``trigger: odom`` each accepted odom message
+runs one and the command goes out at once. Each step compares robot and reference at one instant,
+both carried there from their stamps (``latency_compensation``, see core.timing). Everything a real base needs from the shell lives
 here: it brakes to zero and freezes adaptation until both inputs are fresh, never publishes a
 non-finite command, and swaps parameter sets atomically between two steps (timers, subscriptions
 and the parameter service share one executor thread).
@@ -15,7 +18,8 @@ per fault, with the count of what the throttle held back:
   one of that topic (out of order or duplicate); a stamp more than ``input_timeout_s`` ahead of the
   node clock.
 - **stale** inputs brake: nothing accepted for ``input_timeout_s`` (a dropout, a dead publisher, a
-  frozen stamp), or an accepted message whose stamp is older than that (delayed).
+  frozen stamp), or an accepted message whose stamp is older than that (delayed; with
+  ``latency_compensation``, older than ``max_prediction_s`` if that is shorter).
 - **jumps** (a message far from where the previous one and its twist predict) are used, with the
   warning ``odom jumped`` or ``reference jumped``: a teleport looks exactly like fast motion.
 - **clock jumped back** (a restarted simulation or bag, a stepped system clock): the inputs are
@@ -29,7 +33,6 @@ from __future__ import annotations
 import math
 import time
 from collections import Counter
-from typing import NamedTuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
@@ -57,14 +60,15 @@ from unicycle_abc_ros.contract import (
 from unicycle_abc_ros.core.controller import ControllerConfig, ControlStep, TrackingController
 from unicycle_abc_ros.core.geometry import tracking_error
 from unicycle_abc_ros.core.kinematics import motion_residual
+from unicycle_abc_ros.core.timing import InputSample, InputTiming, Prediction
 from unicycle_abc_ros.core.types import TrackingError, Twist2D, WheelSpeeds
 from unicycle_abc_ros.errors import ConfigError, SingularityError
 from unicycle_abc_ros.ros import params, spin_node
 from unicycle_abc_ros.ros.conversions import (
-    OdometrySample,
     config_msg,
     controller_state_msg,
     float64_array_msg,
+    ns_to_time_msg,
     odometry_problem,
     odometry_sample,
     twist_msg,
@@ -86,11 +90,6 @@ _ZERO = Twist2D(0.0, 0.0)
 _ZERO_WHEELS = WheelSpeeds(0.0, 0.0)
 
 
-class _Input(NamedTuple):
-    sample: OdometrySample
-    received_ns: int  # node clock at receipt, or the stamp if up to one step later [ns]
-
-
 class _Counters:
     """What happened since the last diagnostics message."""
 
@@ -101,6 +100,7 @@ class _Counters:
         self.in_band = 0
         self.singular = 0
         self.rejected = {TOPIC_ODOM: Counter(), TOPIC_REFERENCE: Counter()}  # topic -> fault -> messages
+        self.ages: dict[str, list[float]] = {TOPIC_ODOM: [], TOPIC_REFERENCE: []}  # [s], per tracking step
 
 
 class _FaultWarnings:
@@ -132,8 +132,9 @@ class ControllerNode(Node):
         self._controller = TrackingController(params.controller_config_from_values(values))
         self._rate_hz = float(values['rate_hz'])
         self._dt = 1.0 / self._rate_hz
-        self._step_ns = _seconds_to_ns(self._dt)
         self._warnings = _FaultWarnings(self.get_logger(), float(values['warning_period_s']))
+        self._timing = InputTiming(params.timing_config_from_values(values))
+        self._trigger = self._timing.config.trigger
         self._read_input_checks(values)
         self._stamped = bool(values['stamped_cmd_vel'])
         self.executor_kind = str(values['executor'])
@@ -153,11 +154,9 @@ class ControllerNode(Node):
         self._config_pub = self.create_publisher(String, TOPIC_CONTROLLER_CONFIG, CONFIG_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
 
-        self._inputs: dict[str, _Input | None] = {TOPIC_ODOM: None, TOPIC_REFERENCE: None}
         self._was_fresh = False
         self._counters = _Counters()
         self._last_reasons: list[str] = []
-        self._latest_ns: int | None = None  # the latest node-clock time seen, to detect backward jumps
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._last_step_wall_ns: int | None = None
 
@@ -172,8 +171,10 @@ class ControllerNode(Node):
         self.create_timer(_DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self.create_timer(_WATCHDOG_PERIOD_S, self._on_watchdog, clock=self._wall)
         self._publish_config()
+        timing = self._timing.config
         self.get_logger().info(
-            f'law={self.config.law} at {self._rate_hz:g} Hz, cmd_vel as '
+            f'law={self.config.law}, trigger={self._trigger} ({self._rate_hz:g} Hz timer), latency compensation '
+            f'{"on" if timing.latency_compensation else "off"}, cmd_vel as '
             f'{"TwistStamped" if self._stamped else "Twist"}; waiting for odom and reference'
         )
 
@@ -190,15 +191,11 @@ class ControllerNode(Node):
     # --- inputs --------------------------------------------------------------------------------
 
     @property
-    def _odom(self) -> _Input | None:
-        return self._inputs[TOPIC_ODOM]
-
-    @property
-    def _reference(self) -> _Input | None:
-        return self._inputs[TOPIC_REFERENCE]
+    def timing(self) -> InputTiming:
+        return self._timing
 
     def _read_input_checks(self, values: dict[str, object]) -> None:
-        self._timeout_ns = _seconds_to_ns(values['input_timeout_s'])
+        self._timing.reconfigure(params.timing_config_from_values(values))
         self._warnings.period_s = float(values['warning_period_s'])
         self._frame_id = str(values['expected_frame_id'])
         self._quaternion_tolerance = float(values['quaternion_tolerance'])
@@ -208,107 +205,104 @@ class ControllerNode(Node):
     def _now(self) -> Time:
         """The node clock; a backward jump drops the inputs, which belong to the old time line."""
         now = self.get_clock().now()
-        if self._latest_ns is not None and now.nanoseconds < self._latest_ns:
-            back_s = (self._latest_ns - now.nanoseconds) * 1e-9
-            self._inputs = dict.fromkeys(self._inputs)
+        back_s = self._timing.observe_clock(now.nanoseconds)
+        if back_s > 0.0:
             self._warnings.warn(
                 'clock jumped back',
                 f'clock jumped back by {back_s:.3f} s: dropped odom and reference, braking until fresh ones arrive',
             )
-        self._latest_ns = now.nanoseconds
         return now
 
     def _on_odom(self, msg: Odometry) -> None:
-        self._accept(msg, TOPIC_ODOM)
+        now = self._now()
+        if self._accept(msg, TOPIC_ODOM, now.nanoseconds) and self._trigger == 'odom':
+            self._step(now.nanoseconds)
 
     def _on_reference(self, msg: Odometry) -> None:
-        self._accept(msg, TOPIC_REFERENCE)
+        self._accept(msg, TOPIC_REFERENCE, self._now().nanoseconds)
 
-    def _accept(self, msg: Odometry, topic: str) -> None:
-        now_ns = self._now().nanoseconds
+    def _accept(self, msg: Odometry, topic: str, now_ns: int) -> bool:
         problem = odometry_problem(msg, self._quaternion_tolerance)
         if problem is None and self._frame_id and msg.header.frame_id != self._frame_id:
             problem = 'wrong frame', f'frame_id {msg.header.frame_id!r}, expected {self._frame_id!r}'
-        sample = odometry_sample(msg) if problem is None else None
-        last = self._inputs[topic]
-        if sample is not None:
-            if last is not None and sample.stamp_ns <= last.sample.stamp_ns:
-                problem = 'out-of-order or duplicate stamp', (
-                    f'stamp {sample.stamp_ns * 1e-9:.3f} s is not newer than the last accepted '
-                    f'{last.sample.stamp_ns * 1e-9:.3f} s'
-                )
-            elif sample.stamp_ns - now_ns > self._timeout_ns:
-                problem = 'stamp in the future', (
-                    f'stamp {sample.stamp_ns * 1e-9:.3f} s is {(sample.stamp_ns - now_ns) * 1e-9:.3f} s ahead '
-                    'of the node clock (> input_timeout_s)'
-                )
+        last = self._timing.last(topic)
+        sample = None
+        if problem is None:
+            sample = InputSample(*odometry_sample(msg))
+            problem = self._timing.accept(topic, sample, now_ns)
         if problem is not None:
             fault, detail = problem
             self._counters.rejected[topic][fault] += 1
             self._warnings.warn(f'{topic}: {fault}', f'rejected {topic}: {fault}: {detail}')
-            return
-        if last is not None and sample.stamp_ns - last.sample.stamp_ns <= self._timeout_ns:
+            return False
+        if last is not None and sample.stamp_ns - last.stamp_ns <= _seconds_to_ns(self._timing.config.input_timeout_s):
             # Between consecutive fresh messages only: after a gap the robot may have done anything.
-            dt_s = (sample.stamp_ns - last.sample.stamp_ns) * 1e-9
-            distance, angle = motion_residual(last.sample.pose, last.sample.twist, dt_s, sample.pose)
+            dt_s = (sample.stamp_ns - last.stamp_ns) * 1e-9
+            distance, angle = motion_residual(last.pose, last.twist, dt_s, sample.pose)
             if distance > self._jump_distance_m or angle > self._jump_angle_rad:
                 self._warnings.warn(
                     f'{topic} jumped',
                     f'{topic} jumped by {distance:.3f} m and {angle:.3f} rad in {dt_s:.3f} s beyond what its '
                     'twist explains (a teleport or relocalisation?); using it',
                 )
-        # Under lockstep sim time a message can arrive just before the /clock tick that it is stamped
-        # for; counting its age from the stale clock would brake one step early. Credit at most one step.
-        self._inputs[topic] = _Input(sample, max(now_ns, min(sample.stamp_ns, now_ns + self._step_ns)))
-
-    def _stale_reasons(self, now_ns: int) -> list[str]:
-        reasons = []
-        for name, inp in self._inputs.items():
-            if inp is None:
-                reasons.append(f'no {name} received yet')
-                continue
-            age_ns = now_ns - inp.received_ns
-            stamp_age_ns = now_ns - inp.sample.stamp_ns
-            if age_ns > self._timeout_ns:
-                reasons.append(f'{name} is stale (last accepted {age_ns * 1e-9:.2f} s ago > input_timeout_s)')
-            elif stamp_age_ns > self._timeout_ns:
-                reasons.append(f'{name} is delayed (its stamp is {stamp_age_ns * 1e-9:.2f} s old > input_timeout_s)')
-        return reasons
+        return True
 
     # --- the control step ------------------------------------------------------------------------
 
     def _on_timer(self) -> None:
-        now = self._now()
+        now_ns = self._now().nanoseconds
         self._last_step_wall_ns = self._wall.now().nanoseconds
-        reasons = self._stale_reasons(now.nanoseconds)
-        if reasons:
-            self._brake(now, reasons)
+        if self._trigger == 'timer':
+            self._step(now_ns)
             return
-        error = tracking_error(self._odom.sample.pose, self._reference.sample.pose)
-        reference_twist = self._reference.sample.twist if self._controller.needs_reference_twist else None
+        # trigger: odom steps on arrival; the timer only brakes when an input goes stale.
+        reasons = self._timing.stale_reasons(now_ns)
+        if reasons:
+            self._brake(now_ns, reasons)
+
+    def _step(self, now_ns: int) -> None:
+        """One control step at the instant the timing model picks (the clock, or a later odom stamp)."""
+        t_ns = self._timing.step_time(now_ns)
+        self._last_step_wall_ns = self._wall.now().nanoseconds
+        reasons = self._timing.stale_reasons(t_ns)
+        if reasons:
+            self._brake(t_ns, reasons)
+            return
+        ctl = self._controller
+        reference = self._timing.last(TOPIC_REFERENCE)
+        # The adaptive law carries the reference with its own estimates: v_r, omega_r stay unknown to it.
+        carry = reference.twist if ctl.needs_reference_twist else Twist2D(*ctl.estimates)
+        pred = self._timing.predict(t_ns, carry)
+        error = tracking_error(pred.robot, pred.reference)
+        dt = self._timing.step_dt()
         try:
-            step = self._controller.step(error, self._dt, reference_twist)
+            step = ctl.step(error, dt, reference.twist if ctl.needs_reference_twist else None)
         except SingularityError as err:
             self._counters.singular += 1
-            self._brake(now, [str(err)], error)
+            self._brake(t_ns, [str(err)], error, pred)
             return
         if not all(math.isfinite(v) for v in (*step.command, *step.wheels)):
             # core.saturate already zeroes a non-finite law output; this guard is the last word.
-            self._brake(now, ['the law produced a non-finite command'], error)
+            self._brake(t_ns, ['the law produced a non-finite command'], error, pred)
             return
         if not self._was_fresh:
             self._was_fresh = True
             self.get_logger().info('odom and reference fresh: tracking')
-        self._counters.steps += 1
-        self._counters.saturated += step.saturated
-        band = self.config.law != 'kanayama' and abs(step.law.w_bar) < self.config.singularity_threshold
-        self._counters.in_band += band
-        self._publish(now, step.command, step.wheels, self._state_values(error, step))
+        c = self._counters
+        c.steps += 1
+        c.saturated += step.saturated
+        c.in_band += self.config.law != 'kanayama' and abs(step.law.w_bar) < self.config.singularity_threshold
+        c.ages[TOPIC_ODOM].append(pred.odom_age_s)
+        c.ages[TOPIC_REFERENCE].append(pred.reference_age_s)
+        self._publish(t_ns, step.command, step.wheels, self._state_values(error, step, pred, dt), tracking=True)
 
-    def _brake(self, now: Time, reasons: list[str], error: TrackingError | None = None) -> None:
+    def _brake(
+        self, t_ns: int, reasons: list[str], error: TrackingError | None = None, pred: Prediction | None = None
+    ) -> None:
         """Publish zero; ``error`` is given when the inputs were fresh and the law itself failed."""
         self._counters.braking += 1
-        never = self._odom is None or self._reference is None
+        odom, reference = self._timing.last(TOPIC_ODOM), self._timing.last(TOPIC_REFERENCE)
+        never = odom is None or reference is None
         text = '; '.join(reasons)
         if never:  # start-up, or after a clock jump (warned already): expected for a moment
             self.get_logger().info(f'publishing zero commands: {text}', throttle_duration_sec=5.0)
@@ -317,20 +311,20 @@ class ControllerNode(Node):
             self._warnings.warn(fault, f'braking to zero, adaptation frozen: {text}')
         self._was_fresh = False
         self._last_reasons = reasons
-        state = self._state_values(error, None)
+        state = self._state_values(error, None, pred)
         if error is not None:
             state['inputs_fresh'] = 1.0
-        elif not never:  # stale: show the last error the inputs describe
-            e = tracking_error(self._odom.sample.pose, self._reference.sample.pose)
+        elif not never:  # stale: show the last error the inputs describe, as they are
+            e = tracking_error(odom.pose, reference.pose)
             state.update(x_e=e.x_e, y_e=e.y_e, theta_e=e.theta_e)
-        self._publish(now, _ZERO, _ZERO_WHEELS, state)
+        self._publish(t_ns, _ZERO, _ZERO_WHEELS, state, tracking=False)
 
     def _on_watchdog(self) -> None:
         """Wall clock: publish zero when control steps stopped (the node clock stalled) after they had run."""
         if self._last_step_wall_ns is None:
             return  # under use_sim_time, no /clock yet: nothing was ever commanded
         idle_ns = self._wall.now().nanoseconds - self._last_step_wall_ns
-        if idle_ns <= self._timeout_ns:
+        if idle_ns <= _seconds_to_ns(self._timing.config.input_timeout_s):
             return
         source = '/clock has not advanced' if self.get_parameter('use_sim_time').value else 'the control timer stopped'
         self._warnings.warn(
@@ -340,9 +334,16 @@ class ControllerNode(Node):
         self._counters.braking += 1
         self._was_fresh = False
         self._last_reasons = ['clock stalled']
-        self._publish(self.get_clock().now(), _ZERO, _ZERO_WHEELS, self._state_values(None, None))
+        now_ns = self.get_clock().now().nanoseconds
+        self._publish(now_ns, _ZERO, _ZERO_WHEELS, self._state_values(None, None), tracking=False)
 
-    def _state_values(self, error: TrackingError | None, step: ControlStep | None) -> dict[str, float]:
+    def _state_values(
+        self,
+        error: TrackingError | None,
+        step: ControlStep | None,
+        pred: Prediction | None = None,
+        dt: float = 0.0,
+    ) -> dict[str, float]:
         est = step.estimates if step is not None else self._controller.estimates
         values = dict.fromkeys(CONTROLLER_STATE_FIELDS, 0.0)
         if error is not None:
@@ -361,15 +362,26 @@ class ControllerNode(Node):
                 adapting=float(step.adapted),
                 inputs_fresh=1.0,
             )
-        if self._odom is not None:
-            values['odom_stamp'] = self._odom.sample.stamp_ns * 1e-9
-        if self._reference is not None:
-            values['reference_stamp'] = self._reference.sample.stamp_ns * 1e-9
+        if pred is not None:
+            values.update(
+                odom_age=pred.odom_age_s,
+                reference_age=pred.reference_age_s,
+                odom_prediction=pred.odom_shift_m,
+                reference_prediction=pred.reference_shift_m,
+            )
+        values['step_dt'] = dt
+        odom, reference = self._timing.last(TOPIC_ODOM), self._timing.last(TOPIC_REFERENCE)
+        if odom is not None:
+            values['odom_stamp'] = odom.stamp_ns * 1e-9
+        if reference is not None:
+            values['reference_stamp'] = reference.stamp_ns * 1e-9
         # Diagnostics are plotted and recorded; keep them finite too (the raw law output can be inf).
         return {k: (v if math.isfinite(v) else 0.0) for k, v in values.items()}
 
-    def _publish(self, now: Time, cmd: Twist2D, wheels: WheelSpeeds, state: dict[str, float]) -> None:
-        stamp = now.to_msg()
+    def _publish(self, t_ns: int, cmd: Twist2D, wheels: WheelSpeeds, state: dict[str, float], tracking: bool) -> None:
+        """Publish one step, stamped ``t_ns``, and note the command for the odometry prediction."""
+        self._timing.sent(t_ns, cmd, tracking)
+        stamp = ns_to_time_msg(t_ns)
         if self._stamped:
             self._cmd_pub.publish(twist_stamped_msg(cmd, stamp, CHILD_FRAME))
         else:
@@ -384,7 +396,9 @@ class ControllerNode(Node):
     def _validate_parameters(self, changed: list[Parameter]) -> SetParametersResult:
         """Build the whole new set through core; reject it, with core's reason, if it is invalid."""
         try:
-            params.controller_config_from_values(self._merged(changed))
+            merged = self._merged(changed)
+            params.controller_config_from_values(merged)
+            params.timing_config_from_values(merged)
         except ConfigError as err:
             return SetParametersResult(successful=False, reason=str(err))
         return SetParametersResult(successful=True)
@@ -405,7 +419,18 @@ class ControllerNode(Node):
         return values
 
     def _publish_config(self) -> None:
-        self._config_pub.publish(config_msg(self.config, rate_hz=self._rate_hz, stamped_cmd_vel=self._stamped))
+        timing = self._timing.config
+        self._config_pub.publish(
+            config_msg(
+                self.config,
+                rate_hz=self._rate_hz,
+                stamped_cmd_vel=self._stamped,
+                trigger=timing.trigger,
+                latency_compensation=timing.latency_compensation,
+                max_prediction_s=timing.max_prediction_s,
+                input_timeout_s=timing.input_timeout_s,
+            )
+        )
 
     # --- services and diagnostics ------------------------------------------------------------
 
@@ -435,6 +460,11 @@ class ControllerNode(Node):
         if problems:
             level = DiagnosticStatus.WARN
         est = self._controller.estimates
+        ages = [
+            KeyValue(key=f'{topic}_age_{stat}_ms', value=f'{value * 1e3:.3f}' if math.isfinite(value) else 'nan')
+            for topic, values in c.ages.items()
+            for stat, value in zip(('p50', 'max'), _median_and_max(values), strict=True)
+        ]
         status = DiagnosticStatus(
             level=level,
             name=f'{self.get_fully_qualified_name()}: tracking',
@@ -450,6 +480,7 @@ class ControllerNode(Node):
                 KeyValue(key='rejected_reference', value=str(sum(c.rejected[TOPIC_REFERENCE].values()))),
                 KeyValue(key='v_hat', value=f'{est.v_hat:.6g}'),
                 KeyValue(key='omega_hat', value=f'{est.omega_hat:.6g}'),
+                *ages,
             ],
         )
         msg = DiagnosticArray(status=[status])
@@ -459,6 +490,14 @@ class ControllerNode(Node):
 
 def _seconds_to_ns(seconds: float) -> int:
     return int(round(float(seconds) * 1e9))
+
+
+def _median_and_max(values: list[float]) -> tuple[float, float]:
+    """p50 and max of the input ages of one diagnostics period (NaN when it had no tracking step)."""
+    if not values:
+        return math.nan, math.nan
+    ordered = sorted(values)
+    return ordered[len(ordered) // 2], ordered[-1]
 
 
 def main(args: list[str] | None = None) -> int:

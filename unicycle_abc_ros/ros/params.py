@@ -33,6 +33,7 @@ from unicycle_abc_ros.core.reference import (
     FigureEightReference,
     make_reference,
 )
+from unicycle_abc_ros.core.timing import TimingConfig
 from unicycle_abc_ros.errors import ConfigError
 from unicycle_abc_ros.sim.plant import PlantConfig
 
@@ -52,6 +53,7 @@ __all__ = [
     'reference_from_values',
     'reference_shell_specs',
     'reference_specs',
+    'timing_config_from_values',
     'values_of',
 ]
 
@@ -253,6 +255,34 @@ def controller_shell_specs() -> list[ParamSpec]:
             'clock) after which zeros are published. Too short: braking on normal jitter; too long: '
             'driving blind after a sensor dies. Stamp ages need the publishers\' clocks in sync.',
             (1e-3, 60.0),
+        ),
+        ParamSpec(
+            'latency_compensation',
+            True,
+            'Compare robot and reference at one instant, the step time: the odom pose is carried from its '
+            'stamp by the commands this controller sent since, the reference pose by the estimates (v_hat, '
+            "omega_hat; the baseline uses the reference's twist). false: both are used as if current, which "
+            'biases tracking by about v_r x age (a 0.2 s old odom: about 0.1 m). Needs the publishers\' '
+            'clocks in sync with this node (chrony, PTP); turn it off when they are not.',
+        ),
+        ParamSpec(
+            'max_prediction_s',
+            0.5,
+            'With latency_compensation, an odom or reference stamped longer ago than this [s] is not '
+            'predicted but stale: the controller brakes to zero. Capped at input_timeout_s. Too short: '
+            'braking on a slow odometry or a late reference; too long: driving on a long dead-reckoning.',
+            (1e-3, 60.0),
+        ),
+        ParamSpec(
+            'trigger',
+            'timer',
+            'What runs a control step. timer: a timer at rate_hz, dt = 1/rate_hz. odom: each accepted odom '
+            'message, publishing at once (no wait for the next tick: lowest latency) and integrating the '
+            'estimates over the interval between odometry stamps; the rate_hz timer then only brakes when '
+            'an input goes stale. With odom, commands come at the odometry rate: a slow or bursty odometry '
+            'gives a slow or bursty command stream.',
+            read_only=True,
+            constraints='one of: timer, odom',
         ),
         ParamSpec(
             'warning_period_s',
@@ -543,6 +573,24 @@ def build_config(cls: type, values: Mapping[str, Any], prefix: str = '') -> Any:
 
 def controller_config_from_values(values: Mapping[str, Any]) -> ControllerConfig:
     return build_config(ControllerConfig, values)
+
+
+def timing_config_from_values(values: Mapping[str, Any]) -> TimingConfig:
+    """The controller's timing model from its flat parameters (ConfigError if invalid)."""
+    try:
+        return TimingConfig(
+            step_s=1.0 / float(values['rate_hz']),
+            input_timeout_s=float(values['input_timeout_s']),
+            latency_compensation=bool(values['latency_compensation']),
+            max_prediction_s=float(values['max_prediction_s']),
+            trigger=str(values['trigger']),
+        )
+    except KeyError as err:
+        msg = f'missing parameter {err.args[0]!r} for TimingConfig'
+        raise ConfigError(msg) from err
+    except (TypeError, ZeroDivisionError) as err:
+        msg = f'invalid TimingConfig: {err}'
+        raise ConfigError(msg) from err
 
 
 def plant_config_from_values(values: Mapping[str, Any]) -> PlantConfig:

@@ -11,16 +11,48 @@ import yaml
 from unicycle_abc_ros.core.controller import ControllerConfig, config_from_dict
 from unicycle_abc_ros.core.geometry import robot_pose_from_error
 from unicycle_abc_ros.core.reference import make_reference
+from unicycle_abc_ros.core.timing import TimingConfig
 from unicycle_abc_ros.core.types import Pose2D, TrackingError
 from unicycle_abc_ros.errors import ConfigError
 from unicycle_abc_ros.paths import config_dir
 
-__all__ = ['Scenario', 'load_scenario', 'scenario_names']
+__all__ = ['Scenario', 'ScenarioTiming', 'load_scenario', 'scenario_names']
 
 _KNOWN_KEYS = {
     'name', 'description', 'duration_s', 'rate_hz', 'reference', 'initial_error',
-    'initial_pose', 'controller',
+    'initial_pose', 'controller', 'timing',
 }  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ScenarioTiming:
+    """The controller's timing settings and the link delays injected between the robot and it.
+
+    The delays are what ``fault_injector`` adds live: a message stamped ``t`` reaches the controller
+    at ``t + delay``. The controller runs the node's timing model (:mod:`unicycle_abc_ros.core.timing`).
+    """
+
+    latency_compensation: bool = True
+    max_prediction_s: float = 0.5  # [s]
+    input_timeout_s: float = 0.5  # [s]
+    odom_delay_s: float = 0.0  # [s], odometry arrives this long after its stamp
+    reference_delay_s: float = 0.0  # [s]
+
+    def __post_init__(self) -> None:
+        for name in ('odom_delay_s', 'reference_delay_s'):
+            val = getattr(self, name)
+            if not (isinstance(val, (int, float)) and math.isfinite(val) and val >= 0.0):
+                msg = f'timing.{name} must be a finite number >= 0, got {val!r}'
+                raise ConfigError(msg)
+        self.config(0.01)  # validates the rest
+
+    def config(self, step_s: float) -> TimingConfig:
+        return TimingConfig(
+            step_s=step_s,
+            input_timeout_s=self.input_timeout_s,
+            latency_compensation=self.latency_compensation,
+            max_prediction_s=self.max_prediction_s,
+        )
 
 
 @dataclass(frozen=True)
@@ -34,6 +66,7 @@ class Scenario:
     initial_error: TrackingError | None = TrackingError(0.5, 0.4, 0.5)
     initial_pose: Pose2D | None = None  # overrides initial_error when given
     controller: ControllerConfig = field(default_factory=ControllerConfig)
+    timing: ScenarioTiming = field(default_factory=ScenarioTiming)
     description: str = ''
 
     def __post_init__(self) -> None:
@@ -86,4 +119,10 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         kwargs['initial_pose'] = Pose2D(*map(float, data['initial_pose']))
     if 'controller' in data:
         kwargs['controller'] = config_from_dict(data['controller'])
+    if 'timing' in data:
+        try:
+            kwargs['timing'] = ScenarioTiming(**data['timing'])
+        except TypeError as err:
+            msg = f'{path}: invalid timing section: {err}'
+            raise ConfigError(msg) from err
     return Scenario(**kwargs)

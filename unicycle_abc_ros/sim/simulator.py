@@ -1,12 +1,16 @@
 """The headless closed loop: reference, controller at a fixed rate with zero-order hold, exact plant.
 
-It is the loop a node runs, minus DDS: at each tick ``t_k = k dt`` the controller sees the
-robot and reference poses, computes one command, and the plant drives that command for
-``dt`` along an exact arc (Eq. 1). No numerical integrator approximates the plant.
+It is the loop a node runs, minus DDS: at each tick ``t_k = k dt`` the controller is handed the
+odometry and reference samples that have reached it (a sample stamped ``t`` arrives at ``t`` plus
+the scenario's injected ``timing`` delay), runs the node's timing model on them
+(:class:`~unicycle_abc_ros.core.timing.InputTiming`: staleness, prediction to ``t_k``), computes
+one command, and the plant drives that command for ``dt`` along an exact arc (Eq. 1). No numerical
+integrator approximates the plant. Without delays every prediction is the identity.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,25 +20,45 @@ from unicycle_abc_ros import contract
 from unicycle_abc_ros.core.controller import TrackingController, config_to_dict
 from unicycle_abc_ros.core.geometry import tracking_error
 from unicycle_abc_ros.core.kinematics import integrate_unicycle
+from unicycle_abc_ros.core.timing import INPUTS, ODOM, REFERENCE, InputSample, InputTiming
+from unicycle_abc_ros.core.types import TrackingError, Twist2D, WheelSpeeds
 from unicycle_abc_ros.errors import SingularityError
 from unicycle_abc_ros.sim.scenario import Scenario
 
-__all__ = ['SIGNALS', 'SimResult', 'Summary', 'simulate', 'summarize', 'write_bag']
+__all__ = [
+    'MESSAGE_COLUMNS',
+    'SIGNALS',
+    'STEADY_WINDOW_S',
+    'SimResult',
+    'Summary',
+    'simulate',
+    'steady_rms_position',
+    'summarize',
+    'write_bag',
+]
 
 #: Columns of :attr:`SimResult.data`, one row per control step.
 SIGNALS = (
     't', 'x', 'y', 'theta', 'x_r', 'y_r', 'theta_r', 'v_r', 'omega_r',
     'x_e', 'y_e', 'theta_e', 'v', 'omega', 'wheel_left', 'wheel_right',
     'u1_raw', 'u2_raw', 'z', 'w_bar', 'phi', 'v_hat', 'omega_hat', 'lyapunov',
-    'scale', 'adapted',
+    'scale', 'adapted', 'inputs_fresh', 'odom_stamp', 'reference_stamp', 'odom_age', 'reference_age',
+    'odom_prediction', 'reference_prediction', 'step_dt',
 )  # fmt: skip
 _COL = {name: i for i, name in enumerate(SIGNALS)}
 # controller_state field -> SIGNALS column, for the fields the simulator has as signals.
 _STATE_COLUMNS = {
     'x_e': 'x_e', 'y_e': 'y_e', 'theta_e': 'theta_e', 'z': 'z', 'w_bar': 'w_bar', 'phi': 'phi',
     'v_hat': 'v_hat', 'omega_hat': 'omega_hat', 'lyapunov': 'lyapunov', 'u1_raw': 'u1_raw',
-    'u2_raw': 'u2_raw', 'saturation_scale': 'scale', 'adapting': 'adapted',
+    'u2_raw': 'u2_raw', 'saturation_scale': 'scale', 'adapting': 'adapted', 'inputs_fresh': 'inputs_fresh',
+    'odom_stamp': 'odom_stamp', 'reference_stamp': 'reference_stamp', 'odom_age': 'odom_age',
+    'reference_age': 'reference_age', 'odom_prediction': 'odom_prediction',
+    'reference_prediction': 'reference_prediction', 'step_dt': 'step_dt',
 }  # fmt: skip
+#: Columns of :attr:`SimResult.odometry` and :attr:`SimResult.references`: one row per message.
+MESSAGE_COLUMNS = ('stamp', 'arrival', 'x', 'y', 'theta', 'v', 'omega')
+_ZERO = Twist2D(0.0, 0.0)
+_ZERO_LAW = (0.0,) * 8
 
 
 @dataclass(frozen=True)
@@ -42,9 +66,23 @@ class SimResult:
     scenario: Scenario
     data: np.ndarray  # shape (steps, len(SIGNALS)); units as in contract
     stopped: str = ''  # why the run ended early, or '' if it ran to the end
+    odometry: np.ndarray | None = None  # (n, len(MESSAGE_COLUMNS)): the odometry messages, as they arrived
+    references: np.ndarray | None = None  # the same for the reference
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.data[:, _COL[name]]
+
+    def true_error(self) -> np.ndarray:
+        """(steps, 3): x_e, y_e, theta_e of the true robot against the true reference at each step time.
+
+        The columns ``x_e, y_e, theta_e`` are the error the law used, after prediction; with delays
+        the two differ by what the prediction could not know.
+        """
+        th = self['theta']
+        dx, dy = self['x_r'] - self['x'], self['y_r'] - self['y']
+        c, s = np.cos(th), np.sin(th)
+        dth = np.remainder(self['theta_r'] - th + np.pi, 2 * np.pi) - np.pi
+        return np.column_stack([c * dx + s * dy, -s * dx + c * dy, dth])
 
 
 def simulate(scenario: Scenario) -> SimResult:
@@ -54,27 +92,58 @@ def simulate(scenario: Scenario) -> SimResult:
     reference = scenario.make_reference()
     controller = TrackingController(scenario.controller)
     give_twist = controller.needs_reference_twist
+    timing = InputTiming(scenario.timing.config(dt))
+    delay_ns = {ODOM: _ns(scenario.timing.odom_delay_s), REFERENCE: _ns(scenario.timing.reference_delay_s)}
+    in_flight: dict[str, deque] = {ODOM: deque(), REFERENCE: deque()}  # (arrival [ns], InputSample)
+    messages: dict[str, list] = {ODOM: [], REFERENCE: []}
     pose = scenario.robot_start()
+    applied = _ZERO  # the twist that brought the robot to `pose`: what its odometry reports
     rows = []
     stopped = ''
     for k in range(steps):
         t = k * dt
+        t_ns = _ns(t)
         ref = reference.sample(t)
-        err = tracking_error(pose, ref.pose)
-        try:
-            st = controller.step(err, dt, ref.twist if give_twist else None)
-        except SingularityError as exc:
-            stopped = f't = {t:.2f} s: {exc}'
-            break
-        out = st.law
-        rows.append((
-            t, *pose, *ref.pose, *ref.twist, *err, *st.command, *st.wheels,
-            out.v, out.omega, out.z, out.w_bar, out.phi, *st.estimates, out.lyapunov,
-            st.scale, float(st.adapted),
-        ))  # fmt: skip
-        pose = integrate_unicycle(pose, st.command, dt)
+        for name, sample in ((ODOM, InputSample(pose, applied, t_ns)), (REFERENCE, InputSample(*ref, t_ns))):
+            arrival = t_ns + delay_ns[name]
+            in_flight[name].append((arrival, sample))
+            messages[name].append((t, arrival * 1e-9, *sample.pose, *sample.twist))
+            while in_flight[name] and in_flight[name][0][0] <= t_ns:
+                timing.accept(name, in_flight[name].popleft()[1], t_ns)
+        if timing.stale_reasons(t_ns):  # braking: zero, estimates frozen, as the node does
+            err = TrackingError(0.0, 0.0, 0.0)
+            cmd, wheels, law, est, scale, adapted = _ZERO, WheelSpeeds(0.0, 0.0), _ZERO_LAW, controller.estimates, 1.0, 0.0
+            timing_row = (0.0,) * 8
+        else:
+            used = timing.last(REFERENCE)
+            carry = used.twist if give_twist else Twist2D(*controller.estimates)
+            pred = timing.predict(t_ns, carry)
+            err = tracking_error(pred.robot, pred.reference)
+            step_dt = timing.step_dt()
+            try:
+                st = controller.step(err, step_dt, used.twist if give_twist else None)
+            except SingularityError as exc:
+                stopped = f't = {t:.2f} s: {exc}'
+                break
+            out = st.law
+            cmd, wheels, est, scale, adapted = st.command, st.wheels, st.estimates, st.scale, float(st.adapted)
+            law = (out.v, out.omega, out.z, out.w_bar, out.phi, *est, out.lyapunov)
+            odom_used = timing.last(ODOM)
+            timing_row = (1.0, odom_used.stamp_ns * 1e-9, used.stamp_ns * 1e-9, pred.odom_age_s, pred.reference_age_s,
+                          pred.odom_shift_m, pred.reference_shift_m, step_dt)  # fmt: skip
+        timing.sent(t_ns, cmd, timing_row[0] == 1.0)
+        if timing_row[0] == 0.0:
+            law = (*_ZERO_LAW[:5], *est, 0.0)
+        rows.append((t, *pose, *ref.pose, *ref.twist, *err, *cmd, *wheels, *law, scale, adapted, *timing_row))
+        pose = integrate_unicycle(pose, cmd, dt)
+        applied = cmd
     data = np.array(rows, dtype=np.float64).reshape(-1, len(SIGNALS))
-    return SimResult(scenario, data, stopped)
+    odometry, references = (np.array(messages[n], dtype=np.float64).reshape(-1, len(MESSAGE_COLUMNS)) for n in INPUTS)
+    return SimResult(scenario, data, stopped, odometry, references)
+
+
+def _ns(seconds: float) -> int:
+    return int(round(seconds * 1e9))
 
 
 @dataclass(frozen=True)
@@ -89,6 +158,7 @@ class Summary:
     omega_range: tuple[float, float]  # [rad/s], min/max of u2 sent
     duration_s: float
     stopped: str
+    steady_rms_position_m: float = float('nan')  # [m], RMS true position error over the last STEADY_WINDOW_S
 
     def lines(self) -> list[str]:
         ex, ey, et = self.max_abs_error_after
@@ -100,6 +170,7 @@ class Summary:
             f'final v_hat = {vh:.4f} m/s (v_r = {vr:g}), omega_hat = {wh:.4f} rad/s (omega_r = {wr:g})',
             f'u1 in [{self.v_range[0]:.3f}, {self.v_range[1]:.3f}] m/s, '
             f'u2 in [{self.omega_range[0]:.3f}, {self.omega_range[1]:.3f}] rad/s',
+            f'steady state (last {STEADY_WINDOW_S:g} s): true position error {1e3 * self.steady_rms_position_m:.3f} mm RMS',
         ]
         return out
 
@@ -123,38 +194,62 @@ def summarize(result: SimResult, settle_from_s: float = 8.0) -> Summary:
         (float(result['omega'].min()), float(result['omega'].max())),
         float(t[-1]) if len(t) else 0.0,
         result.stopped,
+        steady_rms_position(result),
     )
 
 
+#: The window of the steady-state figure: the last 10 s of a run [s].
+STEADY_WINDOW_S = 10.0
+
+
+def steady_rms_position(result: SimResult, window_s: float = STEADY_WINDOW_S) -> float:
+    """RMS [m] of the true position error (true robot against true reference) over the last ``window_s``."""
+    t = result['t']
+    if not len(t):
+        return float('nan')
+    late = t >= t[-1] - window_s + 1e-9
+    e = result.true_error()[late]
+    return float(np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2)))
+
+
 def write_bag(result: SimResult, path: Path | str, *, compress: bool = False) -> Path:
-    """Write ``result`` as a rosbag2/MCAP run, stamped in simulated time from t = 0."""
-    from unicycle_abc_ros.core.types import Pose2D, Twist2D, WheelSpeeds
+    """Write ``result`` as a rosbag2/MCAP run, stamped in simulated time from t = 0.
+
+    Odometry and reference messages are logged at their arrival (their stamp plus the injected delay),
+    every step's outputs at the step time, so the bag reads like a recording of the live loop.
+    """
+    from unicycle_abc_ros.core.types import Pose2D
     from unicycle_abc_ros.rosbag_io import RunBagWriter
 
     sc = result.scenario
     writer = RunBagWriter(path, compress=compress)
     try:
-        cfg = config_to_dict(sc.controller) | {'rate_hz': sc.rate_hz, 'stamped_cmd_vel': False, 'source': 'simulate'}
+        tm = sc.timing
+        cfg = config_to_dict(sc.controller) | {
+            'rate_hz': sc.rate_hz, 'stamped_cmd_vel': False, 'source': 'simulate', 'trigger': 'timer',
+            'latency_compensation': tm.latency_compensation, 'max_prediction_s': tm.max_prediction_s,
+            'input_timeout_s': tm.input_timeout_s,
+        }  # fmt: skip
         writer.controller_config(0, cfg)
         c = _COL
-        prev_twist = Twist2D(0.0, 0.0)
+        streams = [(writer.odom, result.odometry), (writer.reference, result.references)]
+        heads = [0, 0]
+
+        def messages_until(t_ns: int) -> None:
+            for i, (write, rows) in enumerate(streams):
+                while heads[i] < len(rows) and _ns(rows[heads[i]][1]) <= t_ns:
+                    m = rows[heads[i]]
+                    write(_ns(m[0]), Pose2D(m[2], m[3], m[4]), Twist2D(m[5], m[6]), log_ns=_ns(m[1]))
+                    heads[i] += 1
+
         for row in result.data:
-            t_ns = int(round(row[c['t']] * 1e9))
-            t_s = t_ns * 1e-9
-            # Odometry reports the twist applied up to this instant, as a real base does.
-            writer.odom(t_ns, Pose2D(row[c['x']], row[c['y']], row[c['theta']]), prev_twist)
-            writer.reference(
-                t_ns,
-                Pose2D(row[c['x_r']], row[c['y_r']], row[c['theta_r']]),
-                Twist2D(row[c['v_r']], row[c['omega_r']]),
-            )
-            cmd = Twist2D(row[c['v']], row[c['omega']])
-            writer.cmd_vel(t_ns, cmd)
+            t_ns = _ns(row[c['t']])
+            messages_until(t_ns)
+            writer.cmd_vel(t_ns, Twist2D(row[c['v']], row[c['omega']]))
             writer.wheel_speeds(t_ns, WheelSpeeds(row[c['wheel_left']], row[c['wheel_right']]))
             state = {name: row[c[col]] for name, col in _STATE_COLUMNS.items()}
-            state |= {'inputs_fresh': 1.0, 'odom_stamp': t_s, 'reference_stamp': t_s}
             writer.controller_state(t_ns, [state[name] for name in contract.CONTROLLER_STATE_FIELDS])
-            prev_twist = cmd
+        messages_until(2**62)
     finally:
         writer.close()
     return Path(path)
