@@ -327,3 +327,49 @@ def test_demo_runs_the_paper_loop_and_reports_convergence(domain_id, capsys):
     assert errors_line.endswith('[ok]')
     estimates_line = next(line for line in out.splitlines() if line.startswith('final estimates'))
     assert estimates_line.endswith('[NOT CONVERGED]') and code == 1
+
+
+def test_demo_bag_is_complete_replays_exactly_and_tracks_like_simulate(domain_id, tmp_path, capsys):
+    """The lockstep loop uses inputs of one instant in every step, so it tracks as the simulator does.
+
+    In lockstep the plant publishes odom(t_k) before the /clock tick of t_k, while the reference node
+    answers that tick itself: the controller sees the reference of t_k or, in about half the steps,
+    of t_(k-1). Without compensation that one-step lag (5 mm at 0.5 m/s) biased the steady state to
+    2.7-3.3 mm RMS against simulate's 0.57 mm; carried one step by the estimates it is the simulator's.
+    """
+    import json
+
+    from unicycle_abc_ros.analysis.bag_reader import open_run
+    from unicycle_abc_ros.analysis.replay import replay_bag
+    from unicycle_abc_ros.demo import main
+    from unicycle_abc_ros.sim.scenario import load_scenario
+    from unicycle_abc_ros.sim.simulator import simulate, steady_rms_position
+
+    duration = 20.0
+    main(['--duration', str(duration), '--domain-id', str(domain_id), '--record', str(tmp_path)])
+    out = capsys.readouterr().out
+    (bag,) = [p for p in tmp_path.iterdir() if p.is_dir() and not p.name.endswith('_report')]
+    assert f'report:  {bag}_report/report.md' in out and (tmp_path / f'{bag.name}_report' / 'report.md').is_file()
+    # Complete: every step's inputs and command are in the bag, and replay reproduces each one exactly.
+    r = replay_bag(bag)
+    assert r.latency_compensation and r.inputs_missing == 0 and r.commands_unpaired == 0 and r.cut_off == 0
+    assert r.max_deviation == 0.0, r.lines(0.0)
+    assert 'replay: OK' in out
+    # One instant: an input some steps late (the reference, usually one step; odom when /clock
+    # overtook it) was carried to the step's instant: ages are whole steps, each late one predicted.
+    with open_run(bag, require=('controller_state',)) as run:
+        states = [rec.state for _, rec in run.records(['controller_state']) if rec.state.inputs_fresh == 1.0]
+    assert len(states) >= duration * 100 - 10  # a few braking steps while the first inputs arrive
+    for age, shift in (('odom_age', 'odom_prediction'), ('reference_age', 'reference_prediction')):
+        late = [s for s in states if getattr(s, age) != 0.0]
+        steps = [getattr(s, age) / 0.01 for s in late]
+        assert all(abs(k - round(k)) < 1e-6 and 1 <= round(k) <= 10 for k in steps), (age, max(steps, default=0))
+        assert all(getattr(s, shift) > 0.0 for s in late), age
+    assert sum(s.reference_age > 0.0 for s in states) > 0  # the case that biased the loop before
+    # Within 1.5x of simulate's steady state on the same scenario and duration.
+    metrics = json.loads((tmp_path / f'{bag.name}_report' / 'metrics.json').read_text())['runs'][0]
+    live = metrics['errors']['steady_position_rms_m']
+    import dataclasses
+
+    headless = steady_rms_position(simulate(dataclasses.replace(load_scenario('paper'), duration_s=duration)))
+    assert live <= 1.5 * headless, f'live {live * 1e3:.3f} mm against simulate {headless * 1e3:.3f} mm'

@@ -10,6 +10,11 @@ tracking error itself from odom and reference (it does not trust the controller'
 prints progress, and at the end the paper's convergence figures: max ``|x_e|, |y_e|, |theta_e|``
 from 8 s on, and the final estimates against ``v_r = 0.5`` and ``omega_r = 0.6``.
 
+With ``--record`` the bag is complete: simulated time starts only once the recorder subscribes to
+every topic of the loop, and the loop is stopped (clock master first, then the controller) before
+the recorder, which gets time to drain. Then ``analyze`` writes its report and figures next to the
+bag, and ``replay`` checks that the controller computed exactly what the law says.
+
 Paper scenario (Simulation Studies): reference circle ``v_r = 0.5``, ``omega_r = 0.6`` from pose
 ``(0, 0, 0)``; robot start pose such that ``(x_e, y_e, theta_e)(0) = (0.5, 0.4, 0.5)``;
 ``k1 = 1.25``, ``k2 = 3.5``, ``v_hat(0) = omega_hat(0) = 0``.
@@ -20,6 +25,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -33,6 +39,7 @@ from unicycle_abc_ros.core.geometry import robot_pose_from_error, tracking_error
 from unicycle_abc_ros.core.kinematics import integrate_unicycle
 from unicycle_abc_ros.core.types import Pose2D, TrackingError
 from unicycle_abc_ros.dds import DomainLease, acquire_domain_id
+from unicycle_abc_ros.errors import UnicycleAbcError
 
 __all__ = [
     'PAPER',
@@ -397,7 +404,7 @@ def run(args: argparse.Namespace) -> int:
     from rclpy.qos import DurabilityPolicy, QoSProfile
     from std_msgs.msg import String
 
-    from unicycle_abc_ros.contract import TOPIC_CONTROLLER_CONFIG, TOPIC_REFERENCE
+    from unicycle_abc_ros.contract import DEFAULT_RECORD_TOPICS, TOPIC_CONTROLLER_CONFIG, TOPIC_ODOM, TOPIC_REFERENCE
 
     # This process is a participant too (the domain probe, the observer): local before anything starts.
     for key, val in child_env(0).items():
@@ -457,6 +464,10 @@ def run(args: argparse.Namespace) -> int:
         spin_until(lambda: bool(configs), 60.0, 'the controller to come up')
         if sim:
             spin_until(lambda: node.count_publishers(TOPIC_REFERENCE) > 0, 60.0, 'the reference node')
+        if any(c.name == 'recorder' for c in children):
+            # Every topic whose publisher is up, before time starts (odom: the plant waits for it).
+            topics = [t for t in DEFAULT_RECORD_TOPICS if t != TOPIC_ODOM and (sim or t != TOPIC_REFERENCE)]
+            spin_until(lambda: _recorder_subscribed(node, topics), 60.0, 'the recorder to subscribe')
         children.append(ChildProcess(plant if sim else reference, env, log_dir))
         spin_until(lambda: observer.t0_ns is not None, 60.0, 'the first reference sample')
 
@@ -477,12 +488,83 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print('interrupted', file=sys.stderr, flush=True)
     finally:
-        for child in reversed(children):
-            child.stop()
+        _stop_in_order(children)
         rclpy.try_shutdown(context=ctx)
         if lease is not None:
             lease.release()
+    bag = _bag_of(children)
+    if bag is not None:
+        code = max(code, _analyse_bag(bag))
     return code
+
+
+_STOP_ORDER = ('plant', 'controller', 'reference')
+_DRAIN_S = 0.5  # [s], for the recorder to receive what the loop sent before it stopped
+
+
+def _stop_in_order(children: list[ChildProcess]) -> None:
+    """Stop the loop, clock master first, then the recorder once it has drained, then the rest.
+
+    Stopping the clock first freezes simulated time, so the controller takes no further step; it
+    is stopped before its stall watchdog fires (input_timeout_s of wall time), so the last step
+    recorded is a whole one.
+    """
+    rank = {name: i for i, name in enumerate(_STOP_ORDER)}
+    loop = sorted((c for c in children if c.name in rank), key=lambda c: rank[c.name])
+    for child in loop:
+        child.stop()
+    if any(c.name == 'recorder' and c.alive() for c in children):
+        time.sleep(_DRAIN_S)
+    for child in children:
+        if child.name not in rank:
+            child.stop()
+
+
+def _recorder_subscribed(node, topics: list[str]) -> bool:
+    names = [node.resolve_topic_name(t) for t in topics]
+    return all(any(i.node_name == 'recorder' for i in node.get_subscriptions_info_by_topic(t)) for t in names)
+
+
+def _bag_of(children: list[ChildProcess]) -> Path | None:
+    """The bag the recorder wrote (its log names it), if it closed it."""
+    for child in children:
+        if child.name == 'recorder':
+            text = child.log_path.read_text(errors='replace')
+            m = re.search(r'closed (\S+): \d+ messages', text)
+            return Path(m.group(1)) if m else None
+    return None
+
+
+def _analyse_bag(bag: Path) -> int:
+    """``analyze`` the bag into ``<bag>_report/`` and ``replay`` it; print where everything is."""
+    from unicycle_abc_ros.analysis.cli import main as analyze_main
+    from unicycle_abc_ros.analysis.replay import replay_bag
+
+    import contextlib
+    import io
+    import json
+
+    out = bag.parent / f'{bag.name}_report'
+    print(f'\nanalysing {bag} ...', flush=True)
+    table = io.StringIO()
+    with contextlib.redirect_stdout(table):
+        code = analyze_main([str(bag), '--out', str(out), '--quiet'])
+    if code != 0:
+        print(table.getvalue(), end='', flush=True)
+        return 1
+    steady = json.loads((out / 'metrics.json').read_text())['runs'][0]['errors']['steady_position_rms_m']
+    try:
+        result = replay_bag(bag)
+    except UnicycleAbcError as err:
+        print(f'replay: error: {err}', file=sys.stderr, flush=True)
+        return 1
+    print(
+        f'steady-state position error (last 10 s, recomputed from odom and reference): {1e3 * steady:.3f} mm RMS\n'
+        f'replay: {result.lines(1e-9)[-1]}\n'
+        f'bag:     {bag}\nreport:  {out / "report.md"}\nfigures: {out}/fig*.png',
+        flush=True,
+    )
+    return 0 if result.ok(1e-9) else 1
 
 
 def _report(observer: TrackingObserver) -> None:

@@ -26,7 +26,13 @@ Definitions, for a signal ``e`` sampled at times ``t_0 < ... < t_{N-1}``:
   the recorder's clock runs at the loop's rate (``loop_to_receive_clock_rate`` about 1);
 - ``duration_s`` is the odom span on the loop clock, ``recording_duration_s`` the bag's span;
 - latency: controller_state stamp (the controller's clock when it computed the step) minus the
-  ``odom_stamp`` the step used: the age of the odometry each command was computed from.
+  ``odom_stamp`` the step used: the age of the odometry each command was computed from;
+- steady state: ``steady_position_rms_m`` is the RMS of the position error over the last
+  ``steady_window_s`` (10 s) of the run;
+- diagnostics: the controller's reported error is compared (``time_aligned``) with the error
+  rebuilt here at the step's own instant (its stamp: robot and reference interpolated there), and,
+  for steps that predicted nothing (``odom_prediction = reference_prediction = 0``), with the error
+  of the very messages it used (``same_inputs``). ``replay`` checks the prediction itself.
 
 **Two clocks.** Header stamps are on the loop's clock (simulated time in a lockstep run); bag
 log times are the recorder's receive times, possibly on another clock (a wall-clock recorder
@@ -87,9 +93,10 @@ class AnalysisOptions:
     max_points: int = 4000  # rows kept per plotted series (decimated by stride)
     stamp_tolerance_s: float = 5e-6  # [s], match of controller_state odom/reference stamps to messages
     hold_reference_s: float = 0.05  # [s], how far past the last reference sample odom may still be aligned
+    steady_window_s: float = 10.0  # [s], the last part of a run that the steady-state figure covers
 
     def __post_init__(self) -> None:
-        for name in ('band_position_m', 'band_heading_rad', 'stamp_tolerance_s', 'hold_reference_s'):
+        for name in ('band_position_m', 'band_heading_rad', 'stamp_tolerance_s', 'hold_reference_s', 'steady_window_s'):
             val = getattr(self, name)
             if not (math.isfinite(val) and val > 0):
                 msg = f'{name} must be a finite number > 0, got {val!r}'
@@ -281,6 +288,7 @@ class RunAnalyzer:
         self._nonmonotonic_odom = 0
         self._last_odom_stamp: int | None = None
         self._stats = {k: SignalStats() for k in ('x_e_m', 'y_e_m', 'theta_e_rad', 'position_m')}
+        self._recent_pos: deque[tuple[float, float]] = deque()  # (t, position error^2) over the steady window
         self._settle_pos = SettlingTracker(self.opt.band_position_m)
         self._settle_head = SettlingTracker(self.opt.band_heading_rad)
         self._unwrap_robot = _Unwrap()
@@ -311,6 +319,7 @@ class RunAnalyzer:
         self._ref_twist_last: Twist2D | None = None
         self._ref_twist_known = False
         self._checked = 0
+        self._predicted = 0
         self._unmatched = 0
         self._same = [0.0, 0.0, 0.0]
         self._aligned_diff = [0.0, 0.0, 0.0]
@@ -393,6 +402,10 @@ class RunAnalyzer:
         st['y_e_m'].add(t, e.y_e)
         st['theta_e_rad'].add(t, e.theta_e)
         st['position_m'].add(t, pos)
+        recent = self._recent_pos
+        recent.append((t, pos * pos))
+        while recent and recent[0][0] < t - self.opt.steady_window_s:
+            recent.popleft()
         self._settle_pos.add(t, pos)
         self._settle_head.add(t, e.theta_e)
         self._err.add(rec.stamp_ns, e)
@@ -484,19 +497,23 @@ class RunAnalyzer:
             self._drain_states(final=False)
 
     def _drain_states(self, final: bool) -> None:
-        """Compare diagnostics with errors rebuilt from the very messages each step used."""
+        """Compare diagnostics with errors rebuilt from the very messages each step used, and at its instant."""
         while self._pending_state:
             p = self._pending_state[0]
-            key = p.odom_ns if p.odom_ns is not None else p.rec.stamp_ns
-            ready = _reached(self._err.latest_key, key) and (
-                p.reference_ns is None or _reached(self._ref.latest_key, p.reference_ns)
+            t_ns = p.rec.stamp_ns  # the step's instant
+            ready = (
+                _reached(self._odom.latest_key, max(t_ns, p.odom_ns or 0))
+                and _reached(self._ref.latest_key, max(t_ns, p.reference_ns or 0))
             )
             if not (ready or final or len(self._pending_state) > _PENDING_CAP):
                 return
             self._pending_state.popleft()
             s = p.rec.state
             got = (s.x_e, s.y_e, s.theta_e)
-            if p.odom_ns is not None and p.reference_ns is not None:
+            predicted = (s.odom_prediction > 0.0) or (s.reference_prediction > 0.0)  # NaN (old bags): no
+            if predicted:
+                self._predicted += 1
+            elif p.odom_ns is not None and p.reference_ns is not None:
                 pose = self._odom.nearest(p.odom_ns, self._tol_ns)
                 ref = self._ref.nearest(p.reference_ns, self._tol_ns)
                 if pose is None or ref is None:
@@ -506,12 +523,20 @@ class RunAnalyzer:
                     e = tracking_error(pose, ref[0])
                     for i, d in enumerate(_diff(e, got)):
                         self._same[i] = max(self._same[i], d)
-            tol = self._tol_ns if p.odom_ns is not None else round(0.5 * (self._nominal_period_s or 0.01) * 1e9)
-            e_al = self._err.nearest(key, tol)
+            e_al = self._error_at(t_ns)
             if e_al is not None:
                 self._aligned_checked += 1
                 for i, d in enumerate(_diff(e_al, got)):
                     self._aligned_diff[i] = max(self._aligned_diff[i], d)
+
+    def _error_at(self, t_ns: int) -> TrackingError | None:
+        """The error at ``t_ns``: robot and reference interpolated there, if both bracket it."""
+        rb, fb = self._odom.bracket(t_ns), self._ref.bracket(t_ns)
+        if rb is None or fb is None:
+            return None
+        k0, p0, k1, p1 = rb
+        j0, (r0, _), j1, (r1, _) = fb
+        return tracking_error(interpolate_pose(k0, p0, k1, p1, t_ns), interpolate_pose(j0, r0, j1, r1, t_ns))
 
     # -- result ----------------------------------------------------------------------------
 
@@ -557,7 +582,13 @@ class RunAnalyzer:
                 'odom_unaligned': self._unaligned,
                 'odom_stamps_not_increasing': self._nonmonotonic_odom,
             },
-            'errors': {k: v.result() for k, v in self._stats.items()},
+            'errors': {
+                **{k: v.result() for k, v in self._stats.items()},
+                'steady_window_s': self.opt.steady_window_s,
+                'steady_position_rms_m': math.sqrt(sum(e for _, e in self._recent_pos) / len(self._recent_pos))
+                if self._recent_pos
+                else None,
+            },
             'settling': {
                 'band_position_m': self.opt.band_position_m,
                 'band_heading_rad': self.opt.band_heading_rad,
@@ -593,6 +624,7 @@ class RunAnalyzer:
             },
             'diagnostics': {
                 'checked_steps': self._checked,
+                'predicted_steps': self._predicted,
                 'unmatched_steps': self._unmatched,
                 'same_inputs_max_abs': dict(zip(('x_e_m', 'y_e_m', 'theta_e_rad'), self._same))
                 if self._checked

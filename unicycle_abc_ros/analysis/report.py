@@ -19,6 +19,7 @@ KEY_METRICS = (
     ('duration, loop clock [s]', 'duration_s', '.2f'),
     ('RMS position error [m]', 'errors.position_m.rms', '.4g'),
     ('max position error [m]', 'errors.position_m.max_abs', '.4g'),
+    ('steady-state RMS position error, last 10 s [m]', 'errors.steady_position_rms_m', '.3g'),
     ('RMS heading error [rad]', 'errors.theta_e_rad.rms', '.4g'),
     ('max heading error [rad]', 'errors.theta_e_rad.max_abs', '.4g'),
     ('IAE position [m s]', 'errors.position_m.iae', '.4g'),
@@ -48,6 +49,8 @@ KEY_METRICS = (
     ('diagnostics vs recomputed, max |dx_e| [m]', 'diagnostics.same_inputs_max_abs.x_e_m', '.2e'),
     ('diagnostics vs recomputed, max |dy_e| [m]', 'diagnostics.same_inputs_max_abs.y_e_m', '.2e'),
     ('diagnostics vs recomputed, max |dtheta_e| [rad]', 'diagnostics.same_inputs_max_abs.theta_e_rad', '.2e'),
+    ('diagnostics vs error at the step instant, max |dx_e| [m]', 'diagnostics.time_aligned_max_abs.x_e_m', '.2e'),
+    ('diagnostics vs error at the step instant, max |dy_e| [m]', 'diagnostics.time_aligned_max_abs.y_e_m', '.2e'),
 )
 
 
@@ -151,13 +154,19 @@ def _checks(r: RunResult) -> list[str]:
             + (f' ({d["unmatched_steps"]} steps whose inputs were not in the bag)' if d['unmatched_steps'] else '')
             + '.'
         )
+    elif d.get('predicted_steps'):
+        out.append(
+            f'- All {d["predicted_steps"]} checked steps carried their inputs to the step instant (latency '
+            'compensation); `replay` checks that prediction exactly.'
+        )
     else:
         out.append('- No controller_state with input stamps: the controller diagnostics could not be checked.')
     if d['time_aligned_max_abs']:
         worst = max(d['time_aligned_max_abs'].values())
         out.append(
-            f'- Against the time-aligned errors (reference interpolated to the odom stamp), the diagnostics '
-            f'differ by at most {worst:.2e}: the effect of sampling the reference at a different instant.'
+            f'- Against the error rebuilt at each step\'s own instant (robot and reference interpolated to the '
+            f'step stamp), the diagnostics differ by at most {worst:.2e} over {d["time_aligned_steps"]} steps: '
+            'what the controller could not know of the inputs\' age (0 when it compensates exactly).'
         )
     out.append(
         f'- Samples: {s["odom"]} odom, {s["reference"]} reference, {s["aligned"]} aligned'
