@@ -33,6 +33,7 @@ from unicycle_abc_ros.core.geometry import robot_pose_from_error, tracking_error
 from unicycle_abc_ros.core.kinematics import integrate_unicycle
 from unicycle_abc_ros.core.types import Pose2D, TrackingError
 from unicycle_abc_ros.dds import DomainLease, acquire_domain_id
+from unicycle_abc_ros.shutdown import quiet_signals, stop_requested
 
 __all__ = [
     'PAPER',
@@ -437,6 +438,8 @@ def run(args: argparse.Namespace) -> int:
         def spin_until(pred, timeout: float, what: str) -> None:
             deadline = time.monotonic() + timeout
             while not pred():
+                if stop_requested() is not None:
+                    raise KeyboardInterrupt  # SIGINT/SIGTERM: checked here, so no child is left half started
                 for child in children:
                     if not child.alive():
                         msg = f'{child.name} exited with {child.proc.returncode}:\n{child.tail()}'
@@ -476,6 +479,7 @@ def run(args: argparse.Namespace) -> int:
         print(f'error: {err}', file=sys.stderr, flush=True)
     except KeyboardInterrupt:
         print('interrupted', file=sys.stderr, flush=True)
+        code = 0
     finally:
         for child in reversed(children):
             child.stop()
@@ -527,7 +531,8 @@ def _print_summary(s: Summary) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run(parser().parse_args(argv))
+    with quiet_signals():  # SIGINT/SIGTERM only set a flag that run() checks; its finally stops the children
+        return run(parser().parse_args(argv))
 
 
 if __name__ == '__main__':

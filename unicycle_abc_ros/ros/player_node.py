@@ -32,7 +32,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from unicycle_abc_ros.analysis.bag_reader import iter_raw_messages
 from unicycle_abc_ros.errors import ConfigError
-from unicycle_abc_ros.ros import params, spin_until_signalled
+from unicycle_abc_ros.ros import params, spin_node
 from unicycle_abc_ros.ros.recorder_node import message_class, qos_to_rclpy
 
 __all__ = ['PlayerNode', 'main', 'player_specs']
@@ -202,7 +202,7 @@ def main(args: list[str] | None = None) -> int:
         overrides = _cli_overrides(remove_ros_args(argv)[1:])
     except SystemExit as exc:
         return int(exc.code or 0)
-    return spin_until_signalled('player', lambda: PlayerNode(parameter_overrides=overrides), argv, finished=lambda node: node.finished.done())
+    return spin_node(lambda: PlayerNode(parameter_overrides=overrides), argv, finished=lambda node: node.finished.done(), on_stop='closing the bag')
 
 
 if __name__ == '__main__':

@@ -55,7 +55,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from unicycle_abc_ros.contract import DEFAULT_RECORD_TOPICS
 from unicycle_abc_ros.errors import BagError, ConfigError
-from unicycle_abc_ros.ros import params, spin_until_signalled
+from unicycle_abc_ros.ros import params, spin_node
 
 __all__ = [
     'BagWriter',
@@ -459,7 +459,7 @@ def main(args: list[str] | None = None) -> int:
         overrides = _cli_overrides(remove_ros_args(argv)[1:])
     except SystemExit as exc:  # argparse: --help or a usage error
         return int(exc.code or 0)
-    return spin_until_signalled('recorder', lambda: RecorderNode(parameter_overrides=overrides), argv)
+    return spin_node(lambda: RecorderNode(parameter_overrides=overrides), argv, on_stop='closing the bag')
 
 
 if __name__ == '__main__':
