@@ -108,7 +108,8 @@ def assert_quiet(targets: list[Target], seed: int) -> None:
         wanted = 1 + (t.shot.again is not None)
         assert len(t.sent) == wanted, f'{t.describe(seed)} exited before its signals:\n{t.proc.output()[-2000:]}'
         code, out = t.proc.stop(), t.proc.log_path.read_text(errors='replace')
-        assert not quiet_exit_problems(code, out), f'{t.describe(seed)}: {quiet_exit_problems(code, out)}\n{out[-3000:]}'
+        problems = quiet_exit_problems(code, out)
+        assert not problems, f'{t.describe(seed)}: {problems}\n{out[-3000:]}'
 
 
 def stop_quietly(helpers: list[NodeProcess]) -> None:
@@ -167,16 +168,16 @@ NODE_SHOTS = (
 @pytest.mark.parametrize('name', list(NODES))
 def test_node_exits_0_quietly_on_sigint_or_sigterm_at_any_moment(name, spawn, tmp_path):
     args, ready, helper_specs = NODES[name]
-    helpers = []
-    for helper, helper_args, helper_ready in helper_specs:
-        helpers.append(spawn(helper, *helper_args))
-        assert wait_until(lambda h=helpers[-1], r=helper_ready: re.search(r, h.output()), 30.0), helpers[-1].output()
+    # All at once, to keep the wall time down; the mid-run shots wait for the ready line anyway.
+    helpers = [spawn(helper, *helper_args) for helper, helper_args, _ in helper_specs]
     seed = time.time_ns() % 2**32
     targets = [
         Target(spawn(name, *(a.format(dir=tmp_path, i=i) for a in args)), shot) for i, shot in enumerate(NODE_SHOTS)
     ]
     fire(targets, np.random.default_rng(seed), re.compile(ready), NODE_STOPPING, timeout=40.0)
     assert_quiet(targets, seed)
+    for h, (_, _, helper_ready) in zip(helpers, helper_specs):
+        assert re.search(helper_ready, h.output()), f'helper {h.name} never came up:\n{h.output()[-2000:]}'
     stop_quietly(helpers)
     if name == 'recorder':  # it was recording when signalled mid-run, and closed the bag
         for t in targets[2:]:

@@ -79,8 +79,8 @@ def spin_node(
             stopped = stop_requested()
             if stopped is not None:
                 node.get_logger().info(f'{stopped.name}: {on_stop}')
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass  # in-process, without quiet_signals' handlers: pytest's SIGINT, another thread's shutdown
+        except ExternalShutdownException:
+            pass  # in-process: another thread called rclpy.shutdown()
         except (UnicycleAbcError, ParameterException) as err:
             print(f'{prog}: error: {err}', file=sys.stderr)
             code = 1

@@ -202,7 +202,12 @@ def main(args: list[str] | None = None) -> int:
         overrides = _cli_overrides(remove_ros_args(argv)[1:])
     except SystemExit as exc:
         return int(exc.code or 0)
-    return spin_node(lambda: PlayerNode(parameter_overrides=overrides), argv, finished=lambda node: node.finished.done(), on_stop='closing the bag')
+    return spin_node(
+        lambda: PlayerNode(parameter_overrides=overrides),
+        argv,
+        finished=lambda node: node.finished.done(),
+        on_stop='closing the bag',
+    )
 
 
 if __name__ == '__main__':
