@@ -40,6 +40,7 @@ from unicycle_abc_ros.core.kinematics import integrate_unicycle
 from unicycle_abc_ros.core.types import Pose2D, TrackingError
 from unicycle_abc_ros.dds import DomainLease, acquire_domain_id
 from unicycle_abc_ros.errors import UnicycleAbcError
+from unicycle_abc_ros.shutdown import quiet_signals, stop_requested
 
 __all__ = [
     'PAPER',
@@ -428,6 +429,7 @@ def run(args: argparse.Namespace) -> int:
     rclpy.init(context=ctx, domain_id=domain_id)
     children: list[ChildProcess] = []
     code = 1
+    return_quietly = False
     try:
         node = Node('demo_observer', context=ctx, parameter_overrides=[Parameter('use_sim_time', value=sim)])
         observer = TrackingObserver(node)
@@ -444,6 +446,8 @@ def run(args: argparse.Namespace) -> int:
         def spin_until(pred, timeout: float, what: str) -> None:
             deadline = time.monotonic() + timeout
             while not pred():
+                if stop_requested() is not None:
+                    raise KeyboardInterrupt  # SIGINT/SIGTERM: checked here, so no child is left half started
                 for child in children:
                     if not child.alive():
                         msg = f'{child.name} exited with {child.proc.returncode}:\n{child.tail()}'
@@ -487,11 +491,14 @@ def run(args: argparse.Namespace) -> int:
         print(f'error: {err}', file=sys.stderr, flush=True)
     except KeyboardInterrupt:
         print('interrupted', file=sys.stderr, flush=True)
+        return_quietly = True
     finally:
         _stop_in_order(children)
         rclpy.try_shutdown(context=ctx)
         if lease is not None:
             lease.release()
+    if return_quietly:  # a stop request: no report on a bag cut short
+        return 0
     bag = _bag_of(children)
     if bag is not None:
         code = max(code, _analyse_bag(bag))
@@ -609,7 +616,8 @@ def _print_summary(s: Summary) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run(parser().parse_args(argv))
+    with quiet_signals():  # SIGINT/SIGTERM only set a flag that run() checks; its finally stops the children
+        return run(parser().parse_args(argv))
 
 
 if __name__ == '__main__':
