@@ -25,8 +25,10 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest
 
+# make bench ONLY=loop (or ONLY="loop recorder"): re-measure those sections, keep the others in BENCHMARKS.md.
+ONLY ?=
 bench: $(STAMP)
-	$(PY) -m unicycle_abc_ros.bench --out BENCHMARKS.md --notes unicycle_abc_ros/bench/notes.md
+	$(PY) -m unicycle_abc_ros.bench --out BENCHMARKS.md --notes unicycle_abc_ros/bench/notes.md $(if $(ONLY),--only $(ONLY))
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache

@@ -38,12 +38,16 @@ def test_sim_section_measures_every_figure_against_its_baseline():
 
 @pytest.mark.slow
 @pytest.mark.ros
-def test_loop_section_measures_rate_jitter_latency_and_cpu_of_both_executors():
+def test_loop_section_measures_rate_jitter_latency_and_cpu_of_both_executors_and_triggers():
     figs = bench._section('loop', smoke=True)
     _assert_measured(figs)
     names = ' '.join(f.name for f in figs)
-    for part in ('SingleThreadedExecutor', 'EventsExecutor', 'odom-triggered', 'jitter p99', 'latency', 'CPU'):
+    for part in ('SingleThreadedExecutor', 'EventsExecutor', 'jitter p99', 'latency', 'CPU'):
         assert part in names, f'no figure for {part!r}'
+    # trigger: odom (the controller parameter) against trigger: timer, for both executors.
+    for executor in ('SingleThreadedExecutor', 'EventsExecutor'):
+        for trigger in ('timer', 'odom'):
+            assert f'{executor}, trigger {trigger}: latency' in names, f'no latency of {executor}, trigger {trigger}'
 
 
 @pytest.mark.slow
@@ -77,3 +81,25 @@ def test_render_writes_every_figure_with_its_baseline_ratio_and_notes():
     assert '| x | 2 ms [1–3] | base | 4 ms [4–4] | 0.5 | < 1 ms | **no** |' in md
     assert '- why' in md
     assert 'profile here' in md
+
+
+def test_merge_replaces_the_measured_section_and_keeps_the_others_with_when_they_were_measured():
+    # A file as `make bench` wrote it before sections carried their own line (one header line for
+    # the whole run), merged with a run of `--only loop`: law and recorder are kept byte for byte
+    # under a line taken from the old header, loop is the new one, in SECTIONS order.
+    old = (
+        '# Benchmarks\n\n- Machine: m\n- Command: `make bench` (302 s), commit `71a8835`, 2026-12-13 16:16 UTC\n\n'
+        '## law\n\n| a | b |\n|---|---|\n| law row | 1 |\n\nlaw note\n\n'
+        '## loop\n\n| a | b |\n|---|---|\n| old loop row | 1 |\n\n'
+        '## recorder\n\n| a | b |\n|---|---|\n| recorder row | 1 |\n'
+    )
+    new = '# Benchmarks\n\n- Machine: m2\n\n## loop\n\n_Measured: `make bench ONLY=loop` ..._\n\n| new loop row | 2 |\n'
+    merged = bench.merge(old, new)
+    assert 'old loop row' not in merged
+    assert merged.index('## law') < merged.index('## loop') < merged.index('## recorder')
+    assert '- Machine: m2' in merged and '- Machine: m\n' not in merged
+    stamp = '_Measured: `make bench` (302 s for the whole run), commit `71a8835`, 2026-12-13 16:16 UTC._'
+    assert f'## law\n\n{stamp}\n\n| a | b |\n|---|---|\n| law row | 1 |\n\nlaw note\n' in merged
+    assert f'## recorder\n\n{stamp}\n\n| a | b |' in merged
+    assert '| new loop row | 2 |' in merged
+    assert bench.merge(merged, new) == merged  # merging the same run again changes nothing

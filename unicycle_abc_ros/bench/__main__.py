@@ -1,9 +1,15 @@
-"""``python -m unicycle_abc_ros.bench [--smoke] [--out BENCHMARKS.md] [--only SECTION ...]``."""
+"""``python -m unicycle_abc_ros.bench [--smoke] [--out BENCHMARKS.md] [--only SECTION ...]``.
+
+With ``--only`` and an existing ``--out`` file, the sections measured now replace theirs in that file
+and every other section is kept as it was (``make bench ONLY=loop``); each section carries a line
+saying by which command, at which commit and when it was measured.
+"""
 
 from __future__ import annotations
 
 import argparse
 import os
+import re
 import platform
 import subprocess
 import sys
@@ -60,19 +66,46 @@ def _fmt(x: float) -> str:
     return f'{x:.3g}'
 
 
-def render(figs: dict[str, list[Figure]], cmd: str, elapsed: float, notes: dict[str, str]) -> str:
+def revision(exclude: Path | None = None) -> str:
+    """The short commit of HEAD, with ``+ uncommitted changes`` when tracked files (but ``exclude``) differ."""
     rev = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], capture_output=True, text=True, check=False).stdout.strip()
+    spec = ['.'] + ([f':(exclude){exclude}'] if exclude else [])
+    dirty = subprocess.run(['git', 'status', '--porcelain', '--untracked-files=no', '--', *spec],
+                           capture_output=True, text=True, check=False).stdout.strip()  # fmt: skip
+    return f'`{rev or "?"}`' + (' + uncommitted changes' if rev and dirty else '')
+
+
+MEASURED = '_Measured:'
+
+
+def measured_line(cmd: str, elapsed: float, rev: str, when: datetime) -> str:
+    return f'{MEASURED} `{cmd}` ({elapsed:.0f} s for this section), commit {rev}, {when:%Y-%m-%d %H:%M} UTC._'
+
+
+def render(
+    figs: dict[str, list[Figure]],
+    cmd: str,
+    elapsed: float | dict[str, float],
+    notes: dict[str, str],
+    rev: str | None = None,
+) -> str:
+    """The Markdown of ``figs``; ``elapsed`` is the whole run [s] or per section."""
+    rev = rev if rev is not None else revision()
+    now = datetime.now(timezone.utc)
     out = [
         '# Benchmarks',
         '',
         f'- Machine: {machine()}',
-        f'- Command: `{cmd}` ({elapsed:.0f} s), commit `{rev or "?"}`, {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC',
+        '- Command: `make bench` measures every section (about 5 minutes); `make bench ONLY=loop` re-measures',
+        '  one section and keeps the others as they were. Under each heading: which command, commit and date.',
         '- Each figure: median [interquartile range] over repeated rounds. Each baseline was measured in the same',
         '  run, interleaved with the figure where possible, so the ratio is what counts on a noisy shared machine.',
         '',
     ]
     for name, rows in figs.items():
-        out += [f'## {name}', '', '| figure | value | baseline | baseline value | ratio | target | met |', '|---|---|---|---|---|---|---|']
+        spent = elapsed.get(name, 0.0) if isinstance(elapsed, dict) else elapsed
+        out += [f'## {name}', '', measured_line(cmd, spent, rev, now), '']
+        out += ['| figure | value | baseline | baseline value | ratio | target | met |', '|---|---|---|---|---|---|---|']
         for f in rows:
             ratio = '' if f.ratio is None else f'{f.ratio:.3g}'
             met = '' if f.met is None else ('yes' if f.met else '**no**')
@@ -86,6 +119,43 @@ def render(figs: dict[str, list[Figure]], cmd: str, elapsed: float, notes: dict[
                 out.append(notes[name])
         out.append('')
     return '\n'.join(out)
+
+
+def split_sections(text: str) -> tuple[list[str], dict[str, str]]:
+    """(header lines, section name -> its Markdown from its ``## `` heading on) of a rendered file."""
+    header: list[str] = []
+    sections: dict[str, list[str]] = {}
+    current: list[str] = header
+    for line in text.splitlines():
+        if line.startswith('## '):
+            current = sections.setdefault(line[3:].strip(), [])
+        current.append(line)
+    return header, {k: '\n'.join(v).rstrip('\n') + '\n' for k, v in sections.items()}
+
+
+def merge(old: str, new: str) -> str:
+    """``new``'s header and sections, and the sections of ``old`` that ``new`` lacks, in SECTIONS order.
+
+    A kept section from a file written before sections said when they were measured gets that line
+    from the old header's ``- Command:`` line.
+    """
+    old_header, old_sections = split_sections(old)
+    new_header, new_sections = split_sections(new)
+    legacy = next((ln for ln in old_header if ln.startswith('- Command:')), '')
+    m = re.match(r'- Command: (`[^`]*`) \(([0-9.]+) s\), commit (`[^`]*`), (.*)$', legacy)
+    kept = {}
+    for name, body in old_sections.items():
+        if name in new_sections:
+            continue
+        if MEASURED not in body.split('|', 1)[0] and m:
+            cmd, spent, rev, when = m.groups()
+            stamp = f'{MEASURED} {cmd} ({spent} s for the whole run), commit {rev}, {when}._'
+            heading, rest = body.split('\n', 1)
+            body = f'{heading}\n\n{stamp}\n{rest}'
+        kept[name] = body
+    merged = {**kept, **new_sections}
+    order = [n for n in SECTIONS if n in merged] + [n for n in merged if n not in SECTIONS]
+    return '\n'.join(new_header).rstrip('\n') + '\n\n' + '\n'.join(merged[n] for n in order)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -104,17 +174,25 @@ def main(argv: list[str] | None = None) -> int:
                 notes[current] = ''
             elif current:
                 notes[current] += line + '\n'
-    t0 = time.perf_counter()
     figs: dict[str, list[Figure]] = {}
+    elapsed: dict[str, float] = {}
     for name in args.only:
         print(f'[bench] {name} ...', file=sys.stderr, flush=True)
+        t0 = time.perf_counter()
         figs[name] = _section(name, args.smoke)
+        elapsed[name] = time.perf_counter() - t0
         for f in figs[name]:
             print(f'  {f.name}: {f.value.text()}' + (f'  (ratio {f.ratio:.3g})' if f.ratio else ''), file=sys.stderr)
-    cmd = 'make bench' if not args.smoke else 'python -m unicycle_abc_ros.bench --smoke'
-    text = render(figs, cmd, time.perf_counter() - t0, notes)
+    subset = [n for n in SECTIONS if n in args.only] != list(SECTIONS)
+    if args.smoke:
+        cmd = 'python -m unicycle_abc_ros.bench --smoke'
+    else:
+        cmd = 'make bench' + (f' ONLY="{" ".join(args.only)}"' if len(args.only) > 1 else f' ONLY={args.only[0]}') * subset
+    text = render(figs, cmd, elapsed, notes, revision(args.out))
     if args.out:
-        args.out.write_text(text + '\n')
+        if subset and args.out.is_file():
+            text = merge(args.out.read_text(), text)
+        args.out.write_text(text.rstrip('\n') + '\n')
     else:
         print(text)
     return 0

@@ -153,8 +153,12 @@ def write_run_bag_fast(result, path: Path, block: int = 20_000) -> int:
     n = len(cols['t_ns']['t_ns'])
     count = 1
     try:
-        writer.controller_config(0, config_to_dict(sc.controller) | {'rate_hz': sc.rate_hz, 'stamped_cmd_vel': False,
-                                                                     'source': 'simulate'})  # fmt: skip
+        tm = sc.timing  # the same configuration record as simulator.write_bag's
+        writer.controller_config(0, config_to_dict(sc.controller) | {
+            'rate_hz': sc.rate_hz, 'stamped_cmd_vel': False, 'source': 'simulate', 'trigger': 'timer',
+            'latency_compensation': tm.latency_compensation, 'max_prediction_s': tm.max_prediction_s,
+            'input_timeout_s': tm.input_timeout_s,
+        })  # fmt: skip
         for lo in range(0, n, block):
             hi = min(n, lo + block)
             rows = {}

@@ -18,10 +18,12 @@ hops through a Python process that odom -> controller -> probe takes, with no wa
 The bare timer's own baseline is a paced ``time.sleep`` loop in the bench process (no ROS).
 
 The controller runs once as the installed executable (``rclpy.spin``: SingleThreadedExecutor) and
-once in this module's launcher with ``rclpy.experimental.events_executor.EventsExecutor``; at 500 Hz
-also odom-triggered (the step runs on odom arrival instead of on the timer), to show what the
-timer-driven design costs in latency, and, where this user may, once more with every process under
-SCHED_FIFO (``chrt -f 10``), to show what the code does when the OS lets it run on time.
+once in this module's launcher with ``rclpy.experimental.events_executor.EventsExecutor``; at 100
+and 500 Hz each of the two also with ``-p trigger:=odom`` (the step runs on odom arrival instead of
+on the timer), right after its ``trigger: timer`` window, to show what the timer-driven design costs
+in latency and what the odom trigger costs in CPU; and at 500 Hz, where this user may, once more with
+every process under SCHED_FIFO (``chrt -f 10``), to show what the code does when the OS lets it run
+on time.
 
 This module doubles as the launcher of those helper processes:
 ``python -m unicycle_abc_ros.bench.loop {probe,pinger,echo,controller} ...``.
@@ -226,7 +228,7 @@ def _spin(node, executor_kind: str, stopped: list[int]) -> None:
 
 
 def _run_controller(args: argparse.Namespace, ros_args: list[str]) -> int:
-    """The controller node class, spun by the chosen executor (what an ``executor`` parameter would do)."""
+    """The controller node class, spun by the chosen executor (``trigger`` etc. come in ``ros_args``)."""
     import rclpy
 
     from unicycle_abc_ros.ros.controller_node import ControllerNode
@@ -235,7 +237,7 @@ def _run_controller(args: argparse.Namespace, ros_args: list[str]) -> int:
     node = None
     profile = None
     try:
-        node = _odom_triggered(ControllerNode)() if args.trigger == 'odom' else ControllerNode()
+        node = ControllerNode()
         if args.profile:
             import cProfile
 
@@ -250,28 +252,6 @@ def _run_controller(args: argparse.Namespace, ros_args: list[str]) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
-
-
-def _odom_triggered(base: type) -> type:
-    """Prototype of an odom-triggered step: no rate timer, the step runs in the odom callback.
-
-    Only for measuring what the timer costs in latency; the law still integrates dt = 1/rate_hz,
-    within 0.1 % of the plant's period here.
-    """
-
-    class OdomTriggered(base):
-        def __init__(self) -> None:
-            super().__init__()
-            period_ns = round(1e9 / self.get_parameter('rate_hz').value)
-            for timer in list(self.timers):
-                if abs(timer.timer_period_ns - period_ns) <= 1:
-                    timer.cancel()
-
-        def _on_odom(self, msg) -> None:
-            super()._on_odom(msg)
-            self._on_timer()
-
-    return OdomTriggered
 
 
 def _run_pinger(args: argparse.Namespace) -> int:
@@ -354,8 +334,17 @@ def _run_probe(args: argparse.Namespace) -> int:
 
         node.create_subscription(classes[topic], topic, on_msg, qos, raw=True)
 
+    def tracking() -> bool:
+        """Whether the newest controller_state says the inputs were fresh (the controller tracks)."""
+        if 'controller_state' not in got:
+            return True
+        msg = deserialize_message(got['controller_state'][-1][1], classes['controller_state'])
+        return dict(zip(msg.name, msg.position, strict=False)).get('inputs_fresh', 0.0) >= 1.0
+
     def ready_check() -> None:
-        if all(len(v) >= 20 for v in got.values()):
+        # Traffic on every topic, and (loop) the controller past its start-up braking: on a loaded
+        # machine it can brake for a while before odom and reference are both fresh.
+        if all(len(v) >= 20 for v in got.values()) and tracking():
             print('READY', flush=True)
             ready_timer.cancel()
 
@@ -394,7 +383,6 @@ def helper_main(argv: list[str] | None = None) -> int:
     sub = p.add_subparsers(dest='role', required=True)
     c = sub.add_parser('controller', help='ControllerNode spun by --executor (then --ros-args ...)')
     c.add_argument('--executor', choices=('single', 'events'), default='single')
-    c.add_argument('--trigger', choices=('timer', 'odom'), default='timer')
     c.add_argument('--profile', metavar='FILE', help='cProfile the spin loop into FILE (for notes.md)')
     for role in ('pinger', 'echo'):
         s = sub.add_parser(role)
@@ -504,8 +492,9 @@ def run_config(
     """Start one configuration, measure ``window_s`` seconds, end every process; see the module docstring.
 
     ``variant``: ``base`` (pinger + echo), ``single`` (controller executable), ``events`` (launcher,
-    EventsExecutor), ``events_odom`` (launcher, EventsExecutor, odom-triggered step), ``single_launcher``
-    (launcher, SingleThreadedExecutor). ``controller_args`` go to the launcher (e.g. ``--profile FILE``);
+    EventsExecutor), ``single_launcher`` (launcher, SingleThreadedExecutor); with the suffix ``_odom``
+    (``single_odom``, ``events_odom``) the same with ``-p trigger:=odom`` instead of the default
+    ``trigger: timer``. ``controller_args`` go to the launcher (e.g. ``--profile FILE``);
     ``prefix`` goes before every command line (e.g. ``nice -n -10``, for the notes' experiments).
     """
 
@@ -520,6 +509,8 @@ def run_config(
     env = ros_env(lease.domain_id)
     rate_arg = f'rate_hz:={float(rate)!r}'
     plant_rate = rate - BEAT_HZ
+    trigger = 'odom' if variant.endswith('_odom') else 'timer'
+    kind = variant.removesuffix('_odom')
     try:
         if variant == 'base':
             start('echo', _helper('echo'))
@@ -529,13 +520,12 @@ def run_config(
             start('plant', [executable('plant'), '--ros-args', *plant_params])
             start('reference', [executable('reference')])
             ros = ['--ros-args', '--params-file', str(config_file('controller.yaml')), '-p', rate_arg,
-                   '-p', 'stamped_cmd_vel:=true']  # fmt: skip
-            if variant == 'single':
+                   '-p', 'stamped_cmd_vel:=true', '-p', f'trigger:={trigger}']  # fmt: skip
+            if kind == 'single':
                 argv = [executable('controller'), *ros]
             else:
-                trigger = 'odom' if variant == 'events_odom' else 'timer'
-                kind = 'single' if variant == 'single_launcher' else 'events'
-                argv = _helper('controller', '--executor', kind, '--trigger', trigger, *controller_args, *ros)
+                executor = 'single' if kind == 'single_launcher' else 'events'
+                argv = _helper('controller', '--executor', executor, *controller_args, *ros)
             start('controller', argv)
         mode = 'base' if variant == 'base' else 'loop'
         probe = start('probe', _helper('probe', '--mode', mode, '--out', str(out)), pipe=True)
@@ -573,7 +563,7 @@ def run_config(
         sleep = _chunk_stats(np.array(wakes, dtype=np.int64), edges, rate)
         chunks['sleep_jit99'] = sleep['jit99']
     else:
-        period_of = plant_rate if variant == 'events_odom' else rate
+        period_of = plant_rate if trigger == 'odom' else rate  # trigger odom: a command per odom
         chunks = _chunk_stats(d['cmd_vel_recv'], edges, period_of)
         tick = _chunk_stats(d['cmd_vel_stamp'], edges, period_of)
         recv, lat, wait = _loop_latency(d)
@@ -609,6 +599,10 @@ def rt_available() -> bool:
     return subprocess.run([*RT_PREFIX, 'true'], capture_output=True, check=False, timeout=10).returncode == 0
 
 
+#: The rates at which ``trigger: odom`` is measured against ``trigger: timer``.
+ODOM_RATES = (100.0, 500.0)
+
+
 def bench_loop(smoke: bool = False) -> list[Figure]:
     rates = (100.0,) if smoke else (100.0, 500.0, 1000.0)
     # Chunks of one beat period (2 s), so that each chunk's latency covers every phase once.
@@ -618,14 +612,14 @@ def bench_loop(smoke: bool = False) -> list[Figure]:
     with tempfile.TemporaryDirectory(prefix='bench_loop_') as tmp:
         root = Path(tmp)
         for rate in rates:
-            variants = ['base', 'single', 'events']
-            if rate == 500.0 or smoke:
-                variants.append('events_odom')
+            # Each odom-triggered window right after the timer-driven one it is compared with.
+            variants = ['base', 'single', 'single_odom', 'events', 'events_odom'] if rate in ODOM_RATES else [
+                'base', 'single', 'events']  # fmt: skip
             res = {v: run_config(v, rate, window_s, n_chunks, root) for v in variants}
             figs += _figures(rate, res)
             if rate == 500.0 and rt:
                 # The same, every process under SCHED_FIFO: what the code does when the OS lets it run.
-                res = {v: run_config(v, rate, window_s, n_chunks, root, prefix=RT_PREFIX) for v in variants[:3]}
+                res = {v: run_config(v, rate, window_s, n_chunks, root, prefix=RT_PREFIX) for v in ('base', 'single', 'events')}
                 figs += _figures(rate, res, ' under SCHED_FIFO')
             elif rate == 500.0:
                 skipped = 'the SCHED_FIFO round was skipped: this user may not run chrt -f'
@@ -636,11 +630,11 @@ def bench_loop(smoke: bool = False) -> list[Figure]:
 _EXEC_NAME = {
     'single': 'SingleThreadedExecutor',
     'events': 'EventsExecutor',
-    'events_odom': 'EventsExecutor, odom-triggered step (prototype)',
 }
 
 
 def _figures(rate: float, res: dict[str, Window], suffix: str = '') -> list[Figure]:
+    """Rows of one rate: ``trigger: timer`` against the baselines, ``trigger: odom`` against ``timer``."""
     base = res['base']
     b = {k: _sample(v, 'Hz' if k == 'rate' else 'ms') for k, v in base.chunks.items()}
     b_cpu = _sample(base.cpu['pinger'], '% core')
@@ -651,9 +645,11 @@ def _figures(rate: float, res: dict[str, Window], suffix: str = '') -> list[Figu
         if variant == 'base':
             continue
         s = {k: _sample(v, 'Hz' if k == 'rate' else 'ms') for k, v in w.chunks.items()}
-        name = f'{rate:g} Hz{suffix}, {_EXEC_NAME[variant]}'
-        timer = variant != 'events_odom'
-        if timer:
+        kind = variant.removesuffix('_odom')
+        cpu = _sample(w.cpu['controller'], '% core')
+        lat_target = ('< 1 ms' if at500 else '', s['lat50'].median < 1.0 if at500 else None)
+        if variant == kind:  # trigger: timer
+            name = f'{rate:g} Hz{suffix}, {_EXEC_NAME[kind]}, trigger timer'
             figs += [
                 Figure(f'{name}: cmd_vel rate', s['rate'], 'bare rclpy timer node', b['rate'],
                        '500 Hz held (≥ 99 %)' if at500 else '', s['rate'].median >= 0.99 * rate if at500 else None),
@@ -661,18 +657,24 @@ def _figures(rate: float, res: dict[str, Window], suffix: str = '') -> list[Figu
                 Figure(f'{name}: period jitter p99', s['jit99'], 'bare rclpy timer node', b['jit99'],
                        '< 1 ms' if at500 else '', s['jit99'].median < 1.0 if at500 else None),
                 Figure(f'{name}: period jitter max', s['jitmax'], 'bare rclpy timer node', b['jitmax']),
+                Figure(f'{name}: latency odom stamp → cmd_vel receipt, p50', s['lat50'],
+                       'raw echo round trip (2 hops)', b['lat50'], *lat_target),
+                Figure(f'{name}: latency odom stamp → cmd_vel receipt, p99', s['lat99'],
+                       'raw echo round trip (2 hops)', b['lat99']),
+                Figure(f'{name}: CPU, controller process', cpu, 'bare rclpy timer node', b_cpu),
             ]  # fmt: skip
-        else:
-            figs.append(Figure(f'{name}: cmd_vel rate (= odom rate, {rate - BEAT_HZ:g} Hz)', s['rate'],
-                               'bare rclpy timer node', b['rate']))  # fmt: skip
-        figs += [
-            Figure(f'{name}: latency odom stamp → cmd_vel receipt, p50', s['lat50'], 'raw echo round trip (2 hops)',
-                   b['lat50'], '< 1 ms' if at500 else '', s['lat50'].median < 1.0 if at500 else None),
-            Figure(f'{name}: latency odom stamp → cmd_vel receipt, p99', s['lat99'], 'raw echo round trip (2 hops)',
-                   b['lat99']),
-            Figure(f'{name}: CPU, controller process', _sample(w.cpu['controller'], '% core'),
-                   'bare rclpy timer node', b_cpu),
-        ]  # fmt: skip
+        else:  # trigger: odom, against trigger: timer with the same executor, measured just before
+            t = res[kind]
+            ts = {k: _sample(v, 'Hz' if k == 'rate' else 'ms') for k, v in t.chunks.items()}
+            name = f'{rate:g} Hz{suffix}, {_EXEC_NAME[kind]}, trigger odom'
+            timer = 'trigger timer, same executor'
+            figs += [
+                Figure(f'{name}: cmd_vel rate (= odom rate, {rate - BEAT_HZ:g} Hz)', s['rate'], timer, ts['rate']),
+                Figure(f'{name}: latency odom stamp → cmd_vel receipt, p50', s['lat50'], timer, ts['lat50'],
+                       *lat_target),
+                Figure(f'{name}: latency odom stamp → cmd_vel receipt, p99', s['lat99'], timer, ts['lat99']),
+                Figure(f'{name}: CPU, controller process', cpu, timer, _sample(t.cpu['controller'], '% core')),
+            ]  # fmt: skip
         if variant == 'single':
             note = _window_note(f'{rate:g} Hz{suffix}', res)
             figs.append(Figure(f'{rate:g} Hz{suffix}: CPU, plant process', _sample(w.cpu['plant'], '% core'),
@@ -687,8 +689,8 @@ def _window_note(label: str, res: dict[str, Window]) -> str:
         text = (f'{variant}: CPU {cpu}; other load on the machine {w.info["foreign_cpu"]:.0f} % of a core; '
                 f'sender tick jitter p99 (header stamps) {w.info["tick_jit99_ms"]:.2f} ms')  # fmt: skip
         if 'wait_p50_ms' in w.info:
-            text += (f'; latency split (p50): odom stamp → controller tick {w.info["wait_p50_ms"]:.2f} ms, '
-                     f'tick → cmd_vel receipt {w.info["out_p50_ms"]:.2f} ms')  # fmt: skip
+            text += (f'; latency split (p50): odom stamp → step {w.info["wait_p50_ms"]:.2f} ms, '
+                     f'step → cmd_vel receipt {w.info["out_p50_ms"]:.2f} ms')  # fmt: skip
         parts.append(text)
     return f'{label} windows — ' + ' | '.join(parts)
 
