@@ -21,9 +21,9 @@ The controller runs once as the installed executable (``rclpy.spin``: SingleThre
 once in this module's launcher with ``rclpy.experimental.events_executor.EventsExecutor``; at 100
 and 500 Hz each of the two also with ``-p trigger:=odom`` (the step runs on odom arrival instead of
 on the timer), right after its ``trigger: timer`` window, to show what the timer-driven design costs
-in latency and what the odom trigger costs in CPU; and at 500 Hz, where this user may, once more with
-every process under SCHED_FIFO (``chrt -f 10``), to show what the code does when the OS lets it run
-on time.
+in latency and what the odom trigger costs in CPU; and at 500 Hz, where this user may, all of it once
+more with every process under SCHED_FIFO (``chrt -f 10``), to show what the code does when the OS
+lets it run on time.
 
 This module doubles as the launcher of those helper processes:
 ``python -m unicycle_abc_ros.bench.loop {probe,pinger,echo,controller} ...``.
@@ -619,7 +619,7 @@ def bench_loop(smoke: bool = False) -> list[Figure]:
             figs += _figures(rate, res)
             if rate == 500.0 and rt:
                 # The same, every process under SCHED_FIFO: what the code does when the OS lets it run.
-                res = {v: run_config(v, rate, window_s, n_chunks, root, prefix=RT_PREFIX) for v in ('base', 'single', 'events')}
+                res = {v: run_config(v, rate, window_s, n_chunks, root, prefix=RT_PREFIX) for v in variants}
                 figs += _figures(rate, res, ' under SCHED_FIFO')
             elif rate == 500.0:
                 skipped = 'the SCHED_FIFO round was skipped: this user may not run chrt -f'
