@@ -18,9 +18,36 @@
       max_linear: .inf  # [m/s]
       max_angular: .inf  # [rad/s]
       max_wheel: .inf  # [rad/s]
-    geometry:
+    geometry:  # nominal: what the base's kinematics and odometry assume
       wheel_radius: 0.033  # [m]
       wheel_separation: 0.160  # [m]
+    # A real base (every value below is ideal; config/base_*.yaml sets them for real bases).
+    # Speed limiter as diff_drive_controller's linear.x / angular.z: v and omega limited
+    # separately (changes the curvature), jerk, then acceleration, then velocity; .inf = off.
+    linear_limiter:
+      max_velocity: .inf  # [m/s], >= 0
+      min_velocity: -.inf  # [m/s], <= 0
+      max_acceleration: .inf  # [m/s^2], > 0
+      min_acceleration: -.inf  # [m/s^2], < 0
+      max_jerk: .inf  # [m/s^3], > 0
+      min_jerk: -.inf  # [m/s^3], < 0
+    angular_limiter:
+      max_velocity: .inf  # [rad/s]
+      min_velocity: -.inf  # [rad/s]
+      max_acceleration: .inf  # [rad/s^2]
+      min_acceleration: -.inf  # [rad/s^2]
+      max_jerk: .inf  # [rad/s^3]
+      min_jerk: -.inf  # [rad/s^3]
+    motor_time_constant: 0.0  # [s], [0, 10]; first-order lag per wheel, 0 = ideal
+    motor_substeps: 4  # [1, 1000]; arcs per step while the wheel speeds change
+    calibration_error:  # true = nominal * (1 + error); the odometry uses the nominal geometry
+      left_radius: 0.0  # [1], [-0.5, 0.5]
+      right_radius: 0.0  # [1]
+      separation: 0.0  # [1]
+    odometry:
+      ticks_per_rev: 0  # encoder ticks per wheel revolution, 0 = continuous
+      rate_hz: 0.0  # [Hz], publication rate, 0 = every plant step
+      latency: 0.0  # [s], [0, 10]; odom is published this long after its stamp
     # Simulated time: with publish_clock the plant is the clock master and steps in lockstep with
     # the controller (use_sim_time: true on every other node), faster than real time.
     publish_clock: false

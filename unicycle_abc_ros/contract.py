@@ -14,6 +14,7 @@ __all__ = [
     'TOPIC_CMD_VEL',
     'TOPIC_CONTROLLER_CONFIG',
     'TOPIC_CONTROLLER_STATE',
+    'TOPIC_GROUND_TRUTH',
     'TOPIC_ODOM',
     'TOPIC_REFERENCE',
     'TOPIC_WHEEL_SPEEDS',
@@ -29,6 +30,9 @@ TOPIC_CONTROLLER_STATE = 'controller_state'  # sensor_msgs/msg/JointState, see b
 #: std_msgs/msg/String holding the JSON of the controller's ControllerConfig plus 'rate_hz',
 #: published transient-local on start and on every accepted change; replay reads it.
 TOPIC_CONTROLLER_CONFIG = 'controller_config'
+#: nav_msgs/msg/Odometry, odom -> base_link: the simulated robot's true pose and twist (the plant
+#: node, every step, stamped like the step), beside the odometry the base reports on ``odom``.
+TOPIC_GROUND_TRUTH = 'ground_truth'
 
 ODOM_FRAME = 'odom'
 CHILD_FRAME = 'base_link'
@@ -64,6 +68,7 @@ TOPIC_TYPES = {
     TOPIC_WHEEL_SPEEDS: 'sensor_msgs/msg/JointState',
     TOPIC_CONTROLLER_STATE: 'sensor_msgs/msg/JointState',
     TOPIC_CONTROLLER_CONFIG: 'std_msgs/msg/String',
+    TOPIC_GROUND_TRUTH: 'nav_msgs/msg/Odometry',
 }
 
 DEFAULT_RECORD_TOPICS = (
@@ -73,4 +78,5 @@ DEFAULT_RECORD_TOPICS = (
     TOPIC_WHEEL_SPEEDS,
     TOPIC_CONTROLLER_STATE,
     TOPIC_CONTROLLER_CONFIG,
+    TOPIC_GROUND_TRUTH,
 )

@@ -181,6 +181,25 @@ _CONTROLLER_DOCS: dict[str, _Doc] = {
     **_GEOMETRY_DOCS,
 }
 
+def _limiter_docs(prefix: str, what: str, unit: str) -> dict[str, _Doc]:
+    """Descriptions of one SpeedLimits block (diff_drive_controller's linear.x / angular.z limits)."""
+    kinds = {
+        'velocity': (unit, 'the base never exceeds it, so the law sees a smaller twist than it asked'),
+        'acceleration': (f'{unit}/s', 'the base answers a step in the command over several steps'),
+        'jerk': (f'{unit}/s^2', 'the acceleration itself ramps (as diff_drive_controller: the per-step bound is 2 dt^2 jerk)'),
+    }
+    docs = {}
+    for kind, (u, effect) in kinds.items():
+        for side, inf, rng in (('max', '.inf', (0.0, _INF)), ('min', '-.inf', (-_INF, 0.0))):
+            docs[f'{prefix}.{side}_{kind}'] = _Doc(
+                f'{side.capitalize()} {kind} of {what} [{u}] in the base\'s speed limiter, applied to {what} alone '
+                f'(the curvature changes when only one axis is limited); {inf} = no limit. Set: {effect}. '
+                f'Wrong: the simulated base is more or less agile than the real one.',
+                rng,
+            )
+    return docs
+
+
 _PLANT_DOCS: dict[str, _Doc] = {
     'initial_pose.x': _Doc('Start x of the simulated robot in odom [m].', (-1e6, 1e6)),
     'initial_pose.y': _Doc('Start y of the simulated robot in odom [m].', (-1e6, 1e6)),
@@ -204,6 +223,52 @@ _PLANT_DOCS: dict[str, _Doc] = {
     'noise_seed': _Doc('Seed of the noise generator; the same seed gives the same noise sequence.', (0, 2**31 - 1)),
     **_LIMIT_DOCS,
     **_GEOMETRY_DOCS,
+    **_limiter_docs('linear_limiter', 'v', 'm/s'),
+    **_limiter_docs('angular_limiter', 'omega', 'rad/s'),
+    'motor_time_constant': _Doc(
+        'First-order lag of each wheel motor [s] (63 % of a speed step after one time constant); 0 = the '
+        'wheels follow at once. Too small: the simulated base answers faster than the real one and the '
+        'loop looks better damped than it is; too large: lag the real base does not have.',
+        (0.0, 10.0),
+    ),
+    'motor_substeps': _Doc(
+        'Arcs per plant step while a motor lag changes the wheel speeds. Too few: the true pose drifts '
+        'by up to (|dv/dt| |omega| + |v| |domega/dt|) h^3 / 12 per arc of length h; more costs time.',
+        (1, 1000),
+    ),
+    'calibration_error.left_radius': _Doc(
+        'Relative error of the nominal left wheel radius: the true radius is geometry.wheel_radius * (1 + '
+        'this). Nonzero: the base drives a different speed and arc than commanded and its odometry '
+        'drifts from the truth (ground_truth shows by how much).',
+        (-0.5, 0.5),
+    ),
+    'calibration_error.right_radius': _Doc(
+        'Relative error of the nominal right wheel radius (as left_radius). Unequal left and right '
+        'errors: a straight command drives an arc while odometry reports a line.',
+        (-0.5, 0.5),
+    ),
+    'calibration_error.separation': _Doc(
+        'Relative error of the nominal wheel separation: the true one is geometry.wheel_separation * (1 + '
+        'this). Nonzero: the base turns slower (> 0) or faster (< 0) than commanded and odometry '
+        'heading drifts.',
+        (-0.5, 0.5),
+    ),
+    'odometry.ticks_per_rev': _Doc(
+        'Encoder ticks per wheel revolution; 0 = continuous. Odometry integrates whole ticks, so the '
+        'pose is off by up to one tick of wheel travel and the twist estimate is noisy at low speed; '
+        'too high a value hides the quantisation a real base has.',
+        (0, 2**31 - 1),
+    ),
+    'odometry.rate_hz': _Doc(
+        'Odometry publication rate [Hz] (diff_drive_controller publish_rate); 0 = every plant step. '
+        'Below the controller rate the controller reuses old poses, as on a real base.',
+        (0.0, 1e4),
+    ),
+    'odometry.latency': _Doc(
+        'Odometry reaches the controller this long after the instant it describes [s]. Large: the '
+        'loop acts on old poses and may oscillate; keep it well below input_timeout_s.',
+        (0.0, 10.0),
+    ),
 }
 
 _REFERENCE_DOCS: dict[str, _Doc] = {

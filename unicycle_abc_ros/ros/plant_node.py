@@ -1,7 +1,12 @@
-"""The plant node: a simulated unicycle base that takes cmd_vel and publishes odom.
+"""The plant node: a simulated differential-drive base that takes cmd_vel and publishes odom.
 
-It steps :class:`~unicycle_abc_ros.sim.plant.UnicyclePlant` (exact arc integration, command
-timeout, limits, delay, seeded odometry noise) at a fixed rate.
+It steps :class:`~unicycle_abc_ros.sim.plant.UnicyclePlant` (command timeout, limits, delay,
+diff_drive_controller's speed limiter, motor lag, encoders, odometry rate, latency, calibration
+error, seeded odometry noise) at a fixed rate. ``odom`` carries what the base reports: each
+odometry reading, stamped with the instant it refers to, published once it is due (its
+``publish_s``, i.e. stamp + ``odometry.latency``, has been reached on the plant's clock).
+``ground_truth`` carries the true pose and twist every step, stamped with the step's end.
+Before the first step both carry the start pose, stamped with the first tick.
 
 Two time modes
 --------------
@@ -12,7 +17,9 @@ hold sampled at the plant's ticks, like a real base's control loop).
 ``publish_clock: true``: the plant is the **clock master** and steps in **lockstep** with the
 controller. Run every other node with ``use_sim_time: true``. Step ``k`` is:
 
-1. publish ``odom`` stamped ``t_k = k / rate_hz``, then ``/clock = t_k``;
+1. publish every ``odom`` reading due by ``t_k = k / rate_hz`` (stamped with its own stamp; with the
+   ideal default that is the one stamped ``t_k``) and ``ground_truth`` stamped ``t_k``, then
+   ``/clock = t_k``;
 2. the clock tick fires the controller's timer (its ``rate_hz`` must equal the plant's), which
    answers with one ``cmd_vel``;
 3. on that command (for TwistStamped: the first one stamped ``>= t_k``) and, with
@@ -39,6 +46,7 @@ stamp is not replaced by "now", so it is dropped too.
 from __future__ import annotations
 
 import math
+from collections import deque
 
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
@@ -47,7 +55,14 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from unicycle_abc_ros.contract import CHILD_FRAME, ODOM_FRAME, TOPIC_CMD_VEL, TOPIC_ODOM, TOPIC_REFERENCE
+from unicycle_abc_ros.contract import (
+    CHILD_FRAME,
+    ODOM_FRAME,
+    TOPIC_CMD_VEL,
+    TOPIC_GROUND_TRUTH,
+    TOPIC_ODOM,
+    TOPIC_REFERENCE,
+)
 from unicycle_abc_ros.core.types import Twist2D
 from unicycle_abc_ros.ros import params, spin_node
 from unicycle_abc_ros.ros.conversions import (
@@ -59,7 +74,7 @@ from unicycle_abc_ros.ros.conversions import (
     twist_covariance,
     twist_from_msg,
 )
-from unicycle_abc_ros.sim.plant import PlantConfig, UnicyclePlant
+from unicycle_abc_ros.sim.plant import OdometryReading, PlantConfig, UnicyclePlant
 
 __all__ = ['PlantNode', 'main']
 
@@ -81,10 +96,17 @@ class PlantNode(Node):
         self._lockstep = bool(values['publish_clock'])
         self._pose_cov = pose_covariance(self._config.noise_position_std, self._config.noise_heading_std)
         self._twist_cov = twist_covariance(0.0, 0.0)  # the applied twist is known exactly
+        self._truth_cov = pose_covariance(0.0, 0.0)
+        # Readings not yet due, oldest first; before the first step, the start pose.
+        start = OdometryReading(0.0, 0.0, self._config.initial_pose, Twist2D(0.0, 0.0))
+        self._odom_queue: deque[OdometryReading] = deque()
+        self._start_reading: OdometryReading | None = start
+        self._epoch_ns: int | None = 0 if values['publish_clock'] else None  # see _plant_s
         self.dropped_commands = 0  # stale stamped or non-finite commands
         self.steps = 0  # integration steps so far
 
         self._odom_pub = self.create_publisher(Odometry, TOPIC_ODOM, 10)
+        self._truth_pub = self.create_publisher(Odometry, TOPIC_GROUND_TRUTH, 10)
         self.create_subscription(TwistStamped if self._stamped else Twist, TOPIC_CMD_VEL, self._on_cmd, CMD_QOS)
         if self._lockstep:
             self._clock_pub = self.create_publisher(ClockMsg, '/clock', QoSProfile(depth=1))
@@ -112,6 +134,19 @@ class PlantNode(Node):
     def plant(self) -> UnicyclePlant:
         return self._plant
 
+    def _plant_s(self, t_ns: int) -> float:
+        """Plant time [s] of a node-clock instant: seconds since the first one the node saw.
+
+        A float holds an epoch time (~1.7e9 s) only to ~0.2 us; relative to the node's start it
+        keeps nanoseconds, so stamps and due times convert back exactly.
+        """
+        if self._epoch_ns is None:
+            self._epoch_ns = t_ns
+        return (t_ns - self._epoch_ns) * 1e-9
+
+    def _node_ns(self, t_s: float) -> int:
+        return self._epoch_ns + round(t_s * 1e9)
+
     def _now_ns(self) -> int:
         return self._t_ns if self._lockstep else self.get_clock().now().nanoseconds
 
@@ -137,7 +172,7 @@ class PlantNode(Node):
             self.dropped_commands += 1
             self.get_logger().warning('ignored a non-finite command', throttle_duration_sec=_WARN_PERIOD_S)
             return
-        self._plant.command(Twist2D(twist.v, twist.omega), cmd_ns * 1e-9)
+        self._plant.command(Twist2D(twist.v, twist.omega), self._plant_s(cmd_ns))
         if self._lockstep and cmd_ns >= self._t_ns:
             self._cmd_ready = True
             self._maybe_advance()
@@ -148,9 +183,9 @@ class PlantNode(Node):
         now_ns = self.get_clock().now().nanoseconds
         last, self._last_ns = self._last_ns, now_ns
         if last is not None and now_ns > last:  # a backward jump (sim time restarted) only resyncs
-            self._plant.step(last * 1e-9, (now_ns - last) * 1e-9)
+            self._plant.step(self._plant_s(last), (now_ns - last) * 1e-9)
             self.steps += 1
-        self._publish_odom(now_ns)
+        self._publish_outputs(now_ns)
 
     # --- lockstep mode ---------------------------------------------------------------------------
 
@@ -173,13 +208,13 @@ class PlantNode(Node):
                 once=True,
             )
             return
-        self._plant.step(self._t_ns * 1e-9, self._dt_ns * 1e-9)
+        self._plant.step(self._plant_s(self._t_ns), self._dt_ns * 1e-9)
         self._t_ns += self._dt_ns
         self.steps += 1
         self._publish_tick()
 
     def _publish_tick(self) -> None:
-        self._publish_odom(self._t_ns)  # before the tick: the controller's step k sees odom(t_k)
+        self._publish_outputs(self._t_ns)  # before the tick: the controller's step k sees odom(t_k)
         self._clock_pub.publish(clock_msg(self._t_ns))
         self._tick_wall_ns = self._wall.now().nanoseconds
         self._cmd_ready = False
@@ -189,19 +224,37 @@ class PlantNode(Node):
         if self._wall.now().nanoseconds - self._tick_wall_ns >= self._timeout_ns:
             self._advance()
 
-    def _publish_odom(self, t_ns: int) -> None:
-        self._odom_pub.publish(
+    def _publish_outputs(self, t_ns: int) -> None:
+        """Publish the odometry readings due by ``t_ns`` and the ground truth at ``t_ns``."""
+        if self._start_reading is not None:  # the first tick: the start pose, as a base that just came up
+            start, self._start_reading = self._start_reading, None
+            t_s = self._plant_s(t_ns)
+            self._odom_queue.append(start._replace(stamp_s=t_s, publish_s=t_s))
+        self._odom_queue.extend(self._plant.take_odometry())
+        while self._odom_queue and self._node_ns(self._odom_queue[0].publish_s) <= t_ns:
+            reading = self._odom_queue.popleft()
+            self._odom_pub.publish(
+                odometry_msg(
+                    reading.pose,
+                    reading.twist,
+                    ns_to_time_msg(self._node_ns(reading.stamp_s)),
+                    ODOM_FRAME,
+                    CHILD_FRAME,
+                    self._pose_cov,
+                    self._twist_cov,
+                )
+            )
+        self._truth_pub.publish(
             odometry_msg(
-                self._plant.measured_pose(),
+                self._plant.pose,
                 self._plant.twist,
                 ns_to_time_msg(t_ns),
                 ODOM_FRAME,
                 CHILD_FRAME,
-                self._pose_cov,
+                self._truth_cov,
                 self._twist_cov,
             )
         )
-
 
 def main(args: list[str] | None = None) -> int:
     return spin_node(PlantNode, args)
