@@ -75,3 +75,64 @@ def test_batch_cli_writes_one_documented_row_per_robot(tmp_path, capsys):
     table = np.loadtxt(out, delimiter=',', skiprows=1)
     assert table.shape == (20, len(BATCH_COLUMNS))
     assert ((table[:, 0] >= 1) & (table[:, 0] <= 2)).all()
+
+
+# --- per-robot gains, the base, true errors --------------------------------------------------------
+
+
+def test_every_gain_may_be_per_robot_and_matches_robots_run_one_by_one():
+    from unicycle_abc_ros.core import KanayamaGains
+
+    rng = np.random.default_rng(2)
+    n = 4
+    e0 = np.tile([0.3, 0.2, 0.4], (n, 1))
+    per_robot = {'gamma_omega': rng.uniform(0.5, 2, n), 'gamma_v': rng.uniform(0.5, 2, n),
+                 'singularity_threshold': rng.uniform(0.05, 0.2, n)}  # fmt: skip
+    k1, k2 = rng.uniform(1, 2, n), rng.uniform(2, 4, n)
+    together = simulate_batch(BatchSpec(k1, k2, e0, np.full(n, 0.5), np.full(n, 0.6), duration_s=5.0, **per_robot))
+    for i in range(n):
+        one = simulate_batch(BatchSpec(k1[i:i + 1], k2[i:i + 1], e0[i:i + 1], np.full(1, 0.5), np.full(1, 0.6),
+                                       duration_s=5.0, **{k: float(v[i]) for k, v in per_robot.items()}))  # fmt: skip
+        assert together.final_error[i] == pytest.approx(one.final_error[0], abs=1e-12)
+    kx, ky, kt = rng.uniform(0.5, 2, n), rng.uniform(2, 6, n), rng.uniform(2, 6, n)
+    kan = simulate_batch(BatchSpec(k1, k2, e0, np.full(n, 0.5), np.full(n, 0.6), law='kanayama', duration_s=5.0,
+                                   kx=kx, ky=ky, ktheta=kt))  # fmt: skip
+    for i in range(n):
+        one = simulate_batch(BatchSpec(k1[:1], k2[:1], e0[:1], np.full(1, 0.5), np.full(1, 0.6), law='kanayama',
+                                       duration_s=5.0, kanayama=KanayamaGains(kx[i], ky[i], kt[i])))  # fmt: skip
+        assert kan.final_error[i] == pytest.approx(one.final_error[0], abs=1e-12)
+
+
+def test_batch_rejects_a_gain_that_is_not_positive_for_every_robot():
+    with pytest.raises(ValueError, match='gamma_v must be finite and > 0'):
+        BatchSpec(np.ones(2), np.ones(2), np.zeros((2, 3)), np.ones(2), np.ones(2), gamma_v=np.array([1.0, -1.0]))
+
+
+def test_ideal_batch_reports_true_errors_equal_to_the_odometry_ones():
+    n = 3
+    spec = BatchSpec(np.full(n, 1.25), np.full(n, 3.5), np.tile([0.5, 0.4, 0.5], (n, 1)), np.full(n, 0.5),
+                     np.full(n, 0.6), duration_s=10.0)  # fmt: skip
+    res = simulate_batch(spec)
+    # Ideal base: odometry is the truth, seen at the same instant.
+    assert res.true_final_error == pytest.approx(res.final_error, abs=1e-12)
+    assert res.true_max_pos_error_after == pytest.approx(res.max_pos_error_after, abs=1e-12)
+    # No limits: the peak wheel speed is that of the peak command, (|v| + b/2 |omega|) / r at most.
+    assert (res.peak_abs_wheel <= (res.peak_abs_v + 0.08 * res.peak_abs_omega) / 0.033 + 1e-9).all()
+    assert (res.iae_true_position > 0).all() and res.table().shape == (n, len(BATCH_COLUMNS))
+
+
+def test_batch_on_a_real_base_sees_odometry_and_reports_the_truth():
+    from unicycle_abc_ros.sim.scenario import load_base
+
+    n = 2
+    burger = load_base('turtlebot3_burger')
+    plants = (dataclasses.replace(burger, calibration_error=dataclasses.replace(burger.calibration_error,
+                                                                                left_radius=0.01)), burger)  # fmt: skip
+    spec = BatchSpec(np.full(n, 1.25), np.full(n, 3.5), np.tile([0.05, 0.03, 0.05], (n, 1)), np.full(n, 0.15),
+                     np.full(n, 0.5), duration_s=20.0, limits=Limits(0.22, 2.84), plant=plants)  # fmt: skip
+    res = simulate_batch(spec)
+    assert res.finite.all()
+    # The miscalibrated robot tracks in its odometry, but truly drifts away from the reference.
+    assert res.max_pos_error_after[0] < 0.02 < res.true_max_pos_error_after[0]
+    assert res.true_max_pos_error_after[1] < 0.02
+    assert (res.peak_abs_wheel <= 0.22 / 0.033 * 1.02 + 2.84 * 0.08 / 0.033).all()

@@ -1,22 +1,31 @@
 """Batched closed loops: N robots at once, vectorised with numpy, for gain sweeps and Monte Carlo.
 
-Each robot has its own gains, initial error and reference (v_r, omega_r); all share the law,
-rate, duration, limits and geometry. The law's arithmetic is
+Each robot has its own gains (every one of them may be a per-robot array), initial error,
+reference (v_r, omega_r) and simulated base (:class:`~unicycle_abc_ros.sim.plant.BatchPlant`, one
+:class:`~unicycle_abc_ros.sim.plant.PlantConfig` for all or one per robot); all share the law,
+rate, duration, the controller's limits and geometry. The law's arithmetic is
 :func:`~unicycle_abc_ros.core.laws.adaptive_terms`, the same function the scalar law runs;
 a test checks that one robot of a batch reproduces the scalar simulator.
+
+The controller sees what a real one sees: the newest odometry reading the base has published by
+the step's time (with the ideal default plant, the true pose of that instant). The result has the
+errors it saw (odometry) and the true errors (the plant's true pose against the reference).
 
 Only per-robot figures are kept (no trajectories), so memory is O(N) whatever the duration.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from unicycle_abc_ros.core.laws import adaptive_terms
 from unicycle_abc_ros.core.types import EstimatorConfig, KanayamaGains, Limits, WheelGeometry
 from unicycle_abc_ros.errors import ConfigError
+from unicycle_abc_ros.sim.plant import BatchPlant, PlantConfig
 
 __all__ = ['BATCH_COLUMNS', 'BatchResult', 'BatchSpec', 'simulate_batch']
 
@@ -24,9 +33,28 @@ _PI = np.pi
 _TWO_PI = 2.0 * np.pi
 
 
+def _per_robot(name: str, value: Any, n: int) -> np.ndarray:
+    """A scalar or (N,) gain as an (N,) float array; ConfigError if not > 0 and finite everywhere."""
+    arr = np.broadcast_to(np.asarray(value, dtype=float), (n,)) if np.ndim(value) == 0 else np.asarray(value, dtype=float)
+    if arr.shape != (n,):
+        msg = f'{name} must be a scalar or have N = {n} rows, got shape {arr.shape}'
+        raise ConfigError(msg)
+    if not np.all(np.isfinite(arr) & (arr > 0)):
+        msg = f'{name} must be finite and > 0 for every robot'
+        raise ConfigError(msg)
+    return arr
+
+
 @dataclass(frozen=True)
 class BatchSpec:
-    """N closed loops. Array fields have shape (N,) (or (N, 3) for ``initial_error``)."""
+    """N closed loops. Array fields have shape (N,) (or (N, 3) for ``initial_error``).
+
+    Every gain may be a scalar (all robots) or an (N,) array (a population, e.g. for a tuner):
+    ``k1``, ``k2``, ``gamma_omega``, ``gamma_v``, ``singularity_threshold`` and, for the Kanayama law,
+    ``kx``, ``ky``, ``ktheta`` (``None``: from ``kanayama``). ``plant`` is one base for all robots or
+    one :class:`PlantConfig` per robot (its ``initial_pose`` is ignored: the start follows from
+    ``initial_error``).
+    """
 
     k1: np.ndarray
     k2: np.ndarray
@@ -34,56 +62,81 @@ class BatchSpec:
     v_r: np.ndarray  # [m/s]
     omega_r: np.ndarray  # [rad/s]
     law: str = 'adaptive'  # adaptive | adaptive_unguarded | paper_printed | kanayama
-    singularity_threshold: float = 0.1  # [rad/s]
+    singularity_threshold: float | np.ndarray = 0.1  # [rad/s]
     rate_hz: float = 100.0
     duration_s: float = 30.0
     settle_from_s: float = 8.0  # [s], start of the window for the max-error figures
     settle_band: float = 0.02  # [m and rad], "converged" means max error after settle_from within it
-    gamma_omega: float = 1.0  # adaptation gains, as core.Gains
-    gamma_v: float = 1.0
+    gamma_omega: float | np.ndarray = 1.0  # adaptation gains, as core.Gains
+    gamma_v: float | np.ndarray = 1.0
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     kanayama: KanayamaGains = field(default_factory=KanayamaGains)
     limits: Limits = field(default_factory=Limits)
     geometry: WheelGeometry = field(default_factory=WheelGeometry)
+    kx: float | np.ndarray | None = None  # [1/s], per-robot Kanayama gains; None: kanayama.kx
+    ky: float | np.ndarray | None = None  # [1/m^2]
+    ktheta: float | np.ndarray | None = None  # [1/m]
+    plant: PlantConfig | Sequence[PlantConfig] = field(default_factory=PlantConfig)
 
     def __post_init__(self) -> None:
         n = len(self.k1)
-        shapes = {'k2': self.k2.shape, 'v_r': self.v_r.shape, 'omega_r': self.omega_r.shape}
-        if any(s != (n,) for s in shapes.values()) or self.initial_error.shape != (n, 3):
-            msg = f'batch arrays must all have N = {n} rows, got {shapes} and initial_error {self.initial_error.shape}'
+        shapes = {'k2': np.shape(self.k2), 'v_r': np.shape(self.v_r), 'omega_r': np.shape(self.omega_r)}
+        if any(s != (n,) for s in shapes.values()) or np.shape(self.initial_error) != (n, 3):
+            msg = f'batch arrays must all have N = {n} rows, got {shapes} and initial_error {np.shape(self.initial_error)}'
             raise ConfigError(msg)
         if self.law not in ('adaptive', 'adaptive_unguarded', 'paper_printed', 'kanayama'):
             msg = f'unknown law {self.law!r}'
             raise ConfigError(msg)
-        if not (np.all(self.k1 > 0) and np.all(self.k2 > 0) and self.gamma_omega > 0 and self.gamma_v > 0):
-            msg = 'k1, k2 and the adaptation gains must be > 0 for every robot'
+        self.gains()  # validates every gain
+        if not isinstance(self.plant, PlantConfig) and len(self.plant) != n:
+            msg = f'plant must be one PlantConfig or N = {n} of them, got {len(self.plant)}'
             raise ConfigError(msg)
 
     @property
     def n(self) -> int:
         return len(self.k1)
 
+    def gains(self) -> dict[str, np.ndarray]:
+        """Every gain as an (N,) array (validated: finite and > 0)."""
+        n, kg = self.n, self.kanayama
+        names = {
+            'k1': self.k1, 'k2': self.k2, 'gamma_omega': self.gamma_omega, 'gamma_v': self.gamma_v,
+            'singularity_threshold': self.singularity_threshold,
+            'kx': kg.kx if self.kx is None else self.kx, 'ky': kg.ky if self.ky is None else self.ky,
+            'ktheta': kg.ktheta if self.ktheta is None else self.ktheta,
+        }  # fmt: skip
+        return {name: _per_robot(name, val, n) for name, val in names.items()}
+
 
 #: Columns of :meth:`BatchResult.table`, one row per robot (the CSV written by ``simulate --batch``).
+#: ``x_e .. theta_e`` and ``max_*_after`` are what the controller saw (odometry); ``true_*`` compare
+#: the true pose with the reference; ``iae_true_position`` [m s] integrates the true position error.
 BATCH_COLUMNS = (
     'k1', 'k2', 'x_e0', 'y_e0', 'theta_e0', 'v_r', 'omega_r',
     'x_e', 'y_e', 'theta_e', 'v_hat', 'omega_hat',
     'max_pos_error_after', 'max_heading_error_after', 'peak_abs_v', 'peak_abs_omega',
     'converged', 'finite',
+    'true_x_e', 'true_y_e', 'true_theta_e', 'true_max_pos_error_after', 'true_max_heading_error_after',
+    'iae_true_position', 'peak_abs_wheel',
 )  # fmt: skip
 
 
 @dataclass(frozen=True)
 class BatchResult:
     spec: BatchSpec
-    final_error: np.ndarray  # (N, 3)
+    final_error: np.ndarray  # (N, 3), as the controller saw it (odometry)
     final_estimates: np.ndarray  # (N, 2): v_hat, omega_hat
-    max_pos_error_after: np.ndarray  # [m], max(|x_e|, |y_e|) from settle_from_s
-    max_heading_error_after: np.ndarray  # [rad]
+    max_pos_error_after: np.ndarray  # [m], max(|x_e|, |y_e|) from settle_from_s, odometry
+    max_heading_error_after: np.ndarray  # [rad], odometry
     peak_abs_v: np.ndarray  # [m/s], of the command sent
     peak_abs_omega: np.ndarray  # [rad/s]
     finite: np.ndarray  # bool: no NaN/inf appeared
     steps: int
+    true_final_error: np.ndarray  # (N, 3), true pose against the reference
+    true_max_pos_error_after: np.ndarray  # [m]
+    true_max_heading_error_after: np.ndarray  # [rad]
+    iae_true_position: np.ndarray  # [m s], sum over steps of hypot(true x_e, y_e) * dt
+    peak_abs_wheel: np.ndarray  # [rad/s], largest true wheel speed of the base
 
     @property
     def converged(self) -> np.ndarray:
@@ -95,15 +148,16 @@ class BatchResult:
         return np.column_stack([
             s.k1, s.k2, s.initial_error, s.v_r, s.omega_r, self.final_error, self.final_estimates,
             self.max_pos_error_after, self.max_heading_error_after, self.peak_abs_v, self.peak_abs_omega,
-            self.converged, self.finite,
+            self.converged, self.finite, self.true_final_error, self.true_max_pos_error_after,
+            self.true_max_heading_error_after, self.iae_true_position, self.peak_abs_wheel,
         ])  # fmt: skip
 
 
-def _psi(w: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray]:
-    # Vector form of core.laws.safe_inverse (same cubic inside |w| < eps).
+def _psi(w: np.ndarray, eps: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    # Vector form of core.laws.safe_inverse (same cubic inside |w| < eps), eps per robot.
     with np.errstate(divide='ignore', invalid='ignore'):
         inv = 1.0 / w
-    if eps == 0.0:
+    if np.all(eps == 0.0):
         return inv, -inv * inv
     inside = np.abs(w) < eps
     e2 = 1.0 / (eps * eps)
@@ -119,37 +173,49 @@ def _wrap(a: np.ndarray) -> np.ndarray:
     return _PI - np.mod(_PI - a, _TWO_PI)  # (-pi, pi], like core.wrap_angle
 
 
+def _errors(xr, yr, thr, x, y, th):
+    # Kanayama's error (Eq. 3), vectorised.
+    dx, dy = xr - x, yr - y
+    c, s = np.cos(th), np.sin(th)
+    return c * dx + s * dy, -s * dx + c * dy, _wrap(thr - th)
+
+
 def simulate_batch(spec: BatchSpec) -> BatchResult:
-    """Run every robot of ``spec`` in lockstep: the controller at ``rate_hz`` with ZOH, exact arcs."""
+    """Run every robot of ``spec`` in lockstep: the controller at ``rate_hz`` with ZOH on its base."""
     n = spec.n
     dt = 1.0 / spec.rate_hz
     steps = int(round(spec.duration_s * spec.rate_hz)) + 1
-    k1, k2 = spec.k1.astype(float), spec.k2.astype(float)
+    gains = spec.gains()
+    k1, k2 = gains['k1'], gains['k2']
     lim, geo = spec.limits, spec.geometry
-    eps = 0.0 if spec.law == 'adaptive_unguarded' else spec.singularity_threshold
+    eps = np.zeros(n) if spec.law == 'adaptive_unguarded' else gains['singularity_threshold']
     printed = spec.law == 'paper_printed'
     est = spec.estimator
+    g = _ArrayGains(k1, k2, gains['gamma_omega'], gains['gamma_v'])
+    kx, ky, ktheta = gains['kx'], gains['ky'], gains['ktheta']
 
     # Reference starts at the origin heading +x; the robot's pose follows from the error (Eq. 3).
-    xr = np.zeros(n)
-    yr = np.zeros(n)
-    thr = np.zeros(n)
-    ex, ey, eth = spec.initial_error.T.astype(float)
-    th = _wrap(thr - eth)
+    ex, ey, eth = np.asarray(spec.initial_error, dtype=float).T
+    th = _wrap(-eth)
     c, s = np.cos(th), np.sin(th)
-    x = xr - (c * ex - s * ey)
-    y = yr - (s * ex + c * ey)
+    start = np.column_stack([-(c * ex - s * ey), -(s * ex + c * ey), th])
+    plant = BatchPlant(spec.plant if isinstance(spec.plant, PlantConfig) else list(spec.plant), n, start)
     v_hat = np.full(n, est.v_hat0)
     omega_hat = np.full(n, est.omega_hat0)
 
     max_pos = np.zeros(n)
     max_head = np.zeros(n)
+    true_pos = np.zeros(n)
+    true_head = np.zeros(n)
+    iae = np.zeros(n)
     peak_v = np.zeros(n)
     peak_w = np.zeros(n)
+    peak_wheel = np.zeros(n)
     finite = np.ones(n, dtype=bool)
     half_b = 0.5 * geo.wheel_separation
     settle_k = int(np.ceil(spec.settle_from_s * spec.rate_hz - 1e-9))
     err = (ex, ey, eth)
+    true_err = err
 
     with np.errstate(all='ignore'):
         for k in range(steps):
@@ -158,20 +224,17 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
             half = 0.5 * spec.omega_r * t
             chord = spec.v_r * t * _sinc(half)
             xr, yr, thr = chord * np.cos(half), chord * np.sin(half), _wrap(2.0 * half)
-            dx, dy = xr - x, yr - y
-            c, s = np.cos(th), np.sin(th)
-            ex, ey, eth = c * dx + s * dy, -s * dx + c * dy, _wrap(thr - th)
-            err = (ex, ey, eth)
+            seen = plant.odometry_at(t)  # the newest odometry published by t
+            ex, ey, eth = err = _errors(xr, yr, thr, seen[:, 0], seen[:, 1], seen[:, 2])
+            true_err = _errors(xr, yr, thr, plant.x, plant.y, plant.theta)
             se, ce = np.sin(eth), np.cos(eth)
             if spec.law == 'kanayama':
-                kg = spec.kanayama
-                u1 = spec.v_r * ce + kg.kx * ex
-                u2 = spec.omega_r + spec.v_r * (kg.ky * ey + kg.ktheta * se)
+                u1 = spec.v_r * ce + kx * ex
+                u2 = spec.omega_r + spec.v_r * (ky * ey + ktheta * se)
                 vdot = wdot = 0.0
             else:
                 w = k1 * eth + omega_hat
                 psi, dpsi = _psi(w, eps)
-                g = _ArrayGains(k1, k2, spec.gamma_omega, spec.gamma_v)
                 u1, u2, vdot, wdot, *_ = adaptive_terms(ex, ey, eth, v_hat, omega_hat, se, ce, psi, dpsi, g, printed=printed)
             # Saturation: one factor for v and omega (core.kinematics.saturate, vectorised).
             bad = ~(np.isfinite(u1) & np.isfinite(u2))
@@ -194,17 +257,20 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
             if k >= settle_k:
                 np.maximum(max_pos, np.maximum(np.abs(ex), np.abs(ey)), out=max_pos)
                 np.maximum(max_head, np.abs(eth), out=max_head)
+                np.maximum(true_pos, np.maximum(np.abs(true_err[0]), np.abs(true_err[1])), out=true_pos)
+                np.maximum(true_head, np.abs(true_err[2]), out=true_head)
+            iae += np.hypot(true_err[0], true_err[1]) * dt
             np.maximum(peak_v, np.abs(u1), out=peak_v)
             np.maximum(peak_w, np.abs(u2), out=peak_w)
-            # Plant: exact arc over dt (core.kinematics.integrate_unicycle, vectorised).
-            half = 0.5 * u2 * dt
-            chord = u1 * dt * _sinc(half)
-            mid = th + half
-            x, y, th = x + chord * np.cos(mid), y + chord * np.sin(mid), _wrap(th + 2.0 * half)
-    finite &= np.isfinite(max_pos) & np.isfinite(max_head)
+            # The base: receives the command now and drives it for dt.
+            plant.command(u1, u2, t)
+            plant.step(t, dt)
+            np.maximum(peak_wheel, np.maximum(np.abs(plant.wheel_left), np.abs(plant.wheel_right)), out=peak_wheel)
+    finite &= np.isfinite(max_pos) & np.isfinite(max_head) & np.isfinite(true_pos)
     return BatchResult(
-        spec, np.column_stack(err), np.column_stack([v_hat, omega_hat]), max_pos, max_head, peak_v, peak_w, finite, steps
-    )
+        spec, np.column_stack(err), np.column_stack([v_hat, omega_hat]), max_pos, max_head, peak_v, peak_w, finite,
+        steps, np.column_stack(true_err), true_pos, true_head, iae, peak_wheel,
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -212,5 +278,5 @@ class _ArrayGains:
     # Per-robot gains for adaptive_terms (core Gains validates scalars; arrays were validated above).
     k1: np.ndarray
     k2: np.ndarray
-    gamma_omega: float
-    gamma_v: float
+    gamma_omega: np.ndarray
+    gamma_v: np.ndarray

@@ -26,10 +26,11 @@ One plant step from ``t`` to ``t + dt``, in the order a ROS 2 base runs it
    ``motor_substeps`` equal sub-steps ``h``, each an exact arc with the sub-step's mean twist
    (exact wheel-angle increments / h). The heading is exact; the position error per sub-step is at
    most ``(|v'| |omega| + |v| |omega'|) h^3 / 12`` (the first term of the difference between the
-   arc with the mean twist and the true path), with ``|v'| <= |v_t - v_0| / tau``. For a
-   TurtleBot3-class step (0.22 m/s, 2.84 rad/s, tau = 0.2 s, dt = 10 ms, 4 sub-steps) that is
-   below 1e-8 m per step at the start of a step response and decays with ``e^{-t/tau}``;
-   ``test_sim_plant.py`` checks it against a fine reference integration;
+   arc with the mean twist and the true path), with ``|v'| <= |v_t - v_0| / tau``, decaying with
+   ``e^{-t/tau}`` after a change of command. Measured against an RK4 reference (h = 50 us) for 1 s
+   of TurtleBot3 extremes (0.22 m/s and 2.84 rad/s, then a turn reversal; tau = 0.2 s, dt = 10 ms):
+   3.2e-7 m with the default 4 sub-steps, 5.1e-6 m with 1, 2.0e-8 m with 16 (the error falls
+   like h^2); the heading is exact to 1e-10 rad (``test_motor_lag_pose_matches_a_fine_reference_integration``);
 7. **encoders**: each wheel's true angle, quantised down to whole ticks (``odometry.ticks_per_rev``;
    0: continuous);
 8. **odometry**: the increments of the measured angles, with the *nominal* geometry, integrated
@@ -64,7 +65,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from unicycle_abc_ros.core.kinematics import integrate_unicycle
+from unicycle_abc_ros.core.kinematics import integrate_unicycle, saturate, wheel_speeds
 from unicycle_abc_ros.core.limiter import SpeedLimits, limit_speed
 from unicycle_abc_ros.core.types import Limits, Pose2D, Twist2D, WheelGeometry
 from unicycle_abc_ros.errors import ConfigError
@@ -468,12 +469,12 @@ class BatchPlant:
         lin = 0.5 * (dl + dr)
         ang = (dr - dl) / self._b
         small = np.abs(ang) < _RK2_BELOW
-        with np.errstate(divide='ignore', invalid='ignore'):
-            rad = lin / ang
         th1 = self._oth + ang
         mid = self._oth + 0.5 * ang
-        ox = np.where(small, self._ox + lin * np.cos(mid), self._ox + rad * (np.sin(th1) - np.sin(self._oth)))
-        oy = np.where(small, self._oy + lin * np.sin(mid), self._oy - rad * (np.cos(th1) - np.cos(self._oth)))
+        with np.errstate(divide='ignore', invalid='ignore'):
+            rad = lin / ang  # unused where |ang| is small
+            ox = np.where(small, self._ox + lin * np.cos(mid), self._ox + rad * (np.sin(th1) - np.sin(self._oth)))
+            oy = np.where(small, self._oy + lin * np.sin(mid), self._oy - rad * (np.cos(th1) - np.cos(self._oth)))
         exact = self._exact_odom
         self._ox = np.where(exact, self.x, ox)
         self._oy = np.where(exact, self.y, oy)
@@ -530,6 +531,18 @@ class BatchPlant:
 # --- the scalar model: a batch of one ------------------------------------------------------------
 
 
+def _ideal_base(c: PlantConfig) -> bool:
+    # No effect of a real base beyond the timeout, the clip, the delay, noise and latency.
+    return (
+        not c.linear_limiter.active
+        and not c.angular_limiter.active
+        and c.motor_time_constant == 0.0
+        and c.calibration_error.zero
+        and c.odometry.ticks_per_rev == 0
+        and c.odometry.rate_hz == 0.0
+    )
+
+
 def _scalar_arc(x, y, th, v, w, dt):
     # The batch arc, for one robot, through core.kinematics.integrate_unicycle (math, not numpy).
     p = integrate_unicycle(Pose2D(float(x[0]), float(y[0]), float(th[0])), Twist2D(float(v[0]), float(w[0])), dt)
@@ -548,18 +561,33 @@ class UnicyclePlant:
 
     def __init__(self, config: PlantConfig) -> None:
         self.config = config
-        self._batch = BatchPlant([config], _arc_fn=_scalar_arc)
         self.pose = config.initial_pose
         self.twist = Twist2D(0.0, 0.0)  # true body twist over the last step
         self._readings: list[OdometryReading] = []
+        # An ideal base (what every effect defaults to) runs the same steps on floats: ~30x faster,
+        # for the plant node and the simulator. The batch of one is the general path.
+        self._ideal = _ideal_base(config)
+        if self._ideal:
+            self._pending: deque[tuple[float, Twist2D]] = deque()
+            self._command = Twist2D(0.0, 0.0)
+            self._command_time = -math.inf
+            noisy = config.noise_position_std > 0.0 or config.noise_heading_std > 0.0
+            self._rng = np.random.default_rng(config.noise_seed) if noisy else None
+        else:
+            self._batch = BatchPlant([config], _arc_fn=_scalar_arc)
 
     def command(self, twist: Twist2D, t: float) -> None:
         """Receive a command at time ``t`` [s]. Non-finite commands are ignored."""
         if math.isfinite(twist.v) and math.isfinite(twist.omega):
-            self._batch.command(twist.v, twist.omega, t)
+            if self._ideal:
+                self._pending.append((t + self.config.command_delay, twist))
+            else:
+                self._batch.command(twist.v, twist.omega, t)
 
     def step(self, t: float, dt: float) -> Pose2D:
         """Advance from ``t`` to ``t + dt`` and return the true pose."""
+        if self._ideal:
+            return self._step_ideal(t, dt)
         b = self._batch
         b.step(t, dt)
         self.pose = Pose2D(float(b.x[0]), float(b.y[0]), float(b.theta[0]))
@@ -576,9 +604,33 @@ class UnicyclePlant:
             )
         return self.pose
 
+    def _step_ideal(self, t: float, dt: float) -> Pose2D:
+        # BatchPlant.step for an ideal base: timeout, clip, exact arc, the truth as odometry.
+        cfg = self.config
+        while self._pending and self._pending[0][0] <= t:
+            self._command_time, self._command = self._pending.popleft()
+        if t - self._command_time > cfg.command_timeout:
+            applied = Twist2D(0.0, 0.0)
+        else:
+            applied = saturate(self._command, cfg.limits, cfg.geometry).twist
+        self.twist = applied
+        self.pose = pose = integrate_unicycle(self.pose, applied, dt)
+        if self._rng is not None:
+            n = self._rng.standard_normal(3)
+            pose = Pose2D(
+                pose.x + cfg.noise_position_std * n[0],
+                pose.y + cfg.noise_position_std * n[1],
+                pose.theta + cfg.noise_heading_std * n[2],
+            )
+        stamp = t + dt
+        self._readings.append(OdometryReading(stamp, stamp + cfg.odometry.latency, pose, applied))
+        return self.pose
+
     @property
     def wheel_speeds(self) -> tuple[float, float]:
         """True (left, right) wheel speeds [rad/s] at the end of the last step."""
+        if self._ideal:
+            return tuple(wheel_speeds(self.twist, self.config.geometry))
         return float(self._batch.wheel_left[0]), float(self._batch.wheel_right[0])
 
     def take_odometry(self) -> list[OdometryReading]:

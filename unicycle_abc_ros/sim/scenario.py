@@ -1,4 +1,11 @@
-"""Scenarios: YAML files in ``config/`` (``scenario_<name>.yaml``) that define a closed-loop run."""
+"""Scenarios: YAML files in ``config/`` (``scenario_<name>.yaml``) that define a closed-loop run.
+
+A scenario's simulated base is ``plant`` (default: the ideal unicycle). ``base: <name>`` starts it
+from the base profile ``config/base_<name>.yaml``, the same file the plant node takes as
+``--params-file`` (so a profile has one source of truth); a ``plant:`` section then overrides single
+fields, nested as in the parameter names (``odometry: {rate_hz: 30.0}``). The robot's start pose
+comes from ``initial_error`` / ``initial_pose``, never from the plant section.
+"""
 
 from __future__ import annotations
 
@@ -14,12 +21,13 @@ from unicycle_abc_ros.core.reference import make_reference
 from unicycle_abc_ros.core.types import Pose2D, TrackingError
 from unicycle_abc_ros.errors import ConfigError
 from unicycle_abc_ros.paths import config_dir
+from unicycle_abc_ros.sim.plant import PlantConfig, plant_config_from_mapping
 
-__all__ = ['Scenario', 'load_scenario', 'scenario_names']
+__all__ = ['Scenario', 'base_names', 'load_base', 'load_scenario', 'scenario_names']
 
 _KNOWN_KEYS = {
     'name', 'description', 'duration_s', 'rate_hz', 'reference', 'initial_error',
-    'initial_pose', 'controller',
+    'initial_pose', 'controller', 'base', 'plant',
 }  # fmt: skip
 
 
@@ -35,6 +43,8 @@ class Scenario:
     initial_pose: Pose2D | None = None  # overrides initial_error when given
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     description: str = ''
+    plant: PlantConfig = field(default_factory=PlantConfig)  # the simulated base; default ideal
+    base: str = ''  # the base profile the plant started from ('' = none)
 
     def __post_init__(self) -> None:
         for name in ('duration_s', 'rate_hz'):
@@ -57,6 +67,38 @@ class Scenario:
         return robot_pose_from_error(ref0, self.initial_error or TrackingError(0.0, 0.0, 0.0))
 
 
+def base_names() -> list[str]:
+    return sorted(p.stem.removeprefix('base_') for p in config_dir().glob('base_*.yaml'))
+
+
+def _read_yaml(path: Path) -> dict:
+    try:
+        return yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as err:
+        msg = f'{path}: invalid YAML: {err}'
+        raise ConfigError(msg) from err
+
+
+def load_base(name_or_path: str | Path) -> PlantConfig:
+    """The plant of base profile ``config/base_<name>.yaml`` (or a file by path): ``/**: ros__parameters:``."""
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = config_dir() / f'base_{name_or_path}.yaml'
+    if not path.is_file():
+        msg = f'no base profile {name_or_path!r}: {path} does not exist (known: {", ".join(base_names())})'
+        raise ConfigError(msg)
+    data = _read_yaml(path)
+    try:
+        block = data['/**']['ros__parameters']
+    except (KeyError, TypeError) as err:
+        msg = f'{path}: a base profile is a parameter file: /**: ros__parameters: {{...}}'
+        raise ConfigError(msg) from err
+    if 'initial_pose' in block:
+        msg = f'{path}: a base profile must not set initial_pose'
+        raise ConfigError(msg)
+    return plant_config_from_mapping(block, where=path.name)
+
+
 def scenario_names() -> list[str]:
     return sorted(p.stem.removeprefix('scenario_') for p in config_dir().glob('scenario_*.yaml'))
 
@@ -69,11 +111,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     if not path.is_file():
         msg = f'no scenario {name_or_path!r}: {path} does not exist (known: {", ".join(scenario_names())})'
         raise ConfigError(msg)
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as err:
-        msg = f'{path}: invalid YAML: {err}'
-        raise ConfigError(msg) from err
+    data = _read_yaml(path)
     unknown = set(data) - _KNOWN_KEYS
     if unknown:
         msg = f'{path}: unknown keys {sorted(unknown)}; allowed: {sorted(_KNOWN_KEYS)}'
@@ -86,4 +124,15 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         kwargs['initial_pose'] = Pose2D(*map(float, data['initial_pose']))
     if 'controller' in data:
         kwargs['controller'] = config_from_dict(data['controller'])
+    plant = PlantConfig()
+    if 'base' in data:
+        kwargs['base'] = str(data['base'])
+        plant = load_base(kwargs['base'])
+    if 'plant' in data:
+        section = data['plant'] or {}
+        if isinstance(section, dict) and 'initial_pose' in section:
+            msg = f'{path}: plant.initial_pose is not allowed; the start is initial_error or initial_pose'
+            raise ConfigError(msg)
+        plant = plant_config_from_mapping(section, plant, where=f'{path.name}: plant')
+    kwargs['plant'] = plant
     return Scenario(**kwargs)
