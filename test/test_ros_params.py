@@ -175,3 +175,23 @@ def test_a_node_declares_exactly_the_generated_parameters(context):
         assert params.plant_config_from_values(values) == PlantConfig()
     finally:
         node.destroy_node()
+
+
+def test_plant_model_parameters_have_ranges_and_a_bad_set_is_rejected_with_the_core_reason():
+    specs = {s.name: s for s in params.plant_specs()}
+    assert specs['odometry.latency'].range == (0.0, 10.0)
+    assert specs['linear_limiter.min_acceleration'].range == (-math.inf, 0.0)
+    assert specs['odometry.ticks_per_rev'].default == 0 and isinstance(specs['odometry.ticks_per_rev'].default, int)
+    values = {s.name: s.default for s in params.plant_specs()}
+    values['angular_limiter.max_acceleration'] = 0.0  # in its range, but the base could never turn
+    with pytest.raises(ConfigError, match='min_acceleration < 0 < max_acceleration'):
+        params.plant_config_from_values(values)
+    values = {s.name: s.default for s in params.plant_specs()} | {'calibration_error.separation': 0.7}
+    with pytest.raises(ConfigError, match='calibration_error.separation'):
+        params.plant_config_from_values(values)
+
+
+def test_base_profiles_are_plant_parameter_files():
+    declared = {s.name for s in params.plant_specs()}
+    for path in sorted(CONFIG.glob('base_*.yaml')):
+        assert set(_yaml_params(path)) <= declared, path.name
