@@ -1,15 +1,17 @@
 """The headless closed loop: reference, controller at a fixed rate with zero-order hold, exact plant.
 
 It is the loop a node runs, minus DDS: at each tick ``t_k = k dt`` the controller is handed the
-odometry and reference samples that have reached it (a sample stamped ``t`` arrives at ``t`` plus
+odometry and reference samples that have reached it (a sample arrives when it is published plus
 the scenario's injected ``timing`` delay), runs the node's timing model on them
 (:class:`~unicycle_abc_ros.core.timing.InputTiming`: staleness, prediction to ``t_k``), computes
-one command, and the plant drives that command for ``dt`` along an exact arc (Eq. 1). No numerical
-integrator approximates the plant. Without delays every prediction is the identity.
+one command, and the plant model (:class:`~unicycle_abc_ros.sim.plant.UnicyclePlant`, the one the
+plant node steps) drives it for ``dt``. The ideal base drives an exact arc (Eq. 1) and reports its
+true pose at every step; without delays every prediction is then the identity.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,10 +21,10 @@ import numpy as np
 from unicycle_abc_ros import contract
 from unicycle_abc_ros.core.controller import TrackingController, config_to_dict
 from unicycle_abc_ros.core.geometry import tracking_error
-from unicycle_abc_ros.core.kinematics import integrate_unicycle
 from unicycle_abc_ros.core.timing import INPUTS, ODOM, REFERENCE, InputSample, InputTiming
 from unicycle_abc_ros.core.types import TrackingError, Twist2D, WheelSpeeds
 from unicycle_abc_ros.errors import SingularityError
+from unicycle_abc_ros.sim.plant import OdometryReading, UnicyclePlant
 from unicycle_abc_ros.sim.scenario import Scenario
 
 __all__ = [
@@ -96,18 +98,22 @@ def simulate(scenario: Scenario) -> SimResult:
     delay_ns = {ODOM: _ns(scenario.timing.odom_delay_s), REFERENCE: _ns(scenario.timing.reference_delay_s)}
     in_flight: dict[str, deque] = {ODOM: deque(), REFERENCE: deque()}  # (arrival [ns], InputSample)
     messages: dict[str, list] = {ODOM: [], REFERENCE: []}
-    pose = scenario.robot_start()
-    applied = _ZERO  # the twist that brought the robot to `pose`: what its odometry reports
+    plant = UnicyclePlant(dataclasses.replace(scenario.plant, initial_pose=scenario.robot_start()))
+    # Before its first step the base reports where it stands, at rest.
+    readings = [OdometryReading(0.0, scenario.plant.odometry.latency, plant.pose, _ZERO)]
     rows = []
     stopped = ''
     for k in range(steps):
         t = k * dt
         t_ns = _ns(t)
         ref = reference.sample(t)
-        for name, sample in ((ODOM, InputSample(pose, applied, t_ns)), (REFERENCE, InputSample(*ref, t_ns))):
-            arrival = t_ns + delay_ns[name]
+        sent = [(ODOM, InputSample(r.pose, r.twist, _ns(r.stamp_s)), _ns(r.publish_s)) for r in readings]
+        sent.append((REFERENCE, InputSample(*ref, t_ns), t_ns))
+        for name, sample, published in sent:
+            arrival = published + delay_ns[name]
             in_flight[name].append((arrival, sample))
-            messages[name].append((t, arrival * 1e-9, *sample.pose, *sample.twist))
+            messages[name].append((sample.stamp_ns * 1e-9, arrival * 1e-9, *sample.pose, *sample.twist))
+        for name in INPUTS:
             while in_flight[name] and in_flight[name][0][0] <= t_ns:
                 timing.accept(name, in_flight[name].popleft()[1], t_ns)
         if timing.stale_reasons(t_ns):  # braking: zero, estimates frozen, as the node does
@@ -134,9 +140,10 @@ def simulate(scenario: Scenario) -> SimResult:
         timing.sent(t_ns, cmd, timing_row[0] == 1.0)
         if timing_row[0] == 0.0:
             law = (*_ZERO_LAW[:5], *est, 0.0)
-        rows.append((t, *pose, *ref.pose, *ref.twist, *err, *cmd, *wheels, *law, scale, adapted, *timing_row))
-        pose = integrate_unicycle(pose, cmd, dt)
-        applied = cmd
+        rows.append((t, *plant.pose, *ref.pose, *ref.twist, *err, *cmd, *wheels, *law, scale, adapted, *timing_row))
+        plant.command(cmd, t)
+        plant.step(t, dt)
+        readings = plant.take_odometry()
     data = np.array(rows, dtype=np.float64).reshape(-1, len(SIGNALS))
     odometry, references = (np.array(messages[n], dtype=np.float64).reshape(-1, len(MESSAGE_COLUMNS)) for n in INPUTS)
     return SimResult(scenario, data, stopped, odometry, references)
