@@ -245,13 +245,20 @@ def _near(stamp_ns: int, have: set[int]) -> bool:
 def test_killed_plant_brakes_within_the_timeout_and_a_restarted_plant_resumes(loop, request):
     ps, mon, _ = loop
     mon.wait_tracking(ps.alive())
+    t_kill = mon.now_s()  # every command before the kill moves: the loop tracks
     ps.procs['plant'].stop(signal.SIGKILL)
     killed = time.monotonic()
     assert mon.spin_until(lambda: mon.cmds and zero(mon.cmds[-1]), 5.0)
+    brake = mon.first_cmd(t_kill, zero)
+    assert mon.spin_until(lambda: any(s.t == brake.t for s in mon.states), 2.0), 'no controller_state of the brake'
     # Measured between header stamps, which read one clock here (plant and controller on the system
-    # clock of one machine): from the last odom's stamp to the stamp of the first zero command.
-    last_odom = max(m.record.stamp_ns for m in mon.odom_in) * 1e-9
-    brake = mon.first_cmd(last_odom, zero)
+    # clock of one machine): from the stamp of the last odom the controller used (controller_state
+    # odom_stamp of its last tracking step before the brake) to the stamp of the first zero command.
+    # Not the last odom the monitor got: the controller's best-effort subscription may have missed
+    # the plant's last messages before the SIGKILL, and its timeout runs from what it had.
+    used = [s for s in mon.states if s.t < brake.t and s.values['inputs_fresh'] == 1.0]
+    last_odom = used[-1].values['odom_stamp']
+    assert last_odom <= max(m.record.stamp_ns for m in mon.odom_in) * 1e-9 + 1e-6
     time_to_brake = brake.t - last_odom
     assert time_to_brake > TIMEOUT_S, f'braked {time_to_brake:.3f} s after the last odom: too early'
     held = _acted_in_time([c.t for c in mon.cmds], last_odom, brake.t, TIMEOUT_S + SLACK_S, 'braked')
