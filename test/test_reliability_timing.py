@@ -138,6 +138,7 @@ class _Set:
         self.compensation = True
         self.odom_delay_s = self.reference_delay_s = 0.0
         self.tracking_since: float | None = None  # node clock [s]
+        self.started = False
         ps = self.ps
         ps.start('controller', 'controller', *ros_args(stamped_cmd_vel=True, trigger=trigger, **dotted(CONTROLLER)))
         ps.start('injector', 'fault_injector', *ros_args({'odom_in': 'odom_raw', 'reference_in': 'reference_raw'}))
@@ -146,9 +147,11 @@ class _Set:
     def ready(self) -> _Set:
         """Wait until the loop tracks (the first call starts the reference: the robot starts on it)."""
         ps, mon = self.ps, self.mon
-        if self.tracking_since is not None:
+        if self.started:  # the reference runs (or failed to start tracking once): never start a second one
+            assert self.tracking_since is not None, f'the {self.trigger} set never tracked'
             mon.wait_tracking(ps.alive())
             return self
+        self.started = True
 
         def up() -> bool:
             n = mon.node
