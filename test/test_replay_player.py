@@ -93,6 +93,9 @@ def test_controller_runs_against_a_played_bag_and_reproduces_its_commands(ros, s
 
     from geometry_msgs.msg import Twist
     from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import JointState
+
+    from unicycle_abc_ros.ros.conversions import controller_state_from_msg
 
     node, ex = ros
     live = Path(__file__).resolve().parents[1] / 'bags' / 'reference_sim'
@@ -102,6 +105,8 @@ def test_controller_runs_against_a_played_bag_and_reproduces_its_commands(ros, s
     rec_v = [m.linear.x for m in recorded]
     got: list[tuple[float, float]] = []
     node.create_subscription(Twist, 'cmd_vel', lambda m: got.append((m.linear.x, m.angular.z)), qos_profile_sensor_data)
+    states: list[dict[str, float]] = []
+    node.create_subscription(JointState, 'controller_state', lambda m: states.append(controller_state_from_msg(m)), 100)
     controller = spawn('controller', '--ros-args', '-p', 'use_sim_time:=true')
     assert wait_until(lambda: node.count_publishers('cmd_vel') > 0, 20.0, spin=lambda: ex.spin_once(0.05))
     # /clock at 400 Hz of wall time = 200 Hz of bag time, so no 10 ms control tick is skipped; the
@@ -115,6 +120,12 @@ def test_controller_runs_against_a_played_bag_and_reproduces_its_commands(ros, s
     assert len(moving) > 0.8 * len(rec_v), (len(moving), len(rec_v))
     # The paper's u1 trajectory: 0.925 at the start, then down to v_r = 0.5.
     assert max(moving) == pytest.approx(max(rec_v), abs=0.02)
-    # The median, not the mean: once in CI, on a loaded machine, the mean of the last 200 was 0.466 (not
-    # reproduced in isolation; cause not found). A few outlying ticks should not decide where u1 settles.
-    assert statistics.median(moving[-200:]) == pytest.approx(0.5, abs=0.01)
+    # u1 settles where the controller's own estimate is (the recorded errors vanish: u1 -> v_hat), and
+    # that estimate near v_r. Not within 1 %: this loop is open (the bag's robot tracks whatever this
+    # controller says), so a control tick the loaded machine skips integrates its error never again and
+    # nothing corrects the estimates afterwards. Measured with three busy loops beside the test: 10 %
+    # of the ticks skipped, early, left v_hat at 0.467 and omega_hat at 0.526 (the CI failure of
+    # 0.466 before). The estimates of the run itself are what replay checks exactly.
+    v_hat = states[-1]['v_hat']
+    assert statistics.median(moving[-200:]) == pytest.approx(v_hat, abs=0.005)
+    assert v_hat == pytest.approx(0.5, abs=0.05)

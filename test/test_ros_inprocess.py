@@ -268,8 +268,9 @@ def test_unguarded_law_at_w_bar_zero_brakes_instead_of_dividing_by_zero(probe):
 
 
 def test_guarded_law_at_w_bar_zero_drives_on(probe):
-    # The counterpart of the test above: the same state, the default law, u1 = 0.5 m/s.
-    probe.add(ControllerNode, params={'estimator.v_hat0': 0.5})
+    # The counterpart of the test above: the same state, the default law, u1 = 0.5 m/s. The feed
+    # re-stamps one frozen pose, which the commands sent contradict: the law alone, no prediction.
+    probe.add(ControllerNode, params={'estimator.v_hat0': 0.5, 'latency_compensation': False})
     probe.watch_controller()
     probe.feed(robot=REFERENCE_POSE)
     assert probe.spin_until(lambda: probe.states and probe.states[-1]['inputs_fresh'] == 1.0, 15.0)

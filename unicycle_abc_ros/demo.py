@@ -405,7 +405,13 @@ def run(args: argparse.Namespace) -> int:
     from rclpy.qos import DurabilityPolicy, QoSProfile
     from std_msgs.msg import String
 
-    from unicycle_abc_ros.contract import DEFAULT_RECORD_TOPICS, TOPIC_CONTROLLER_CONFIG, TOPIC_ODOM, TOPIC_REFERENCE
+    from unicycle_abc_ros.contract import (
+        DEFAULT_RECORD_TOPICS,
+        TOPIC_CONTROLLER_CONFIG,
+        TOPIC_GROUND_TRUTH,
+        TOPIC_ODOM,
+        TOPIC_REFERENCE,
+    )
 
     # This process is a participant too (the domain probe, the observer): local before anything starts.
     for key, val in child_env(0).items():
@@ -469,8 +475,10 @@ def run(args: argparse.Namespace) -> int:
         if sim:
             spin_until(lambda: node.count_publishers(TOPIC_REFERENCE) > 0, 60.0, 'the reference node')
         if any(c.name == 'recorder' for c in children):
-            # Every topic whose publisher is up, before time starts (odom: the plant waits for it).
-            topics = [t for t in DEFAULT_RECORD_TOPICS if t != TOPIC_ODOM and (sim or t != TOPIC_REFERENCE)]
+            # Every topic whose publisher is up before time starts. The plant's are not: it holds time
+            # at 0 until odom has the recorder among its subscribers (ground_truth comes with it).
+            later = {TOPIC_ODOM, TOPIC_GROUND_TRUTH} | (set() if sim else {TOPIC_REFERENCE})
+            topics = [t for t in DEFAULT_RECORD_TOPICS if t not in later]
             spin_until(lambda: _recorder_subscribed(node, topics), 60.0, 'the recorder to subscribe')
         children.append(ChildProcess(plant if sim else reference, env, log_dir))
         spin_until(lambda: observer.t0_ns is not None, 60.0, 'the first reference sample')
