@@ -54,7 +54,8 @@ _COV_TWIST = np.diag([1e-6, 1e12, 1e12, 1e12, 1e12, 1e-6]).ravel()
 
 
 class RunBagWriter:
-    """Writes one closed-loop run: odom, reference, cmd_vel, wheel_speeds, controller_state, controller_config.
+    """Writes one closed-loop run: odom, reference, cmd_vel, wheel_speeds, controller_state, controller_config
+    and, from a simulated plant, ground_truth.
 
     Use as ``w = RunBagWriter(path); ...; w.close()``. The directory must not exist: runs
     are never overwritten.
@@ -112,6 +113,11 @@ class RunBagWriter:
         """Odometry stamped ``t_ns``, logged at ``log_ns`` (its arrival; default: the stamp)."""
         msg = self._odometry(t_ns, pose, twist, contract.CHILD_FRAME)
         self._write(contract.TOPIC_ODOM, t_ns if log_ns is None else log_ns, msg, 'nav_msgs/msg/Odometry')
+
+    def ground_truth(self, t_ns: int, pose: Pose2D, twist: Twist2D, log_ns: int | None = None) -> None:
+        """The true pose and body twist stamped ``t_ns`` (the odom layout, child ``base_link``)."""
+        msg = self._odometry(t_ns, pose, twist, contract.CHILD_FRAME)
+        self._write(contract.TOPIC_GROUND_TRUTH, t_ns if log_ns is None else log_ns, msg, 'nav_msgs/msg/Odometry')
 
     def reference(self, t_ns: int, pose: Pose2D, twist: Twist2D, log_ns: int | None = None) -> None:
         msg = self._odometry(t_ns, pose, twist, contract.REFERENCE_CHILD_FRAME)

@@ -66,6 +66,7 @@ def _templates():
         pose, twist = Pose2D(_sentinel(0), _sentinel(1), _SENT_THETA), Twist2D(_sentinel(2), _sentinel(3))
         w.odom(_SENT_T_NS, pose, twist)
         w.reference(_SENT_T_NS, pose, twist)
+        w.ground_truth(_SENT_T_NS, pose, twist)
         w.cmd_vel(_SENT_T_NS, twist)
         w.wheel_speeds(_SENT_T_NS, WheelSpeeds(_sentinel(4), _sentinel(5)))
         w.controller_state(_SENT_T_NS, [_sentinel(10 + i) for i in range(n_state)])
@@ -84,6 +85,7 @@ def _templates():
     fields = {
         'odom': odom,
         'reference': odom,
+        'ground_truth': odom,
         'cmd_vel': [d(_sentinel(2), 'v'), d(_sentinel(3), 'omega')],
         'wheel_speeds': [*stamp, d(_sentinel(4), 'left'), d(_sentinel(5), 'right')],
         'controller_state': [*stamp, *(d(_sentinel(10 + i), f's{i}') for i in range(n_state))],
@@ -130,6 +132,8 @@ def _columns(result) -> dict[str, dict[str, np.ndarray]]:
         'odom': {**stamp, 'x': result['x'], 'y': result['y'], 'qz': qz, 'qw': qw, 'v': prev_v, 'omega': prev_w},
         'reference': {**stamp, 'x': result['x_r'], 'y': result['y_r'], 'qz': rqz, 'qw': rqw, 'v': result['v_r'],
                       'omega': result['omega_r']},
+        # The ideal base: the truth is the odometry, its twist the command applied over the last step.
+        'ground_truth': {**stamp, 'x': result['x'], 'y': result['y'], 'qz': qz, 'qw': qw, 'v': prev_v, 'omega': prev_w},
         'cmd_vel': {'v': v, 'omega': w},
         'wheel_speeds': {**stamp, 'left': result['wheel_left'], 'right': result['wheel_right']},
         'controller_state': {**stamp, **{f's{i}': state[n] for i, n in enumerate(contract.CONTROLLER_STATE_FIELDS)}},
@@ -149,7 +153,7 @@ def write_run_bag_fast(result, path: Path, block: int = 20_000) -> int:
     cols = _columns(result)
     sc = result.scenario
     writer = RawWriter(path)
-    order = ('odom', 'reference', 'cmd_vel', 'wheel_speeds', 'controller_state')  # write_bag's order per row
+    order = ('odom', 'reference', 'ground_truth', 'cmd_vel', 'wheel_speeds', 'controller_state')  # write_bag's order per row
     n = len(cols['t_ns']['t_ns'])
     count = 1
     try:
@@ -306,7 +310,7 @@ def bench_analysis(smoke: bool = False) -> list[Figure]:
     with tempfile.TemporaryDirectory(prefix='bench_analysis_') as tmp:
         root = Path(tmp)
         check, _ = _simulate(check_s)
-        n_check = 5 * len(check.data) + 1
+        n_check = 6 * len(check.data) + 1  # six topics per step (ground_truth among them), and the config
         t0 = time.perf_counter()
         write_bag(check, root / 'check_ref')
         ref_rate = n_check / (time.perf_counter() - t0)

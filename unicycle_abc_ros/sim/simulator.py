@@ -70,6 +70,10 @@ class SimResult:
     stopped: str = ''  # why the run ended early, or '' if it ran to the end
     odometry: np.ndarray | None = None  # (n, len(MESSAGE_COLUMNS)): the odometry messages, as they arrived
     references: np.ndarray | None = None  # the same for the reference
+    #: (steps, len(MESSAGE_COLUMNS)): the plant's truth at each step time t_k, as the plant node
+    #: publishes it on ``ground_truth``: stamp = arrival = t_k, the true pose (the columns x, y,
+    #: theta) and the true body twist over the step that ended at t_k (zero at t = 0).
+    ground_truth: np.ndarray | None = None
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.data[:, _COL[name]]
@@ -102,6 +106,7 @@ def simulate(scenario: Scenario) -> SimResult:
     # Before its first step the base reports where it stands, at rest.
     readings = [OdometryReading(0.0, scenario.plant.odometry.latency, plant.pose, _ZERO)]
     rows = []
+    truth = []
     stopped = ''
     for k in range(steps):
         t = k * dt
@@ -141,12 +146,14 @@ def simulate(scenario: Scenario) -> SimResult:
         if timing_row[0] == 0.0:
             law = (*_ZERO_LAW[:5], *est, 0.0)
         rows.append((t, *plant.pose, *ref.pose, *ref.twist, *err, *cmd, *wheels, *law, scale, adapted, *timing_row))
+        truth.append((t, t, *plant.pose, *plant.twist))
         plant.command(cmd, t)
         plant.step(t, dt)
         readings = plant.take_odometry()
     data = np.array(rows, dtype=np.float64).reshape(-1, len(SIGNALS))
     odometry, references = (np.array(messages[n], dtype=np.float64).reshape(-1, len(MESSAGE_COLUMNS)) for n in INPUTS)
-    return SimResult(scenario, data, stopped, odometry, references)
+    ground_truth = np.array(truth, dtype=np.float64).reshape(-1, len(MESSAGE_COLUMNS))
+    return SimResult(scenario, data, stopped, odometry, references, ground_truth)
 
 
 def _ns(seconds: float) -> int:
@@ -224,6 +231,9 @@ def write_bag(result: SimResult, path: Path | str, *, compress: bool = False) ->
 
     Odometry and reference messages are logged at their arrival (their stamp plus the injected delay),
     every step's outputs at the step time, so the bag reads like a recording of the live loop.
+    ``/odom`` holds the odometry messages as the base reported them (:attr:`SimResult.odometry`),
+    ``/ground_truth`` the plant's truth at every step (:attr:`SimResult.ground_truth`; not written
+    when it is None). On an ideal base the two are equal.
     """
     from unicycle_abc_ros.core.types import Pose2D
     from unicycle_abc_ros.rosbag_io import RunBagWriter
@@ -249,9 +259,13 @@ def write_bag(result: SimResult, path: Path | str, *, compress: bool = False) ->
                     write(_ns(m[0]), Pose2D(m[2], m[3], m[4]), Twist2D(m[5], m[6]), log_ns=_ns(m[1]))
                     heads[i] += 1
 
-        for row in result.data:
+        truth = result.ground_truth if result.ground_truth is not None else ()
+        for k, row in enumerate(result.data):
             t_ns = _ns(row[c['t']])
             messages_until(t_ns)
+            if k < len(truth):
+                g = truth[k]
+                writer.ground_truth(_ns(g[0]), Pose2D(g[2], g[3], g[4]), Twist2D(g[5], g[6]), log_ns=_ns(g[1]))
             writer.cmd_vel(t_ns, Twist2D(row[c['v']], row[c['omega']]))
             writer.wheel_speeds(t_ns, WheelSpeeds(row[c['wheel_left']], row[c['wheel_right']]))
             state = {name: row[c[col]] for name, col in _STATE_COLUMNS.items()}
