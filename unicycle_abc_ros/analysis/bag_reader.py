@@ -67,6 +67,7 @@ ROLES = {
     'wheel_speeds': (_JOINT_STATE,),
     'controller_state': (_JOINT_STATE,),
     'controller_config': (_STRING,),
+    'ground_truth': (_ODOMETRY,),
 }
 
 #: One controller_state sample, by field name (see :data:`contract.CONTROLLER_STATE_FIELDS`
@@ -90,13 +91,15 @@ class TopicNames:
     wheel_speeds: str = contract.TOPIC_WHEEL_SPEEDS
     controller_state: str = contract.TOPIC_CONTROLLER_STATE
     controller_config: str = contract.TOPIC_CONTROLLER_CONFIG
+    ground_truth: str = contract.TOPIC_GROUND_TRUTH  # optional: only a simulated plant publishes it
 
     def items(self) -> list[tuple[str, str]]:
         return [(f.name, getattr(self, f.name)) for f in fields(self)]
 
 
 class OdomRecord(NamedTuple):
-    """A nav_msgs/Odometry sample: the robot (role ``odom``) or the reference (role ``reference``)."""
+    """A nav_msgs/Odometry sample: the robot as odometry sees it (role ``odom``), the reference
+    (``reference``), or the robot's true pose and twist (``ground_truth``)."""
 
     log_ns: int  # [ns], bag timestamp (receive time)
     stamp_ns: int  # [ns], header stamp
@@ -359,6 +362,7 @@ class RunReader:
             'wheel_speeds': self._wheels,
             'controller_state': self._state,
             'controller_config': self._config,
+            'ground_truth': self._odom,
         }
         for conn, log_ns, data in self._bag.messages(conns):
             role = by_topic[conn.topic]

@@ -7,6 +7,8 @@
 Writes metrics.json, metrics.csv, fig2..fig6 PNGs and report.md into --out, and prints the
 summary table. With several bags, the table compares them and the figures overlay them.
 Errors are recomputed from odom and reference; the controller's diagnostics are only checked.
+A bag with ground_truth (a simulated plant's true pose) also gets true tracking and the
+odometry's drift; the default topic may be absent, one named with --ground-truth-topic must be there.
 """
 
 from __future__ import annotations
@@ -81,9 +83,13 @@ class Progress:
 
 def analyze_bag(path: Path, label: str, names: TopicNames, options: AnalysisOptions, progress=None) -> RunResult:
     """Open, stream and analyse one bag."""
-    with open_run(path, names) as run:
+    require = ['odom', 'reference']
+    if names.ground_truth != TopicNames().ground_truth:  # named on purpose: then it must be there
+        require.append('ground_truth')
+    with open_run(path, names, require) as run:
         configs = read_configs(run) if 'controller_config' in run.topics else []
-        roles = [r for r in ('odom', 'reference', 'cmd_vel', 'wheel_speeds', 'controller_state') if r in run.topics]
+        roles = [r for r in ('odom', 'reference', 'cmd_vel', 'wheel_speeds', 'controller_state', 'ground_truth')
+                 if r in run.topics]  # fmt: skip
         expected = {r: run.count([r]) for r in roles}
         analyzer = RunAnalyzer(label, expected=expected, configs=configs, options=options)
         for role, rec in run.records(roles, progress=progress):

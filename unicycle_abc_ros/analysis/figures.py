@@ -4,7 +4,9 @@ Each ``plot_*`` function draws onto a matplotlib ``Axes`` that the caller owns a
 ``show()``. :func:`write_paper_figures` composes them into PNG files with matplotlib's
 object API (no pyplot, so no global figure state), on the Agg canvas.
 
-As in the paper, the robot is a solid line and the reference a dashed one.
+As in the paper, the robot is a solid line and the reference a dashed one. Where a run has ground
+truth, Figures 2 and 4 add the true error and the true path as dotted lines: the solid ones are
+what odometry sees.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from unicycle_abc_ros.analysis.metrics import TRACK_COLUMNS, RunResult
+from unicycle_abc_ros.analysis.metrics import TRACK_COLUMNS, TRUTH_COLUMNS, RunResult
 
 __all__ = [
     'FIGURES',
@@ -30,12 +32,13 @@ __all__ = [
 ]
 
 _C = {name: i for i, name in enumerate(TRACK_COLUMNS)}
+_G = {name: i for i, name in enumerate(TRUTH_COLUMNS)}
 
 #: File name and caption of each figure, numbered as in the paper.
 FIGURES = {
-    'fig2_errors.png': 'Figure 2: tracking errors x_e, y_e and theta_e',
+    'fig2_errors.png': 'Figure 2: tracking errors x_e, y_e and theta_e (as odometry sees them; true: dotted)',
     'fig3_states.png': 'Figure 3: x, y and theta of the robot (solid) and the reference (dashed)',
-    'fig4_path.png': 'Figure 4: reference path (dashed) and robot path (solid) in the plane',
+    'fig4_path.png': 'Figure 4: reference path (dashed) and robot path (solid; true: dotted) in the plane',
     'fig5_inputs.png': 'Figure 5: control inputs u1 = v and u2 = omega',
     'fig6_estimates.png': 'Figure 6: estimates omega_hat_r and v_hat_r against the true values (dashed)',
 }
@@ -58,11 +61,21 @@ def _legend(ax: Axes) -> None:
         ax.legend(loc='best', fontsize='small')
 
 
+def _truth(run: RunResult) -> np.ndarray | None:
+    return run.series.truth if len(run.series.truth) else None
+
+
 def plot_error(ax: Axes, runs: Sequence[RunResult], component: str) -> None:
-    """Figure 2: one error component (``x_e``, ``y_e`` or ``theta_e``) against time."""
+    """Figure 2: one error component (``x_e``, ``y_e`` or ``theta_e``) against time.
+
+    Solid: the error as odometry sees it; dotted, where the run has ground truth: the true error.
+    """
     for i, run in enumerate(runs):
         tr = run.series.track
         ax.plot(tr[:, _C['t']], tr[:, _C[component]], color=_color(i), label=run.label)
+        g = _truth(run)
+        if g is not None:
+            ax.plot(g[:, _G['t']], g[:, _G[component]], ':', color=_color(i), label=f'{run.label} true')
     ax.axhline(0.0, color='0.6', linewidth=0.8)
     ax.set_xlabel('time [s]')
     ax.set_ylabel(_ERROR_LABELS[component])
@@ -86,7 +99,7 @@ def plot_tracking(ax: Axes, runs: Sequence[RunResult], axis: str) -> None:
 
 
 def plot_path(ax: Axes, runs: Sequence[RunResult]) -> None:
-    """Figure 4: the robot's path (solid) and the reference path (dashed) in the odom frame."""
+    """Figure 4: the robot's path (solid; dotted: the true path, with ground truth) and the reference (dashed)."""
     single = len(runs) == 1
     for i, run in enumerate(runs):
         tr = run.series.track
@@ -95,6 +108,9 @@ def plot_path(ax: Axes, runs: Sequence[RunResult]) -> None:
                 label=f'{run.label} reference')  # fmt: skip
         if len(tr):
             ax.plot(tr[0, _C['x']], tr[0, _C['y']], 'o', color=_color(i), markersize=4)
+        g = _truth(run)
+        if g is not None:
+            ax.plot(g[:, _G['x']], g[:, _G['y']], ':', color=_color(i), label=f'{run.label} true')
     ax.set_xlabel('x [m]')
     ax.set_ylabel('y [m]')
     ax.set_aspect('equal', adjustable='datalim')

@@ -29,6 +29,13 @@ Definitions, for a signal ``e`` sampled at times ``t_0 < ... < t_{N-1}``:
   ``odom_stamp`` the step used: the age of the odometry each command was computed from;
 - steady state: ``steady_position_rms_m`` is the RMS of the position error over the last
   ``steady_window_s`` (10 s) of the run;
+- ground truth (only when the bag has ``ground_truth``, from a simulated plant): ``errors`` and
+  ``settling`` are tracking *as odometry sees it*; ``true_errors`` and ``true_settling`` are the same
+  metrics of the true pose against the reference, interpolated to each ground-truth stamp exactly
+  as for odom; ``drift`` is how far odometry is from the truth at each odom stamp (the truth
+  interpolated there; exact where the stamps coincide): ``position_m`` the distance,
+  ``heading_rad`` the wrapped heading difference, each RMS and max, and ``final_m`` the last
+  distance. A bag without ground truth has none of these three blocks;
 - diagnostics: the controller's reported error is compared (``time_aligned``) with the error
   rebuilt here at the step's own instant (its stamp: robot and reference interpolated there), and,
   for steps that predicted nothing (``odom_prediction = reference_prediction = 0``), with the error
@@ -66,6 +73,7 @@ from unicycle_abc_ros.errors import BagError, ConfigError
 
 __all__ = [
     'TRACK_COLUMNS',
+    'TRUTH_COLUMNS',
     'AnalysisOptions',
     'Decimator',
     'Moments',
@@ -74,12 +82,15 @@ __all__ = [
     'RunSeries',
     'SettlingTracker',
     'SignalStats',
+    'TrackingStats',
     'flatten',
 ]
 
 #: Columns of :attr:`RunSeries.track`: time [s], robot pose, reference pose (angles unwrapped
 #: for plotting), the independently computed errors, and the reference twist.
 TRACK_COLUMNS = ('t', 'x', 'y', 'theta', 'x_r', 'y_r', 'theta_r', 'x_e', 'y_e', 'theta_e', 'v_r', 'omega_r')
+#: Columns of :attr:`RunSeries.truth`: time [s], the true pose (theta unwrapped) and the true error.
+TRUTH_COLUMNS = ('t', 'x', 'y', 'theta', 'x_e', 'y_e', 'theta_e')
 
 _NS = 1e-9
 
@@ -164,6 +175,48 @@ class SettlingTracker:
         return self._settled_at - self._t0
 
 
+class TrackingStats:
+    """The error metrics of one pose stream against the reference: per-signal stats, settling, steady state."""
+
+    def __init__(self, opt: AnalysisOptions) -> None:
+        self._window_s = opt.steady_window_s
+        self._stats = {k: SignalStats() for k in ('x_e_m', 'y_e_m', 'theta_e_rad', 'position_m')}
+        self._recent_pos: deque[tuple[float, float]] = deque()  # (t, position error^2) over the steady window
+        self._settle_pos = SettlingTracker(opt.band_position_m)
+        self._settle_head = SettlingTracker(opt.band_heading_rad)
+        self._bands = (opt.band_position_m, opt.band_heading_rad)
+
+    def add(self, t: float, e: TrackingError) -> None:
+        pos = math.hypot(e.x_e, e.y_e)
+        st = self._stats
+        st['x_e_m'].add(t, e.x_e)
+        st['y_e_m'].add(t, e.y_e)
+        st['theta_e_rad'].add(t, e.theta_e)
+        st['position_m'].add(t, pos)
+        recent = self._recent_pos
+        recent.append((t, pos * pos))
+        while recent and recent[0][0] < t - self._window_s:
+            recent.popleft()
+        self._settle_pos.add(t, pos)
+        self._settle_head.add(t, e.theta_e)
+
+    def errors(self) -> dict:
+        recent = self._recent_pos
+        return {
+            **{k: v.result() for k, v in self._stats.items()},
+            'steady_window_s': self._window_s,
+            'steady_position_rms_m': math.sqrt(sum(e for _, e in recent) / len(recent)) if recent else None,
+        }
+
+    def settling(self) -> dict:
+        return {
+            'band_position_m': self._bands[0],
+            'band_heading_rad': self._bands[1],
+            'position_s': self._settle_pos.result(),
+            'heading_s': self._settle_head.result(),
+        }
+
+
 class Moments:
     """Running mean, population standard deviation, min and max (Welford)."""
 
@@ -223,6 +276,7 @@ class RunSeries(NamedTuple):
     commands: np.ndarray  # t [s], u1 [m/s], u2 [rad/s], on the loop clock
     estimates: np.ndarray  # t [s], v_hat [m/s], omega_hat [rad/s]
     wheels: np.ndarray  # t [s], left [rad/s], right [rad/s]
+    truth: np.ndarray = np.empty((0, len(TRUTH_COLUMNS)))  # columns TRUTH_COLUMNS; no rows without ground truth
 
 
 class RunResult(NamedTuple):
@@ -287,10 +341,7 @@ class RunAnalyzer:
         self._unaligned = 0
         self._nonmonotonic_odom = 0
         self._last_odom_stamp: int | None = None
-        self._stats = {k: SignalStats() for k in ('x_e_m', 'y_e_m', 'theta_e_rad', 'position_m')}
-        self._recent_pos: deque[tuple[float, float]] = deque()  # (t, position error^2) over the steady window
-        self._settle_pos = SettlingTracker(self.opt.band_position_m)
-        self._settle_head = SettlingTracker(self.opt.band_heading_rad)
+        self._seen = TrackingStats(self.opt)  # tracking as odometry sees it
         self._unwrap_robot = _Unwrap()
         self._unwrap_ref = _Unwrap()
         self._track = Decimator(len(TRACK_COLUMNS), expected.get('odom', 0), mp)
@@ -325,6 +376,22 @@ class RunAnalyzer:
         self._aligned_diff = [0.0, 0.0, 0.0]
         self._aligned_checked = 0
 
+        # Ground truth, when the bag has it: true tracking, and the odometry's drift from the truth.
+        self._has_truth = expected.get('ground_truth', 0) > 0
+        self._truth_count = 0
+        self._truth_aligned = 0
+        self._truth_unaligned = 0
+        self._true = TrackingStats(self.opt)
+        self._truth = StampIndex[Pose2D]()
+        self._pending_truth: deque[OdomRecord] = deque()  # waiting for the reference to bracket them
+        self._pending_drift: deque[OdomRecord] = deque()  # odom waiting for the truth to bracket it
+        self._drift_pos = SignalStats()
+        self._drift_head = SignalStats()
+        self._drift_final: float | None = None
+        self._drift_unmatched = 0
+        self._unwrap_truth = _Unwrap()
+        self._truth_track = Decimator(len(TRUTH_COLUMNS), expected.get('ground_truth', 0), mp)
+
     # -- feeding ---------------------------------------------------------------------------
 
     def feed(self, role: str, rec) -> None:
@@ -338,6 +405,8 @@ class RunAnalyzer:
             self._on_wheels(rec)
         elif role == 'controller_state':
             self._on_state(rec)
+        elif role == 'ground_truth':
+            self._on_truth(rec)
         # controller_config was read up front (``configs``)
 
     def _t(self, ns: int) -> float:
@@ -359,6 +428,9 @@ class RunAnalyzer:
         self._pending_odom.append(rec)
         self._drain_odom(final=False)
         self._drain_states(final=False)
+        if self._has_truth:
+            self._pending_drift.append(rec)
+            self._drain_drift(final=False)
 
     def _on_reference(self, rec: OdomRecord) -> None:
         self.counts['reference'] += 1
@@ -368,46 +440,48 @@ class RunAnalyzer:
             self._ref_twist_known = True
         self._drain_odom(final=False)
         self._drain_states(final=False)
+        self._drain_truth(final=False)
 
     def _drain_odom(self, final: bool) -> None:
+        self._unaligned += self._align_with_reference(self._pending_odom, final, self._error_sample)
+
+    def _drain_truth(self, final: bool) -> None:
+        self._truth_unaligned += self._align_with_reference(self._pending_truth, final, self._truth_sample)
+
+    def _align_with_reference(self, pending: deque[OdomRecord], final: bool, sample) -> int:
+        """Call ``sample(rec, ref_pose, ref_twist)`` for each pending record the reference now brackets.
+
+        Returns how many records were given up (outside the reference's time span).
+        """
         hold_ns = round(self.opt.hold_reference_s * 1e9)
-        while self._pending_odom:
-            rec = self._pending_odom[0]
+        lost = 0
+        while pending:
+            rec = pending[0]
             s = rec.stamp_ns
             latest = self._ref.latest
             if latest is None or s > latest[0]:
-                overflow = len(self._pending_odom) > _PENDING_CAP
+                overflow = len(pending) > _PENDING_CAP
                 if not (final or overflow):
-                    return
-                self._pending_odom.popleft()
+                    return lost
+                pending.popleft()
                 if latest is not None and s - latest[0] <= hold_ns:
-                    self._error_sample(rec, *latest[1])  # hold the last reference briefly (ZOH)
+                    sample(rec, *latest[1])  # hold the last reference briefly (ZOH)
                 else:
-                    self._unaligned += 1
+                    lost += 1
                 continue
-            self._pending_odom.popleft()
+            pending.popleft()
             br = self._ref.bracket(s)
             if br is None:  # before the first reference sample
-                self._unaligned += 1
+                lost += 1
                 continue
             k0, (p0, w0), k1, (p1, w1) = br
-            self._error_sample(rec, interpolate_pose(k0, p0, k1, p1, s), interpolate_twist(k0, w0, k1, w1, s))
+            sample(rec, interpolate_pose(k0, p0, k1, p1, s), interpolate_twist(k0, w0, k1, w1, s))
+        return lost
 
     def _error_sample(self, rec: OdomRecord, ref_pose: Pose2D, ref_twist: Twist2D) -> None:
         e = tracking_error(rec.pose, ref_pose)
         t = self._t(rec.stamp_ns)
-        pos = math.hypot(e.x_e, e.y_e)
-        st = self._stats
-        st['x_e_m'].add(t, e.x_e)
-        st['y_e_m'].add(t, e.y_e)
-        st['theta_e_rad'].add(t, e.theta_e)
-        st['position_m'].add(t, pos)
-        recent = self._recent_pos
-        recent.append((t, pos * pos))
-        while recent and recent[0][0] < t - self.opt.steady_window_s:
-            recent.popleft()
-        self._settle_pos.add(t, pos)
-        self._settle_head.add(t, e.theta_e)
+        self._seen.add(t, e)
         self._err.add(rec.stamp_ns, e)
         self._aligned += 1
         self._track.add((
@@ -415,6 +489,46 @@ class RunAnalyzer:
             ref_pose.x, ref_pose.y, self._unwrap_ref(ref_pose.theta),
             e.x_e, e.y_e, e.theta_e, ref_twist.v, ref_twist.omega,
         ))  # fmt: skip
+
+    def _on_truth(self, rec: OdomRecord) -> None:
+        self._has_truth = True
+        self._truth_count += 1
+        self._truth.add(rec.stamp_ns, rec.pose)
+        self._pending_truth.append(rec)
+        self._drain_truth(final=False)
+        self._drain_drift(final=False)
+
+    def _truth_sample(self, rec: OdomRecord, ref_pose: Pose2D, ref_twist: Twist2D) -> None:
+        e = tracking_error(rec.pose, ref_pose)
+        t = self._t(rec.stamp_ns)
+        self._true.add(t, e)
+        self._truth_aligned += 1
+        p = rec.pose
+        self._truth_track.add((t, p.x, p.y, self._unwrap_truth(p.theta), e.x_e, e.y_e, e.theta_e))
+
+    def _drain_drift(self, final: bool) -> None:
+        """Odometry against the truth at each odom stamp (the truth interpolated there, if it brackets it)."""
+        pending = self._pending_drift
+        while pending:
+            rec = pending[0]
+            latest = self._truth.latest_key
+            if latest is None or rec.stamp_ns > latest:
+                if not (final or len(pending) > _PENDING_CAP):
+                    return
+                pending.popleft()
+                self._drift_unmatched += 1
+                continue
+            pending.popleft()
+            br = self._truth.bracket(rec.stamp_ns)
+            if br is None:  # before the first ground-truth sample
+                self._drift_unmatched += 1
+                continue
+            truth = interpolate_pose(*br, rec.stamp_ns)
+            t = self._t(rec.stamp_ns)
+            d = math.hypot(rec.pose.x - truth.x, rec.pose.y - truth.y)
+            self._drift_pos.add(t, d)
+            self._drift_head.add(t, wrap_angle(rec.pose.theta - truth.theta))
+            self._drift_final = d
 
     def _on_command(self, rec: CommandRecord) -> None:
         self.counts['cmd_vel'] += 1
@@ -544,6 +658,8 @@ class RunAnalyzer:
         self._time_commands(None)
         self._drain_odom(final=True)
         self._drain_states(final=True)
+        self._drain_truth(final=True)
+        self._drain_drift(final=True)
         if self._aligned == 0:
             msg = (
                 f'{bag or self.label}: no odom sample could be aligned with a reference sample '
@@ -582,19 +698,8 @@ class RunAnalyzer:
                 'odom_unaligned': self._unaligned,
                 'odom_stamps_not_increasing': self._nonmonotonic_odom,
             },
-            'errors': {
-                **{k: v.result() for k, v in self._stats.items()},
-                'steady_window_s': self.opt.steady_window_s,
-                'steady_position_rms_m': math.sqrt(sum(e for _, e in self._recent_pos) / len(self._recent_pos))
-                if self._recent_pos
-                else None,
-            },
-            'settling': {
-                'band_position_m': self.opt.band_position_m,
-                'band_heading_rad': self.opt.band_heading_rad,
-                'position_s': self._settle_pos.result(),
-                'heading_s': self._settle_head.result(),
-            },
+            'errors': self._seen.errors(),
+            'settling': self._seen.settling(),
             'effort': {
                 'u1_sq_integral': self._effort[0] if self.counts['cmd_vel'] else None,
                 'u2_sq_integral': self._effort[1] if self.counts['cmd_vel'] else None,
@@ -635,8 +740,27 @@ class RunAnalyzer:
                 else None,
             },
         }
-        series = RunSeries(self._track.array(), self._commands.array(), self._estimates.array(), self._wheels.array())
+        if self._truth_count:
+            metrics['samples'] |= {'ground_truth': self._truth_count, 'ground_truth_aligned': self._truth_aligned,
+                                   'ground_truth_unaligned': self._truth_unaligned}  # fmt: skip
+            metrics['true_errors'] = self._true.errors()
+            metrics['true_settling'] = self._true.settling()
+            metrics['drift'] = self._drift_metrics()
+        series = RunSeries(
+            self._track.array(), self._commands.array(), self._estimates.array(), self._wheels.array(),
+            self._truth_track.array(),
+        )  # fmt: skip
         return RunResult(self.label, metrics, series)
+
+    def _drift_metrics(self) -> dict:
+        pos, head = self._drift_pos.result(), self._drift_head.result()
+        return {
+            'position_m': {'rms': pos['rms'], 'max_abs': pos['max_abs']},
+            'heading_rad': {'rms': head['rms'], 'max_abs': head['max_abs']},
+            'final_m': self._drift_final,
+            'samples': self._drift_pos.n,
+            'odom_unmatched': self._drift_unmatched,
+        }
 
 
 def _reached(latest: int | None, key: int) -> bool:

@@ -28,6 +28,18 @@ KEY_METRICS = (
     ('ISE heading [rad^2 s]', 'errors.theta_e_rad.ise', '.4g'),
     ('settling, position [s]', 'settling.position_s', '.2f'),
     ('settling, heading [s]', 'settling.heading_s', '.2f'),
+    ('true RMS position error [m]', 'true_errors.position_m.rms', '.4g'),
+    ('true max position error [m]', 'true_errors.position_m.max_abs', '.4g'),
+    ('true steady-state RMS position error, last 10 s [m]', 'true_errors.steady_position_rms_m', '.3g'),
+    ('true RMS heading error [rad]', 'true_errors.theta_e_rad.rms', '.4g'),
+    ('true max heading error [rad]', 'true_errors.theta_e_rad.max_abs', '.4g'),
+    ('true IAE position [m s]', 'true_errors.position_m.iae', '.4g'),
+    ('true ISE position [m^2 s]', 'true_errors.position_m.ise', '.4g'),
+    ('true settling, position [s]', 'true_settling.position_s', '.2f'),
+    ('true settling, heading [s]', 'true_settling.heading_s', '.2f'),
+    ('odometry drift from the truth, RMS [m]', 'drift.position_m.rms', '.4g'),
+    ('odometry drift from the truth, max [m]', 'drift.position_m.max_abs', '.4g'),
+    ('odometry heading drift, max [rad]', 'drift.heading_rad.max_abs', '.4g'),
     ('effort int u1^2 dt [m^2/s]', 'effort.u1_sq_integral', '.4g'),
     ('effort int u2^2 dt [rad^2/s]', 'effort.u2_sq_integral', '.4g'),
     ('peak |u1| [m/s]', 'effort.u1_peak', '.4g'),
@@ -125,8 +137,13 @@ def write_report(results: Sequence[RunResult], out_dir: Path, figures: Sequence[
     lines += [f'- **{r.label}**: `{r.metrics["bag"]}`' for r in results]
     lines += ['', '## Comparison' if several else '## Summary', '', summary_table(results, markdown=True), '']
     lines += ['Errors are recomputed from `odom` and `reference` (reference interpolated to each odom stamp), '
-              'not taken from the controller. Definitions: `unicycle_abc_ros/analysis/metrics.py`. '
-              'Every metric is in `metrics.json` and `metrics.csv`.', '']  # fmt: skip
+              'not taken from the controller: this is tracking as odometry sees it. Where a bag has '
+              '`ground_truth` (a simulated plant\'s true pose), the rows marked *true* are the same metrics of '
+              'the true pose against the reference (interpolated to each ground-truth stamp): the true '
+              'tracking; the odometry drift is the distance from odom to the truth at the odom stamps. '
+              'They read \'-\' for a bag without ground truth. Definitions: '
+              '`unicycle_abc_ros/analysis/metrics.py`. Every metric is in `metrics.json` and `metrics.csv`.',
+              '']  # fmt: skip
     lines += ['## Checks', '']
     for r in results:
         lines += _checks(r)
@@ -173,6 +190,16 @@ def _checks(r: RunResult) -> list[str]:
         f' ({s["odom_unaligned"]} odom outside the reference time span), {s["cmd_vel"]} cmd_vel,'
         f' {s["controller_state"]} controller_state.'
     )
+    if 'drift' in m:
+        seen, true, drift = m['errors'], m['true_errors'], m['drift']
+        out.append(
+            f'- Ground truth: {s["ground_truth"]} samples. Position error RMS {_fmt(seen["position_m"]["rms"], ".4g")} m '
+            f'as odometry sees it, {_fmt(true["position_m"]["rms"], ".4g")} m true; steady state (last '
+            f'{seen["steady_window_s"]:g} s) {_fmt(seen["steady_position_rms_m"], ".3g")} m as odometry sees it, '
+            f'{_fmt(true["steady_position_rms_m"], ".3g")} m true. Odometry drift from the truth: '
+            f'RMS {_fmt(drift["position_m"]["rms"], ".3g")} m, max {_fmt(drift["position_m"]["max_abs"], ".3g")} m, '
+            f'heading max {_fmt(drift["heading_rad"]["max_abs"], ".3g")} rad.'
+        )
     if s['odom_stamps_not_increasing']:
         out.append(f'- {s["odom_stamps_not_increasing"]} odom header stamps did not increase.')
     rate = m['timing']['loop_to_receive_clock_rate']
