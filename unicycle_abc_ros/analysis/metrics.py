@@ -311,7 +311,12 @@ _PENDING_CAP = 20_000  # samples that may wait for their partner stream before t
 
 
 class RunAnalyzer:
-    """Streaming analysis of one run. Feed ``(role, record)`` pairs in log-time order, then :meth:`finish`."""
+    """Streaming analysis of one run. Feed ``(role, record)`` pairs in log-time order, then :meth:`finish`.
+
+    ``expected`` holds the message count of each role (it sizes the decimated series); a
+    ``ground_truth`` count above 0 also has odom messages kept for the drift until the truth
+    brackets them (from the first ground-truth record on, otherwise).
+    """
 
     def __init__(
         self,
