@@ -4,20 +4,20 @@ rosbag2_bagfile_information:
   custom_data:
     recorder: unicycle_abc_ros recorder
   duration:
-    nanoseconds: 16851923471
+    nanoseconds: 20607677105
   files:
   - duration:
-      nanoseconds: 16851923471
-    message_count: 15011
-    path: run_20261213_145828.mcap
+      nanoseconds: 20607677105
+    message_count: 18013
+    path: run_20261216_060750.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797173908769882517
-  message_count: 15011
+      nanoseconds_since_epoch: 1797401270466865919
+  message_count: 18013
   relative_file_paths:
-  - run_20261213_145828.mcap
+  - run_20261216_060750.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797173908769882517
+    nanoseconds_since_epoch: 1797401270466865919
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 3002
@@ -138,6 +138,29 @@ rosbag2_bagfile_information:
   - message_count: 3002
     topic_metadata:
       name: /odom
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 0
+        durability: volatile
+        history: unknown
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
+      serialization_format: cdr
+      type: nav_msgs/msg/Odometry
+      type_description_hash: 
+        RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
+  - message_count: 3002
+    topic_metadata:
+      name: /ground_truth
       offered_qos_profiles:
       - avoid_ros_namespace_conventions: false
         deadline:
