@@ -19,8 +19,9 @@ $(STAMP): requirements.txt setup.py package.xml
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
 	touch $(STAMP)
 
+# make demo BASE=turtlebot3_burger runs that base profile (and its scenario_<BASE>_circle, if any).
 demo: $(STAMP)
-	$(PY) -m unicycle_abc_ros.demo --record bags
+	$(PY) -m unicycle_abc_ros.ros.demo --record bags $(if $(BASE),--base $(BASE))
 
 test: $(STAMP)
 	$(PY) -m pytest

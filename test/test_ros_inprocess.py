@@ -25,7 +25,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from unicycle_abc_ros.core import Pose2D, TrackingError, Twist2D, robot_pose_from_error
-from unicycle_abc_ros.demo import TrackingObserver
+from unicycle_abc_ros.ros.demo import TrackingObserver
 from unicycle_abc_ros.ros.controller_node import ControllerNode
 from unicycle_abc_ros.ros.conversions import (
     controller_state_from_msg,

@@ -27,7 +27,7 @@ from ros_harness import NodeProcess, next_domain_id, release_domain_id, ros_env
 from std_msgs.msg import String
 
 from unicycle_abc_ros.core import Pose2D, TrackingError, Twist2D, integrate_unicycle, robot_pose_from_error
-from unicycle_abc_ros.demo import PAPER, TrackingObserver
+from unicycle_abc_ros.ros.demo import PAPER, TrackingObserver
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -318,7 +318,7 @@ def test_two_namespaced_loops_on_one_domain_do_not_interfere(spawn, domain_id):
 
 
 def test_demo_runs_the_paper_loop_and_reports_convergence(domain_id, capsys):
-    from unicycle_abc_ros.demo import main
+    from unicycle_abc_ros.ros.demo import main
 
     # 9 s: long enough for the error criterion (from 8 s on), too short for the 1 % estimate
     # criterion (v_hat is about 0.487 at 9 s), so the demo must report that honestly with exit 1.
@@ -343,7 +343,7 @@ def test_demo_bag_is_complete_replays_exactly_and_tracks_like_simulate(domain_id
 
     from unicycle_abc_ros.analysis.bag_reader import open_run
     from unicycle_abc_ros.analysis.replay import replay_bag
-    from unicycle_abc_ros.demo import main
+    from unicycle_abc_ros.ros.demo import main
     from unicycle_abc_ros.sim.scenario import load_scenario
     from unicycle_abc_ros.sim.simulator import simulate, steady_rms_position
 

@@ -4,6 +4,8 @@ No mathematics lives here. :mod:`.conversions` is the only module that converts 
 from core types; :mod:`.params` generates every parameter declaration from the core dataclasses.
 Each node module has one node class, importable so that tests and a composed executor can host
 several nodes in one process, and a ``main(args=None)`` that only wires things together.
+:mod:`.demo` is the one module here that is not a node: ``make demo``, which starts the nodes as
+processes and observes them over DDS.
 """
 
 from __future__ import annotations

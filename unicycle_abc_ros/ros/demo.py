@@ -87,17 +87,11 @@ PAPER = _Paper()
 # --- environment and processes -------------------------------------------------------------------
 
 def dds_profile() -> Path | None:
-    """The loopback-only Fast DDS profile: next to the sources, or in the installed share/."""
-    here = Path(__file__).resolve().parents[1] / 'config' / 'fastdds_localhost.xml'
-    if here.is_file():
-        return here
-    try:
-        from ament_index_python.packages import get_package_share_directory
+    """The loopback-only Fast DDS profile (checkout, colcon install or ament index), if it is there."""
+    from unicycle_abc_ros.dds import profile_path
 
-        shared = Path(get_package_share_directory('unicycle_abc_ros')) / 'config' / 'fastdds_localhost.xml'
-    except (ImportError, LookupError, ValueError):
-        return None
-    return shared if shared.is_file() else None
+    path = profile_path()
+    return path if path.is_file() else None
 
 
 def child_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:
@@ -356,39 +350,97 @@ class TrackingObserver:
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog='demo',
-        description="Run the paper's scenario as a live closed loop: plant, reference and controller "
-        'as separate node processes over DDS, then print the converged errors and estimates.',
+        description="Run a scenario (default: the paper's) as a live closed loop: plant, reference and "
+        'controller as separate node processes over DDS, then print the converged errors and estimates.',
     )
-    p.add_argument('--duration', type=float, default=30.0, help='reference time to run [s] (default 30)')
+    p.add_argument('--scenario', help="scenario name or YAML path (default: paper; with --base B: B's "
+                   "scenario_<B>_circle if there is one)")  # fmt: skip
+    p.add_argument('--base', help='base profile of the simulated plant (config/base_<name>.yaml), e.g. turtlebot3_burger')
+    p.add_argument('--duration', type=float, help="reference time to run [s] (default: the scenario's)")
     p.add_argument('--real-time', action='store_true', help='run on the wall clock instead of lockstep sim time')
-    p.add_argument('--law', default='adaptive', help='controller law (default adaptive)')
+    p.add_argument('--law', help="controller law (default: the scenario's, adaptive)")
     p.add_argument('--record', metavar='DIR', type=Path, help='also record the run under DIR (needs the recorder)')
     p.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID to use (default: a free one)')
     p.add_argument('--timeout', type=float, default=None, help='wall-clock limit [s] (default: generous)')
     return p
 
 
-def loop_processes(args: argparse.Namespace, readers: int) -> tuple[ProcessSpec, ProcessSpec, ProcessSpec]:
-    """plant, reference and controller of the paper scenario, for lockstep or real time.
+def demo_scenario(args: argparse.Namespace):
+    """The scenario the demo runs: ``--scenario``, with ``--base`` and ``--law`` applied."""
+    import dataclasses
+
+    from unicycle_abc_ros.paths import config_dir
+    from unicycle_abc_ros.sim.scenario import load_base, load_scenario
+
+    name = args.scenario
+    if name is None:
+        own = f'{args.base}_circle' if args.base else ''
+        name = own if own and (config_dir() / f'scenario_{own}.yaml').is_file() else 'paper'
+    scenario = load_scenario(name)
+    if args.base:
+        scenario = dataclasses.replace(scenario, plant=load_base(args.base), base=args.base)
+    if args.law:
+        scenario = dataclasses.replace(scenario, controller=dataclasses.replace(scenario.controller, law=args.law))
+    return scenario
+
+
+def _ros_value(val: object) -> str:
+    """A value as ``-p name:=value`` writes it (YAML): floats keep every digit, infinities are ``.inf``."""
+    if isinstance(val, bool):
+        return str(val).lower()
+    if isinstance(val, float):
+        return ('.inf' if val > 0 else '-.inf') if math.isinf(val) else repr(val)
+    return str(val)
+
+
+def _changed(obj: object, default: object, prefix: str = '') -> list[str]:
+    """``-p`` arguments for every leaf field of dataclass ``obj`` that differs from ``default``'s."""
+    import dataclasses
+
+    out = []
+    for f in dataclasses.fields(obj):
+        val, ref = getattr(obj, f.name), getattr(default, f.name)
+        name = prefix + f.name
+        if dataclasses.is_dataclass(val):
+            out += _changed(val, ref, name + '.')
+        elif isinstance(val, tuple) and hasattr(val, '_fields'):
+            out += [a for sub, v, r in zip(val._fields, val, ref, strict=True) if v != r
+                    for a in ('-p', f'{name}.{sub}:={_ros_value(v)}')]  # fmt: skip
+        elif val != ref:
+            out += ['-p', f'{name}:={_ros_value(val)}']
+    return out
+
+
+def loop_processes(args: argparse.Namespace, readers: int, scenario=None) -> tuple[ProcessSpec, ProcessSpec, ProcessSpec]:
+    """plant, reference and controller of ``scenario`` (default: the paper's), for lockstep or real time.
 
     ``readers``: subscribers of odom and of reference (the controller, the observer, recorders)
     that must be matched before the loop's time starts.
     """
-    start = robot_pose_from_error(PAPER.reference_start, PAPER.initial_error)
+    import dataclasses
+
+    from unicycle_abc_ros.core.controller import ControllerConfig
+    from unicycle_abc_ros.sim.plant import PlantConfig
+
+    if scenario is None:
+        scenario = demo_scenario(args)
     sim = not args.real_time
     use_sim_time = ['-p', f'use_sim_time:={str(sim).lower()}']
-    plant = ['--ros-args', '-p', f'initial_pose.x:={start.x!r}', '-p', f'initial_pose.y:={start.y!r}']
-    plant += ['-p', f'initial_pose.theta:={start.theta!r}']
+    plant_config = dataclasses.replace(scenario.plant, initial_pose=scenario.robot_start())
+    plant = ['--ros-args', *_changed(plant_config, PlantConfig())]
+    plant += ['-p', f'rate_hz:={_ros_value(float(scenario.rate_hz))}']
     if sim:
         plant += ['-p', 'publish_clock:=true', '-p', 'lockstep_wait_for_reference:=true']
         plant += ['-p', f'lockstep_min_subscribers:={readers}']
-    ref0 = PAPER.reference_start
-    reference = ['--ros-args', *use_sim_time, '-p', 'kind:=circle', '-p', f'v_r:={PAPER.v_r!r}']
-    reference += ['-p', f'omega_r:={PAPER.omega_r!r}', '-p', f'start.x:={ref0.x!r}', '-p', f'start.y:={ref0.y!r}']
+    ref = dict(scenario.reference)
+    reference = ['--ros-args', *use_sim_time, '-p', f'kind:={ref.pop("kind", "circle")}']
+    for key, val in ref.items():
+        name = key.replace('start_', 'start.') if key.startswith('start_') else key
+        reference += ['-p', f'{name}:={_ros_value(float(val))}']
     # In lockstep the plant reads the reference too (lockstep_wait_for_reference).
-    reference += ['-p', f'start.theta:={ref0.theta!r}', '-p', f'min_subscribers:={readers + sim}']
-    controller = ['--ros-args', *use_sim_time, '-p', f'law:={args.law}', '-p', f'gains.k1:={PAPER.k1!r}']
-    controller += ['-p', f'gains.k2:={PAPER.k2!r}', '-p', 'estimator.v_hat0:=0.0', '-p', 'estimator.omega_hat0:=0.0']
+    reference += ['-p', f'rate_hz:={_ros_value(float(scenario.rate_hz))}', '-p', f'min_subscribers:={readers + sim}']
+    controller = ['--ros-args', *use_sim_time, *_changed(scenario.controller, ControllerConfig())]
+    controller += ['-p', f'rate_hz:={_ros_value(float(scenario.rate_hz))}']
     return ProcessSpec('plant', plant), ProcessSpec('reference', reference), ProcessSpec('controller', controller)
 
 
@@ -425,9 +477,17 @@ def run(args: argparse.Namespace) -> int:
     env = child_env(domain_id)
     log_dir = Path(tempfile.mkdtemp(prefix='unicycle_demo_'))
     sim = not args.real_time
+    try:
+        scenario = demo_scenario(args)
+    except UnicycleAbcError as err:
+        print(f'demo: error: {err}', file=sys.stderr, flush=True)
+        return 1
+    if args.duration is None:
+        args.duration = scenario.duration_s
+    base = f', base {scenario.base}' if scenario.base else ''
     print(
-        f'paper scenario, law={args.law}, {"lockstep simulated" if sim else "real"} time, '
-        f'{args.duration:g} s, ROS_DOMAIN_ID={domain_id}; node logs in {log_dir}',
+        f'scenario {scenario.name}{base}, law={scenario.controller.law}, {"lockstep simulated" if sim else "real"} '
+        f'time, {args.duration:g} s, ROS_DOMAIN_ID={domain_id}; node logs in {log_dir}',
         flush=True,
     )
 
@@ -464,7 +524,7 @@ def run(args: argparse.Namespace) -> int:
                 executor.spin_once(timeout_sec=0.05)
 
         extras = extra_processes(args)
-        plant, reference, controller = loop_processes(args, 2 + sum(s.loop_readers for s in extras))
+        plant, reference, controller = loop_processes(args, 2 + sum(s.loop_readers for s in extras), scenario)
         # Lockstep: everything that waits for the clock first, the clock master last, so that
         # time starts with everybody listening. Real time: the reference last, so that it does
         # not run ahead while the others start.
@@ -494,7 +554,8 @@ def run(args: argparse.Namespace) -> int:
             )
             _report(observer)
         summary = observer.summary()
-        code = _print_summary(summary)
+        twist = scenario.make_reference().sample(scenario.duration_s).twist
+        code = _print_summary(summary, twist.v, twist.omega)
     except DemoError as err:
         print(f'error: {err}', file=sys.stderr, flush=True)
     except KeyboardInterrupt:
@@ -598,10 +659,10 @@ def _report(observer: TrackingObserver) -> None:
     )
 
 
-def _print_summary(s: Summary) -> int:
+def _print_summary(s: Summary, v_r: float = PAPER.v_r, omega_r: float = PAPER.omega_r) -> int:
     e = s.max_error_after_settle
-    v_err = abs(s.v_hat - PAPER.v_r) / PAPER.v_r
-    w_err = abs(s.omega_hat - PAPER.omega_r) / PAPER.omega_r
+    v_err = abs(s.v_hat - v_r) / v_r
+    w_err = abs(s.omega_hat - omega_r) / omega_r
     errors_ok = all(x < PAPER.tolerance for x in e)
     estimates_ok = v_err < PAPER.estimate_tolerance and w_err < PAPER.estimate_tolerance
     if math.isnan(e.x_e):
@@ -613,8 +674,8 @@ def _print_summary(s: Summary) -> int:
         )
     print(
         f'\nmax error from {PAPER.settle_s:g} s on (paper: each < {PAPER.tolerance}): {errors}\n'
-        f'final estimates: v_hat = {s.v_hat:.4f} (v_r = {PAPER.v_r}, {100 * v_err:.2f} % off), '
-        f'omega_hat = {s.omega_hat:.4f} (omega_r = {PAPER.omega_r}, {100 * w_err:.2f} % off) '
+        f'final estimates: v_hat = {s.v_hat:.4f} (v_r = {v_r}, {100 * v_err:.2f} % off), '
+        f'omega_hat = {s.omega_hat:.4f} (omega_r = {omega_r}, {100 * w_err:.2f} % off) '
         f'[{"ok" if estimates_ok else "NOT CONVERGED"}]\n'
         f'{s.reference_elapsed_s:.1f} s of loop time in {s.wall_elapsed_s:.1f} s wall '
         f'({s.reference_elapsed_s / s.wall_elapsed_s:.1f}x real time), {s.pairs} samples compared',
