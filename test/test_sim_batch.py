@@ -136,3 +136,81 @@ def test_batch_on_a_real_base_sees_odometry_and_reports_the_truth():
     assert res.max_pos_error_after[0] < 0.02 < res.true_max_pos_error_after[0]
     assert res.true_max_pos_error_after[1] < 0.02
     assert (res.peak_abs_wheel <= 0.22 / 0.033 * 1.02 + 2.84 * 0.08 / 0.033).all()
+
+
+# --- the controller's timing model: latency, rate, staleness ---------------------------------------
+
+
+def _effect_plants():
+    """Bases on which the timing model matters, each with other plant effects on too."""
+    from unicycle_abc_ros.core.limiter import SpeedLimits
+    from unicycle_abc_ros.sim.plant import CalibrationError, OdometryConfig, PlantConfig
+
+    return [
+        # 125 ms latency: not a multiple of the 10 ms step, so each reading waits for the next tick.
+        PlantConfig(odometry=OdometryConfig(latency=0.125)),
+        # 20 Hz odometry 30 ms late, with encoder ticks and a motor lag: ages from 30 to 80 ms.
+        PlantConfig(odometry=OdometryConfig(ticks_per_rev=4096, rate_hz=20.0, latency=0.03), motor_time_constant=0.05),
+        # Everything at once: speed limiter, calibration error, noise, lag, ticks, rate and latency.
+        PlantConfig(
+            linear_limiter=SpeedLimits(max_acceleration=2.0, min_acceleration=-2.0),
+            angular_limiter=SpeedLimits(max_acceleration=3.0, min_acceleration=-3.0),
+            motor_time_constant=0.03, calibration_error=CalibrationError(left_radius=0.01),
+            noise_position_std=0.002, noise_heading_std=0.002, noise_seed=7,
+            odometry=OdometryConfig(ticks_per_rev=1024, rate_hz=30.0, latency=0.02),
+        ),  # fmt: skip
+        # 0.6 s latency: every reading is older than max_prediction_s = 0.5 s, so it brakes throughout.
+        PlantConfig(odometry=OdometryConfig(latency=0.6)),
+    ]
+
+
+@pytest.mark.parametrize(('law', 'compensate'), [('adaptive', True), ('adaptive', False), ('kanayama', True)])
+def test_each_robot_of_a_batch_runs_the_scalar_timing_model_on_a_real_base(law, compensate):
+    from unicycle_abc_ros.sim.scenario import ScenarioTiming
+
+    plants = _effect_plants()
+    n, duration = len(plants), 6.0
+    sc = load_scenario('paper')
+    e0 = np.tile(list(sc.initial_error), (n, 1))
+    spec = BatchSpec(np.full(n, 1.25), np.full(n, 3.5), e0, np.full(n, 0.5), np.full(n, 0.6), law=law,
+                     duration_s=duration, plant=plants, latency_compensation=compensate,
+                     steady_window_s=2.0)  # fmt: skip
+    res = simulate_batch(spec)
+    for i, plant in enumerate(plants):
+        one = dataclasses.replace(
+            sc, plant=plant, duration_s=duration, timing=ScenarioTiming(latency_compensation=compensate),
+            controller=dataclasses.replace(sc.controller, law=law),
+        )  # fmt: skip
+        s = simulate(one)
+        true = s.true_error()
+        assert res.final_error[i] == pytest.approx([s['x_e'][-1], s['y_e'][-1], s['theta_e'][-1]], abs=1e-9)
+        assert res.true_final_error[i] == pytest.approx(true[-1], abs=1e-9)
+        late = s['t'] >= s['t'][-1] - 2.0 + 1e-9
+        # The scalar records the estimates a step used (before its update): those of the window's first step.
+        first = np.argmax(late)
+        assert res.estimates_at_window_start[i] == pytest.approx([s['v_hat'][first], s['omega_hat'][first]], abs=1e-9)
+        assert res.braked_steps[i] == np.sum(s['inputs_fresh'] == 0.0)
+        assert res.iae_true_position[i] == pytest.approx(np.sum(np.hypot(true[:, 0], true[:, 1])) / sc.rate_hz, abs=1e-9)
+        assert res.true_steady_rms_position[i] == pytest.approx(
+            np.sqrt(np.mean(true[late, 0] ** 2 + true[late, 1] ** 2)), abs=1e-9
+        )
+        assert res.peak_abs_v[i] == pytest.approx(np.max(np.abs(s['v'])), abs=1e-9)
+    # The 0.6 s latency robot never gets a fresh reading: it brakes at every step and never moves.
+    assert res.braked_steps[3] == res.steps
+    assert res.final_estimates[3] == pytest.approx([0.0, 0.0], abs=0.0)
+
+
+def test_latency_compensation_removes_the_tracking_error_of_a_late_odometry():
+    from unicycle_abc_ros.sim.plant import OdometryConfig, PlantConfig
+
+    # Odometry 0.2 s late on an otherwise ideal base: compensated, the commands the controller sent
+    # are what moved the robot, so the prediction is exact and it tracks as without latency;
+    # uncompensated it steers on a pose 0.2 s old, which lags the truth by v_r * 0.2 = 0.1 m.
+    late = PlantConfig(odometry=OdometryConfig(latency=0.2))
+    kw = dict(duration_s=30.0, plant=[PlantConfig(), late])
+    base = (np.full(2, 1.25), np.full(2, 3.5), np.tile([0.5, 0.4, 0.5], (2, 1)), np.full(2, 0.5), np.full(2, 0.6))
+    on = simulate_batch(BatchSpec(*base, **kw))
+    off = simulate_batch(BatchSpec(*base, latency_compensation=False, **kw))
+    assert on.true_steady_rms_position[1] == pytest.approx(on.true_steady_rms_position[0], rel=0.2)
+    assert on.true_steady_rms_position[1] < 0.002
+    assert 0.05 < off.true_steady_rms_position[1] < 0.15

@@ -7,22 +7,39 @@ rate, duration, the controller's limits and geometry. The law's arithmetic is
 :func:`~unicycle_abc_ros.core.laws.adaptive_terms`, the same function the scalar law runs;
 a test checks that one robot of a batch reproduces the scalar simulator.
 
-The controller sees what a real one sees: the newest odometry reading the base has published by
-the step's time (with the ideal default plant, the true pose of that instant). The result has the
-errors it saw (odometry) and the true errors (the plant's true pose against the reference).
+The controller sees what a real one sees: the newest odometry reading the base has delivered by
+the step's time (with the ideal default plant, the true pose of that instant), and runs the node's
+timing model on it (:mod:`unicycle_abc_ros.core.timing`, vectorised): with ``latency_compensation``
+the reading is carried from its stamp to the step time along the commands the controller sent
+(exact arcs, :meth:`~unicycle_abc_ros.core.timing.CommandHistory.advance`); a reading stamped longer
+ago than ``max_prediction_s`` (capped at ``input_timeout_s``; without compensation
+``input_timeout_s``), or received longer ago than ``input_timeout_s``, or none at all yet, is stale:
+the robot brakes (zero command, estimates held). The reference has no delay (it is exact at the step
+time). A test checks each robot against the scalar :func:`~unicycle_abc_ros.sim.simulator.simulate`
+with the plant's effects on. The result has the errors the controller saw (odometry, after
+prediction; zero while braking, as the scalar simulator records them) and the true errors (the
+plant's true pose against the reference).
+
+How the prediction is vectorised: per robot, the pose ``D_k`` that dead reckoning of the sent
+commands alone reaches after ``k`` steps (from the identity) is kept in a ring buffer of the last
+``H = ceil(max_age / dt) + 2`` steps. Carrying the reading stamped at step ``s`` to step ``k`` along
+commands ``s .. k-1`` is the rigid motion ``D_s^-1 D_k`` (exact arcs compose as SE(2) elements),
+applied to the reading: one composition per step whatever the ages.
 
 Only per-robot figures are kept (no trajectories), so memory is O(N) whatever the duration.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from unicycle_abc_ros.core.laws import adaptive_terms
+from unicycle_abc_ros.core.timing import TimingConfig
 from unicycle_abc_ros.core.types import EstimatorConfig, KanayamaGains, Limits, WheelGeometry
 from unicycle_abc_ros.errors import ConfigError
 from unicycle_abc_ros.sim.plant import BatchPlant, PlantConfig
@@ -53,7 +70,8 @@ class BatchSpec:
     ``k1``, ``k2``, ``gamma_omega``, ``gamma_v``, ``singularity_threshold`` and, for the Kanayama law,
     ``kx``, ``ky``, ``ktheta`` (``None``: from ``kanayama``). ``plant`` is one base for all robots or
     one :class:`PlantConfig` per robot (its ``initial_pose`` is ignored: the start follows from
-    ``initial_error``).
+    ``initial_error``). ``latency_compensation``, ``max_prediction_s`` and ``input_timeout_s`` are
+    the controller's timing settings (:class:`~unicycle_abc_ros.core.timing.TimingConfig`).
     """
 
     k1: np.ndarray
@@ -77,6 +95,10 @@ class BatchSpec:
     ky: float | np.ndarray | None = None  # [1/m^2]
     ktheta: float | np.ndarray | None = None  # [1/m]
     plant: PlantConfig | Sequence[PlantConfig] = field(default_factory=PlantConfig)
+    latency_compensation: bool = True  # carry odometry from its stamp to the step time
+    max_prediction_s: float = 0.5  # [s], with compensation, odometry stamped longer ago is stale
+    input_timeout_s: float = 0.5  # [s], odometry stamped (or received) longer ago is stale
+    steady_window_s: float = 10.0  # [s], the last window of the steady-state figures
 
     def __post_init__(self) -> None:
         n = len(self.k1)
@@ -88,6 +110,11 @@ class BatchSpec:
             msg = f'unknown law {self.law!r}'
             raise ConfigError(msg)
         self.gains()  # validates every gain
+        self.timing()  # validates rate_hz and the timing settings
+        w = self.steady_window_s
+        if not (isinstance(w, (int, float)) and math.isfinite(w) and w > 0.0):
+            msg = f'steady_window_s must be a finite number > 0, got {w!r}'
+            raise ConfigError(msg)
         if not isinstance(self.plant, PlantConfig) and len(self.plant) != n:
             msg = f'plant must be one PlantConfig or N = {n} of them, got {len(self.plant)}'
             raise ConfigError(msg)
@@ -95,6 +122,17 @@ class BatchSpec:
     @property
     def n(self) -> int:
         return len(self.k1)
+
+    def timing(self) -> TimingConfig:
+        """The controller's timing settings, as the node's timing model takes them."""
+        rate = self.rate_hz
+        if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0.0):
+            msg = f'rate_hz must be a finite number > 0, got {rate!r}'
+            raise ConfigError(msg)
+        return TimingConfig(
+            step_s=1.0 / rate, input_timeout_s=self.input_timeout_s,
+            latency_compensation=self.latency_compensation, max_prediction_s=self.max_prediction_s,
+        )  # fmt: skip
 
     def gains(self) -> dict[str, np.ndarray]:
         """Every gain as an (N,) array (validated: finite and > 0)."""
@@ -110,14 +148,17 @@ class BatchSpec:
 
 #: Columns of :meth:`BatchResult.table`, one row per robot (the CSV written by ``simulate --batch``).
 #: ``x_e .. theta_e`` and ``max_*_after`` are what the controller saw (odometry); ``true_*`` compare
-#: the true pose with the reference; ``iae_true_position`` [m s] integrates the true position error.
+#: the true pose with the reference; ``iae_true_position`` [m s] integrates the true position error;
+#: ``true_steady_rms_position`` [m] is the RMS true position error over the last ``steady_window_s``
+#: (as :func:`~unicycle_abc_ros.sim.simulator.steady_rms_position`); ``braked_steps`` counts the steps
+#: in which the controller braked on stale odometry.
 BATCH_COLUMNS = (
     'k1', 'k2', 'x_e0', 'y_e0', 'theta_e0', 'v_r', 'omega_r',
     'x_e', 'y_e', 'theta_e', 'v_hat', 'omega_hat',
     'max_pos_error_after', 'max_heading_error_after', 'peak_abs_v', 'peak_abs_omega',
     'converged', 'finite',
     'true_x_e', 'true_y_e', 'true_theta_e', 'true_max_pos_error_after', 'true_max_heading_error_after',
-    'iae_true_position', 'peak_abs_wheel',
+    'iae_true_position', 'peak_abs_wheel', 'true_steady_rms_position', 'braked_steps',
 )  # fmt: skip
 
 
@@ -137,6 +178,10 @@ class BatchResult:
     true_max_heading_error_after: np.ndarray  # [rad]
     iae_true_position: np.ndarray  # [m s], sum over steps of hypot(true x_e, y_e) * dt
     peak_abs_wheel: np.ndarray  # [rad/s], largest true wheel speed of the base
+    true_steady_rms_position: np.ndarray  # [m], RMS of hypot(true x_e, y_e) over the last steady_window_s
+    true_previous_rms_position: np.ndarray  # [m], the same over the window before (NaN if the run is shorter)
+    estimates_at_window_start: np.ndarray  # (N, 2): v_hat, omega_hat when the last window began
+    braked_steps: np.ndarray  # [1], steps in which the odometry was stale and the robot braked
 
     @property
     def converged(self) -> np.ndarray:
@@ -150,6 +195,7 @@ class BatchResult:
             self.max_pos_error_after, self.max_heading_error_after, self.peak_abs_v, self.peak_abs_omega,
             self.converged, self.finite, self.true_final_error, self.true_max_pos_error_after,
             self.true_max_heading_error_after, self.iae_true_position, self.peak_abs_wheel,
+            self.true_steady_rms_position, self.braked_steps,
         ])  # fmt: skip
 
 
@@ -180,8 +226,11 @@ def _errors(xr, yr, thr, x, y, th):
     return c * dx + s * dy, -s * dx + c * dy, _wrap(thr - th)
 
 
-def simulate_batch(spec: BatchSpec) -> BatchResult:
-    """Run every robot of ``spec`` in lockstep: the controller at ``rate_hz`` with ZOH on its base."""
+def simulate_batch(spec: BatchSpec, progress: Callable[[int, int], None] | None = None) -> BatchResult:
+    """Run every robot of ``spec`` in lockstep: the controller at ``rate_hz`` with ZOH on its base.
+
+    ``progress(done_steps, steps)`` is called about a hundred times over the run, if given.
+    """
     n = spec.n
     dt = 1.0 / spec.rate_hz
     steps = int(round(spec.duration_s * spec.rate_hz)) + 1
@@ -193,6 +242,10 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
     est = spec.estimator
     g = _ArrayGains(k1, k2, gains['gamma_omega'], gains['gamma_v'])
     kx, ky, ktheta = gains['kx'], gains['ky'], gains['ktheta']
+    timing = spec.timing()
+    compensate = timing.latency_compensation
+    # core.timing.InputTiming.stale_reasons, in integer nanoseconds as there.
+    timeout_ns, max_age_ns = _ns(timing.input_timeout_s), _ns(timing.max_age_s)
 
     # Reference starts at the origin heading +x; the robot's pose follows from the error (Eq. 3).
     ex, ey, eth = np.asarray(spec.initial_error, dtype=float).T
@@ -202,30 +255,62 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
     plant = BatchPlant(spec.plant if isinstance(spec.plant, PlantConfig) else list(spec.plant), n, start)
     v_hat = np.full(n, est.v_hat0)
     omega_hat = np.full(n, est.omega_hat0)
+    # Dead reckoning of the sent commands (see the module docstring): ring[k % H] = D_k.
+    ring_len = int(math.ceil(timing.max_age_s * spec.rate_hz)) + 2
+    ring = np.zeros((ring_len, 3, n))
+    robots = np.arange(n)
 
     max_pos = np.zeros(n)
     max_head = np.zeros(n)
     true_pos = np.zeros(n)
     true_head = np.zeros(n)
     iae = np.zeros(n)
+    sq_last = np.zeros(n)
+    sq_prev = np.zeros(n)
     peak_v = np.zeros(n)
     peak_w = np.zeros(n)
     peak_wheel = np.zeros(n)
+    braked = np.zeros(n, dtype=np.int64)
     finite = np.ones(n, dtype=bool)
     half_b = 0.5 * geo.wheel_separation
     settle_k = int(np.ceil(spec.settle_from_s * spec.rate_hz - 1e-9))
+    # Windows as sim.simulator.steady_rms_position: t >= t_end - W (+1e-9), and the W before that.
+    t_end, win = (steps - 1) * dt, spec.steady_window_s
+    last_k = next(k for k in range(steps) if k * dt >= t_end - win + 1e-9)
+    prev_from = t_end - 2.0 * win + 1e-9
+    prev_k = next((k for k in range(steps) if k * dt >= prev_from), last_k) if prev_from >= 0.0 else None
+    est_at_window = np.zeros((n, 2))
     err = (ex, ey, eth)
     true_err = err
+    every = max(1, steps // 100)
 
     with np.errstate(all='ignore'):
         for k in range(steps):
             # Reference at t = k dt, exactly (constant v_r, omega_r from the origin).
             t = k * dt
+            t_ns = _ns(t)
             half = 0.5 * spec.omega_r * t
             chord = spec.v_r * t * _sinc(half)
             xr, yr, thr = chord * np.cos(half), chord * np.sin(half), _wrap(2.0 * half)
-            seen = plant.odometry_at(t)  # the newest odometry published by t
-            ex, ey, eth = err = _errors(xr, yr, thr, seen[:, 0], seen[:, 1], seen[:, 2])
+            seen = plant.odometry_at(t)  # the newest odometry delivered by t
+            stamp_ns = np.round(plant.seen_stamp * 1e9).astype(np.int64)
+            received = np.isfinite(plant.seen_at)
+            received_ns = np.round(np.where(received, plant.seen_at, 0.0) * 1e9).astype(np.int64)
+            stale = ~received | (t_ns - received_ns > timeout_ns) | (t_ns - stamp_ns > max_age_ns)
+            robot = seen.T
+            if compensate:
+                # CommandHistory.advance from the stamp (a plant step boundary) to t: D_s^-1 D_k.
+                s_k = np.round(plant.seen_stamp * spec.rate_hz).astype(np.int64)
+                ds = ring[np.where(stale, k, s_k) % ring_len, :, robots].T
+                dk = ring[k % ring_len]
+                cs, ss = np.cos(ds[2]), np.sin(ds[2])
+                dx, dy = dk[0] - ds[0], dk[1] - ds[1]
+                rx, ry, rth = cs * dx + ss * dy, -ss * dx + cs * dy, dk[2] - ds[2]
+                co, so = np.cos(robot[2]), np.sin(robot[2])
+                carried = (robot[0] + co * rx - so * ry, robot[1] + so * rx + co * ry, _wrap(robot[2] + rth))
+                same = s_k == k  # age 0: the identity, exactly
+                robot = [np.where(same, a, b) for a, b in zip(robot, carried)]
+            ex, ey, eth = err = tuple(np.where(stale, 0.0, e) for e in _errors(xr, yr, thr, *robot))
             true_err = _errors(xr, yr, thr, plant.x, plant.y, plant.theta)
             se, ce = np.sin(eth), np.cos(eth)
             if spec.law == 'kanayama':
@@ -237,10 +322,10 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
                 psi, dpsi = _psi(w, eps)
                 u1, u2, vdot, wdot, *_ = adaptive_terms(ex, ey, eth, v_hat, omega_hat, se, ce, psi, dpsi, g, printed=printed)
             # Saturation: one factor for v and omega (core.kinematics.saturate, vectorised).
-            bad = ~(np.isfinite(u1) & np.isfinite(u2))
+            bad = ~(np.isfinite(u1) & np.isfinite(u2)) & ~stale
             finite &= ~bad
-            u1 = np.where(bad, 0.0, u1)
-            u2 = np.where(bad, 0.0, u2)
+            u1 = np.where(bad | stale, 0.0, u1)
+            u2 = np.where(bad | stale, 0.0, u2)
             wheel = (np.abs(u1) + half_b * np.abs(u2)) / geo.wheel_radius
             scale = np.minimum.reduce([
                 np.ones(n),
@@ -250,27 +335,56 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
             ])  # fmt: skip
             saturated = scale < 1.0
             u1, u2 = u1 * scale, u2 * scale
+            if k == last_k:
+                est_at_window = np.column_stack([v_hat, omega_hat])
             if spec.law != 'kanayama':
-                adapt = ~bad & ~(saturated & est.freeze_when_saturated)
+                adapt = ~bad & ~stale & ~(saturated & est.freeze_when_saturated)
                 v_hat = np.clip(np.where(adapt, v_hat + dt * vdot, v_hat), est.v_hat_min, est.v_hat_max)
                 omega_hat = np.clip(np.where(adapt, omega_hat + dt * wdot, omega_hat), est.omega_hat_min, est.omega_hat_max)
+            braked += stale
             if k >= settle_k:
                 np.maximum(max_pos, np.maximum(np.abs(ex), np.abs(ey)), out=max_pos)
                 np.maximum(max_head, np.abs(eth), out=max_head)
                 np.maximum(true_pos, np.maximum(np.abs(true_err[0]), np.abs(true_err[1])), out=true_pos)
                 np.maximum(true_head, np.abs(true_err[2]), out=true_head)
-            iae += np.hypot(true_err[0], true_err[1]) * dt
+            e2 = true_err[0] ** 2 + true_err[1] ** 2
+            if k >= last_k:
+                sq_last += e2
+            elif prev_k is not None and k >= prev_k:
+                sq_prev += e2
+            iae += np.sqrt(e2) * dt
             np.maximum(peak_v, np.abs(u1), out=peak_v)
             np.maximum(peak_w, np.abs(u2), out=peak_w)
-            # The base: receives the command now and drives it for dt.
-            plant.command(u1, u2, t)
+            # The controller's record of what it sent (a brake too), then the base: receives the
+            # command now and drives it for dt.
+            if compensate:
+                dk = ring[k % ring_len]
+                ring[(k + 1) % ring_len] = _arc(dk[0], dk[1], dk[2], u1, u2, dt)
+            plant.command(u1, u2, t)  # zero while braking
             plant.step(t, dt)
             np.maximum(peak_wheel, np.maximum(np.abs(plant.wheel_left), np.abs(plant.wheel_right)), out=peak_wheel)
+            if progress is not None and ((k + 1) % every == 0 or k + 1 == steps):
+                progress(k + 1, steps)
     finite &= np.isfinite(max_pos) & np.isfinite(max_head) & np.isfinite(true_pos)
+    rms_last = np.sqrt(sq_last / (steps - last_k))
+    rms_prev = np.sqrt(sq_prev / (last_k - prev_k)) if prev_k is not None and last_k > prev_k else np.full(n, np.nan)
     return BatchResult(
         spec, np.column_stack(err), np.column_stack([v_hat, omega_hat]), max_pos, max_head, peak_v, peak_w, finite,
-        steps, np.column_stack(true_err), true_pos, true_head, iae, peak_wheel,
+        steps, np.column_stack(true_err), true_pos, true_head, iae, peak_wheel, rms_last, rms_prev, est_at_window,
+        braked,
     )  # fmt: skip
+
+
+def _arc(x: np.ndarray, y: np.ndarray, th: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float) -> np.ndarray:
+    # core.kinematics.integrate_unicycle, vectorised: (3, N).
+    half = 0.5 * w * dt
+    chord = v * dt * _sinc(half)
+    mid = th + half
+    return np.stack([x + chord * np.cos(mid), y + chord * np.sin(mid), _wrap(th + 2.0 * half)])
+
+
+def _ns(seconds: float) -> int:
+    return int(round(seconds * 1e9))
 
 
 @dataclass(frozen=True)

@@ -349,6 +349,11 @@ class BatchPlant:
         self.seen_pose = p0.copy()  # newest delivered reading; before any: the start pose at t = 0
         self.seen_twist = np.zeros((n, 2))
         self.seen_stamp = np.zeros(n)
+        # [s], when odometry_at first returned the newest reading; -inf: nothing delivered yet. Before
+        # its first step a base reports where it stands, at rest, stamped 0 and delivered at its latency.
+        self.seen_at = np.full(n, -math.inf)
+        self._in_flight.append([np.round(self._latency * 1e9).astype(np.int64), p0.copy(), np.zeros((n, 2)),
+                                np.zeros(n), np.ones(n, dtype=bool)])  # fmt: skip
 
     # --- commands ----------------------------------------------------------------------------------
 
@@ -511,8 +516,10 @@ class BatchPlant:
     def odometry_at(self, t: float) -> np.ndarray:
         """The newest reading each robot has delivered by time ``t`` [s] (its ``publish_s <= t``).
 
-        Returns the poses (N, 3); :attr:`seen_twist` and :attr:`seen_stamp` hold the rest. Before
-        the first delivery it is the start pose, stamped 0. Times compare in integer nanoseconds.
+        Returns the poses (N, 3); :attr:`seen_twist`, :attr:`seen_stamp` and :attr:`seen_at` (when it
+        was delivered to this consumer) hold the rest. The first reading is the start pose at rest,
+        stamped 0 and delivered at ``odometry.latency``; before it :attr:`seen_at` is ``-inf`` (a
+        controller has nothing yet) and the pose is the start pose. Times compare in integer nanoseconds.
         """
         t_ns = round(t * 1e9)
         for entry in self._in_flight:
@@ -522,6 +529,7 @@ class BatchPlant:
                 self.seen_pose = np.where(take[:, None], pose, self.seen_pose)
                 self.seen_twist = np.where(take[:, None], twist, self.seen_twist)
                 self.seen_stamp = np.where(take, stamps, self.seen_stamp)
+                self.seen_at = np.where(take, t, self.seen_at)
                 entry[4] = waiting & ~take
         while self._in_flight and not self._in_flight[0][4].any():
             self._in_flight.popleft()
@@ -590,6 +598,7 @@ class UnicyclePlant:
             return self._step_ideal(t, dt)
         b = self._batch
         b.step(t, dt)
+        b._in_flight.clear()  # the scalar plant hands readings out by take_odometry(), never by odometry_at()
         self.pose = Pose2D(float(b.x[0]), float(b.y[0]), float(b.theta[0]))
         self.twist = Twist2D(float(b.v[0]), float(b.omega[0]))
         due, stamps, publish, pose, twist = b.last_readings
