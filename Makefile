@@ -9,7 +9,7 @@ export FASTDDS_DEFAULT_PROFILES_FILE := $(CURDIR)/config/fastdds_localhost.xml
 export FASTRTPS_DEFAULT_PROFILES_FILE := $(CURDIR)/config/fastdds_localhost.xml
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: demo test bench venv clean
+.PHONY: demo test bench robustness venv clean
 
 venv: $(STAMP)
 
@@ -29,6 +29,10 @@ test: $(STAMP)
 ONLY ?=
 bench: $(STAMP)
 	$(PY) -m unicycle_abc_ros.bench --out BENCHMARKS.md --notes unicycle_abc_ros/bench/notes.md $(if $(ONLY),--only $(ONLY))
+
+# The robustness study (README, "What will my base do to this controller?"): about a minute.
+robustness: $(STAMP)
+	$(PY) -m unicycle_abc_ros.sim.robustness --out docs/robustness --figure docs/figures/robustness.png
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache

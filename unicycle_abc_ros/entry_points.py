@@ -23,6 +23,7 @@ __all__ = [
     'recover',
     'reference',
     'replay',
+    'robustness',
     'simulate',
 ]
 
@@ -47,3 +48,4 @@ simulate = _script('unicycle_abc_ros.sim.cli', node=False)
 analyze = _script('unicycle_abc_ros.analysis.cli', node=False)
 replay = _script('unicycle_abc_ros.analysis.replay', node=False)
 recover = _script('unicycle_abc_ros.analysis.recover', node=False)
+robustness = _script('unicycle_abc_ros.sim.robustness', node=False)
