@@ -62,7 +62,7 @@ LOG = logging.getLogger(__name__)
 
 ERROR_BAND_M = 0.02  # [m], steady-state RMS true position error above this: broken (the batch's settle band)
 GROWTH_FACTOR = 1.25  # [1], last window's RMS over the window before's (a linear drift from 0 gives 35/25 = 1.4)
-GROWTH_FLOOR_M = 0.002  # [m], growth below this RMS is not counted
+GROWTH_FLOOR_M = 0.005  # [m], growth below this RMS is not counted (noise of 20 mm gives up to 4.4 mm, and fluctuates)
 DRIFT_LIMIT = 0.01  # [m/s and rad/s], an estimate moving more than this over the last window: drifting
 
 V_R, OMEGA_R = 0.5, 0.6  # [m/s], [rad/s]: the paper's circle
@@ -343,7 +343,7 @@ def plot_effect(ax: Any, effect: Effect, rows: Sequence[dict], breakdown: dict |
         if not mine:
             continue
         x = np.array([r['magnitude'] * effect.scale for r in mine])
-        y = np.array([max(r['steady_rms_true_m'] * 1e3, 1e-6) for r in mine])
+        y = np.array([max(r['steady_rms_true_m'] * 1e3, 1e-3) for r in mine])  # floor: 1 um
         broken = np.array([bool(r['broken']) for r in mine])
         (line,) = ax.plot(x, y, style, ms=4, label=law)
         ax.plot(x[broken], y[broken], 'x', color=line.get_color(), ms=9, mew=2)
