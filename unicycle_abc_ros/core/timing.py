@@ -212,7 +212,7 @@ class InputTiming:
     """
 
     def __init__(self, config: TimingConfig) -> None:
-        self.config = config
+        self.reconfigure(config)
         self._inputs: dict[str, _Held | None] = dict.fromkeys(INPUTS)
         self.commands = CommandHistory()
         self._latest_ns: int | None = None
@@ -220,6 +220,11 @@ class InputTiming:
 
     def reconfigure(self, config: TimingConfig) -> None:
         self.config = config
+        # The same settings in ns, once: every message and every step compares against them.
+        self._timeout_ns = _ns(config.input_timeout_s)
+        self._max_age_ns = _ns(config.max_age_s)
+        self._step_ns = _ns(config.step_s)
+        self._limit = 'max_prediction_s' if config.max_age_s < config.input_timeout_s else 'input_timeout_s'
 
     def last(self, name: str) -> InputSample | None:
         held = self._inputs[name]
@@ -248,16 +253,14 @@ class InputTiming:
                 f'stamp {sample.stamp_ns * 1e-9:.3f} s is not newer than the last accepted '
                 f'{held.sample.stamp_ns * 1e-9:.3f} s'
             )
-        timeout_ns = _ns(self.config.input_timeout_s)
-        if sample.stamp_ns - now_ns > timeout_ns:
+        if sample.stamp_ns - now_ns > self._timeout_ns:
             return 'stamp in the future', (
                 f'stamp {sample.stamp_ns * 1e-9:.3f} s is {(sample.stamp_ns - now_ns) * 1e-9:.3f} s ahead '
                 'of the node clock (> input_timeout_s)'
             )
         # Under lockstep sim time a message can arrive just before the /clock tick that it is stamped
         # for; counting its age from the stale clock would brake one step early. Credit at most one step.
-        step_ns = _ns(self.config.step_s)
-        self._inputs[name] = _Held(sample, max(now_ns, min(sample.stamp_ns, now_ns + step_ns)))
+        self._inputs[name] = _Held(sample, max(now_ns, min(sample.stamp_ns, now_ns + self._step_ns)))
         return None
 
     def step_time(self, now_ns: int) -> int:
@@ -275,9 +278,7 @@ class InputTiming:
 
     def stale_reasons(self, t_ns: int) -> list[str]:
         """Why the inputs cannot be used at ``t_ns``; empty when both are fresh."""
-        timeout_ns = _ns(self.config.input_timeout_s)
-        max_age_ns = _ns(self.config.max_age_s)
-        limit = 'max_prediction_s' if self.config.max_age_s < self.config.input_timeout_s else 'input_timeout_s'
+        timeout_ns, max_age_ns, limit = self._timeout_ns, self._max_age_ns, self._limit
         reasons = []
         for name, held in self._inputs.items():
             if held is None:
@@ -293,7 +294,7 @@ class InputTiming:
 
     def predict(self, t_ns: int, reference_twist: Twist2D) -> Prediction:
         """Both inputs at ``t_ns`` (call only when :meth:`stale_reasons` is empty)."""
-        self.commands.prune(t_ns - _ns(self.config.max_age_s) - _ns(self.config.step_s))
+        self.commands.prune(t_ns - self._max_age_ns - self._step_ns)
         return predict(
             t_ns,
             self._inputs[ODOM].sample,
