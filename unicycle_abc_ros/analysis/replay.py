@@ -39,7 +39,14 @@ from unicycle_abc_ros.analysis.align import StampIndex, seconds_to_ns
 from unicycle_abc_ros.analysis.bag_reader import ConfigRecord, StateRecord, TopicNames, open_run, read_configs
 from unicycle_abc_ros.core.controller import TrackingController
 from unicycle_abc_ros.core.geometry import tracking_error
-from unicycle_abc_ros.core.timing import CommandHistory, InputSample, TimingConfig, predict, step_dt
+from unicycle_abc_ros.core.timing import (
+    CommandHistory,
+    InputSample,
+    TimingConfig,
+    predict,
+    step_dt,
+    timing_from_record,
+)
 from unicycle_abc_ros.core.types import Twist2D
 from unicycle_abc_ros.errors import BagError, SingularityError, UnicycleAbcError
 
@@ -260,15 +267,7 @@ def _beyond(latest: int | None, key: int) -> bool:
 
 
 def _timing_of(cfg: ConfigRecord) -> TimingConfig:
-    """The recorded timing settings; a bag from before they existed ran uncompensated, on a timer."""
-    x = cfg.extra
-    return TimingConfig(
-        step_s=1.0 / cfg.rate_hz,
-        input_timeout_s=float(x.get('input_timeout_s', 0.5)),
-        latency_compensation=bool(x.get('latency_compensation', False)),
-        max_prediction_s=float(x.get('max_prediction_s', 0.5)),
-        trigger=str(x.get('trigger', 'timer')),
-    )
+    return timing_from_record(cfg.extra, 1.0 / cfg.rate_hz)
 
 
 def replay_bag(path: Path | str, names: TopicNames | None = None, stamp_tolerance_s: float = 5e-6) -> ReplayResult:

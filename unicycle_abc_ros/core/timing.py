@@ -38,6 +38,8 @@ __all__ = [
     'TimingConfig',
     'predict',
     'step_dt',
+    'timing_from_record',
+    'timing_record',
 ]
 
 ODOM = 'odom'
@@ -183,6 +185,28 @@ def predict(
     if reference.stamp_ns != t_ns:
         ref = integrate_unicycle(ref, reference_twist, ref_age_s)
     return Prediction(robot, ref, odom_age_s, ref_age_s, _shift(odom.pose, robot), _shift(reference.pose, ref))
+
+
+def timing_record(config: TimingConfig) -> dict:
+    """The settings ``controller_config`` carries beside the controller's (``step_s`` is ``rate_hz``'s)."""
+    return {
+        'trigger': config.trigger,
+        'latency_compensation': config.latency_compensation,
+        'max_prediction_s': config.max_prediction_s,
+        'input_timeout_s': config.input_timeout_s,
+    }
+
+
+def timing_from_record(record: dict, step_s: float) -> TimingConfig:
+    """Inverse of :func:`timing_record`. A record from before these settings existed describes a
+    controller that ran uncompensated on a timer."""
+    return TimingConfig(
+        step_s=step_s,
+        input_timeout_s=float(record.get('input_timeout_s', 0.5)),
+        latency_compensation=bool(record.get('latency_compensation', False)),
+        max_prediction_s=float(record.get('max_prediction_s', 0.5)),
+        trigger=str(record.get('trigger', 'timer')),
+    )
 
 
 def step_dt(config: TimingConfig, previous_odom_ns: int | None, odom_ns: int) -> float:

@@ -60,7 +60,7 @@ from unicycle_abc_ros.contract import (
 from unicycle_abc_ros.core.controller import ControllerConfig, ControlStep, TrackingController
 from unicycle_abc_ros.core.geometry import tracking_error
 from unicycle_abc_ros.core.kinematics import motion_residual
-from unicycle_abc_ros.core.timing import InputSample, InputTiming, Prediction
+from unicycle_abc_ros.core.timing import InputSample, InputTiming, Prediction, timing_record
 from unicycle_abc_ros.core.types import TrackingError, Twist2D, WheelSpeeds
 from unicycle_abc_ros.errors import ConfigError, SingularityError
 from unicycle_abc_ros.ros import params, spin_node
@@ -419,16 +419,9 @@ class ControllerNode(Node):
         return values
 
     def _publish_config(self) -> None:
-        timing = self._timing.config
         self._config_pub.publish(
             config_msg(
-                self.config,
-                rate_hz=self._rate_hz,
-                stamped_cmd_vel=self._stamped,
-                trigger=timing.trigger,
-                latency_compensation=timing.latency_compensation,
-                max_prediction_s=timing.max_prediction_s,
-                input_timeout_s=timing.input_timeout_s,
+                self.config, rate_hz=self._rate_hz, stamped_cmd_vel=self._stamped, **timing_record(self._timing.config)
             )
         )
 

@@ -112,14 +112,20 @@ def _read_yaml(path: Path) -> dict:
         raise ConfigError(msg) from err
 
 
-def load_base(name_or_path: str | Path) -> PlantConfig:
-    """The plant of base profile ``config/base_<name>.yaml`` (or a file by path): ``/**: ros__parameters:``."""
+def _config_path(what: str, prefix: str, name_or_path: str | Path, known) -> Path:
+    """``config/<prefix>_<name>.yaml`` for a name, the path itself for a file; ConfigError naming the known ones."""
     path = Path(name_or_path)
     if not path.suffix:
-        path = config_dir() / f'base_{name_or_path}.yaml'
+        path = config_dir() / f'{prefix}_{name_or_path}.yaml'
     if not path.is_file():
-        msg = f'no base profile {name_or_path!r}: {path} does not exist (known: {", ".join(base_names())})'
+        msg = f'no {what} {name_or_path!r}: {path} does not exist (known: {", ".join(known())})'
         raise ConfigError(msg)
+    return path
+
+
+def load_base(name_or_path: str | Path) -> PlantConfig:
+    """The plant of base profile ``config/base_<name>.yaml`` (or a file by path): ``/**: ros__parameters:``."""
+    path = _config_path('base profile', 'base', name_or_path, base_names)
     data = _read_yaml(path)
     try:
         block = data['/**']['ros__parameters']
@@ -138,12 +144,7 @@ def scenario_names() -> list[str]:
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Load ``config/scenario_<name>.yaml``, or a YAML file given by path."""
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = config_dir() / f'scenario_{name_or_path}.yaml'
-    if not path.is_file():
-        msg = f'no scenario {name_or_path!r}: {path} does not exist (known: {", ".join(scenario_names())})'
-        raise ConfigError(msg)
+    path = _config_path('scenario', 'scenario', name_or_path, scenario_names)
     data = _read_yaml(path)
     unknown = set(data) - _KNOWN_KEYS
     if unknown:

@@ -21,7 +21,7 @@ import numpy as np
 from unicycle_abc_ros import contract
 from unicycle_abc_ros.core.controller import TrackingController, config_to_dict
 from unicycle_abc_ros.core.geometry import tracking_error
-from unicycle_abc_ros.core.timing import INPUTS, ODOM, REFERENCE, InputSample, InputTiming
+from unicycle_abc_ros.core.timing import INPUTS, ODOM, REFERENCE, InputSample, InputTiming, timing_record
 from unicycle_abc_ros.core.types import TrackingError, Twist2D, WheelSpeeds
 from unicycle_abc_ros.errors import SingularityError
 from unicycle_abc_ros.sim.plant import OdometryReading, UnicyclePlant
@@ -241,12 +241,8 @@ def write_bag(result: SimResult, path: Path | str, *, compress: bool = False) ->
     sc = result.scenario
     writer = RunBagWriter(path, compress=compress)
     try:
-        tm = sc.timing
-        cfg = config_to_dict(sc.controller) | {
-            'rate_hz': sc.rate_hz, 'stamped_cmd_vel': False, 'source': 'simulate', 'trigger': 'timer',
-            'latency_compensation': tm.latency_compensation, 'max_prediction_s': tm.max_prediction_s,
-            'input_timeout_s': tm.input_timeout_s,
-        }  # fmt: skip
+        cfg = config_to_dict(sc.controller) | {'rate_hz': sc.rate_hz, 'stamped_cmd_vel': False, 'source': 'simulate'}
+        cfg |= timing_record(sc.timing.config(1.0 / sc.rate_hz))
         writer.controller_config(0, cfg)
         c = _COL
         streams = [(writer.odom, result.odometry), (writer.reference, result.references)]
