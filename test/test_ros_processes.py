@@ -362,12 +362,17 @@ def test_demo_bag_is_complete_replays_exactly_and_tracks_like_simulate(domain_id
     with open_run(bag, require=('controller_state',)) as run:
         states = [rec.state for _, rec in run.records(['controller_state']) if rec.state.inputs_fresh == 1.0]
     assert len(states) >= duration * 100 - 10  # a few braking steps while the first inputs arrive
-    for age, shift in (('odom_age', 'odom_prediction'), ('reference_age', 'reference_prediction')):
+    for age in ('odom_age', 'reference_age'):
         late = [s for s in states if getattr(s, age) != 0.0]
         steps = [getattr(s, age) / 0.01 for s in late]
         assert all(abs(k - round(k)) < 1e-6 and 1 <= round(k) <= 10 for k in steps), (age, max(steps, default=0))
-        assert all(getattr(s, shift) > 0.0 for s in late), age
-    assert sum(s.reference_age > 0.0 for s in states) > 0  # the case that biased the loop before
+    # Carried: a late reference moves along the arc at the step's estimates, |v_hat| x age (to 1e-6:
+    # the chord of a 10-20 ms arc); a late odom along the commands sent, at most their speed x age.
+    late = [s for s in states if s.reference_age > 0.0]
+    assert late  # the case that biased the loop before
+    assert all(s.reference_prediction == pytest.approx(abs(s.v_hat) * s.reference_age, rel=1e-5, abs=1e-12)
+               for s in late)  # fmt: skip
+    assert all(s.odom_prediction <= 1.0 * s.odom_age for s in states if s.odom_age > 0.0)
     # Within 1.5x of simulate's steady state on the same scenario and duration.
     metrics = json.loads((tmp_path / f'{bag.name}_report' / 'metrics.json').read_text())['runs'][0]
     live = metrics['errors']['steady_position_rms_m']
