@@ -33,6 +33,7 @@ setup(
             'recover = unicycle_abc_ros.entry_points:recover',
             'demo = unicycle_abc_ros.entry_points:demo',
             'fault_injector = unicycle_abc_ros.entry_points:fault_injector',
+            'tune = unicycle_abc_ros.entry_points:tune',
         ],
     },
 )

@@ -24,6 +24,7 @@ __all__ = [
     'reference',
     'replay',
     'simulate',
+    'tune',
 ]
 
 
@@ -44,6 +45,7 @@ player = _script('unicycle_abc_ros.ros.player_node', node=True)
 fault_injector = _script('unicycle_abc_ros.ros.fault_injector_node', node=True)
 demo = _script('unicycle_abc_ros.ros.demo', node=True)
 simulate = _script('unicycle_abc_ros.sim.cli', node=False)
+tune = _script('unicycle_abc_ros.tuning.cli', node=False)
 analyze = _script('unicycle_abc_ros.analysis.cli', node=False)
 replay = _script('unicycle_abc_ros.analysis.replay', node=False)
 recover = _script('unicycle_abc_ros.analysis.recover', node=False)
