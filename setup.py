@@ -34,6 +34,7 @@ setup(
             'demo = unicycle_abc_ros.entry_points:demo',
             'fault_injector = unicycle_abc_ros.entry_points:fault_injector',
             'robustness = unicycle_abc_ros.entry_points:robustness',
+            'tune = unicycle_abc_ros.entry_points:tune',
         ],
     },
 )
