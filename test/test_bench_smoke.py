@@ -71,6 +71,14 @@ def test_analysis_section_measures_throughput_and_memory_on_a_generated_bag():
         assert part in names, f'no figure for {part!r}'
 
 
+def test_tune_section_times_a_whole_tune_against_the_evaluator_alone():
+    from unicycle_abc_ros.bench.tune import bench_tune
+
+    (fig,) = bench_tune(smoke=True)
+    assert fig.value.unit == 's' and fig.value.median > 0 and fig.baseline.median > 0
+    assert fig.ratio is not None and fig.ratio > 1.0  # the tuner adds its own work to the simulations
+
+
 def test_render_writes_every_figure_with_its_baseline_ratio_and_notes():
     # A figure with values (1, 2, 3) and baseline 4: median 2, spread min..max (fewer than four
     # values), ratio 2 / 4 = 0.5; a target that is not met is printed in bold.

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from unicycle_abc_ros.bench.stats import Figure
 
-SECTIONS = ('law', 'sim', 'loop', 'recorder', 'analysis')
+SECTIONS = ('law', 'sim', 'loop', 'recorder', 'analysis', 'tune')
 
 
 def _section(name: str, smoke: bool) -> list[Figure]:
@@ -39,6 +39,10 @@ def _section(name: str, smoke: bool) -> list[Figure]:
         from unicycle_abc_ros.bench.recorder import bench_recorder
 
         return bench_recorder(smoke)
+    if name == 'tune':
+        from unicycle_abc_ros.bench.tune import bench_tune
+
+        return bench_tune(smoke)
     from unicycle_abc_ros.bench.analysis import bench_analysis
 
     return bench_analysis(smoke)
