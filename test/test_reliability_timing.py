@@ -58,15 +58,16 @@ WINDOW_S = 2.0  # the measuring window [s, wall clock]: a fifth of the circle's 
 # disturbance excites it, the start of the loop (the robot at rest while the reference leaves at v_r:
 # an error of v_r times the loop's latency, 5-15 mm) first of all. Hence the waits:
 #: From tracking at the start of a process set to its first window [s]: below 2 mm for the delayed rows
-#: of the timer set (its no-delay row comes 20 s later), below 0.5 mm for the odom set's one row.
-START_SETTLE_S = {'timer': 8.0, 'odom': 12.0}
+#: of the timer set (its no-delay row comes 15 s later), below 0.5 mm for the odom set's one row. (Live
+#: the start excites less than the headless 14 mm: 0.23 mm was measured after 8 s, 0.05 mm after 12 s.)
+START_SETTLE_S = {'timer': 5.0, 'odom': 8.0}
 SETTLE_ON_S = 1.0  # after a change of delay with compensation on, which the prediction covers [s]
 # After switching compensation off the bias of the odometry delay builds up over ~1.5 s, overshoots
 # (headless, 0.2 s: 163 mm at 2 s, 172 at 2.5 s, 122 at 4 s) and settles to v_r d over ~6 s; the
 # reference delay's is there at once (50 mm for 0.1 s). Waiting for the end would double the module's
-# wall time: the off rows are measured 3 s after the change, and asserted as "at least half of v_r d",
-# which holds throughout.
-SETTLE_OFF_S = 3.0
+# wall time: the off rows are measured 2 s after the change, and asserted as "at least half of v_r d",
+# which holds from about 1 s on.
+SETTLE_OFF_S = 2.0
 #: Targets of the issue [m]: the steady-state error with compensation, with and without a delay.
 TARGET_DELAYED_M = 2e-3
 TARGET_UNDELAYED_M = 0.5e-3

@@ -307,7 +307,10 @@ def test_two_namespaced_loops_on_one_domain_do_not_interfere(spawn, domain_id):
         assert watcher.spin_until(done, 60.0, tuple(procs))
         for ns, obs in observers.items():
             omega_r = robots[ns][2]
-            assert _max_error(obs.errors, PAPER.settle_s) < PAPER.tolerance, ns
+            # Not the paper's 0.02: on the wall clock, six node processes on two cores miss ticks when
+            # the rest of the suite loads the machine (0.009-0.010 alone, up to 0.026 seen in the full
+            # suite). Crossed topics give 0.054 or more, and the estimates below the wrong sign.
+            assert _max_error(obs.errors, PAPER.settle_s) < 0.04, ns
             # omega_r is 0.6 for one robot and -0.5 for the other: each estimate found its own.
             assert obs.states[-1]['omega_hat'] == pytest.approx(omega_r, abs=0.1), ns
     finally:
