@@ -76,7 +76,7 @@ def test_tune_section_times_a_whole_tune_against_the_evaluator_alone():
 
     (fig,) = bench_tune(smoke=True)
     assert fig.value.unit == 's' and fig.value.median > 0 and fig.baseline.median > 0
-    assert fig.ratio is not None and fig.ratio > 1.0  # the tuner adds its own work to the simulations
+    assert fig.ratio is not None and math.isfinite(fig.ratio)  # about 1: the simulations are the cost
 
 
 def test_render_writes_every_figure_with_its_baseline_ratio_and_notes():
