@@ -498,3 +498,36 @@ def record(row: str, *, request, fault: str, injected: str, asserted: str, figur
     data = json.loads(p.read_text()) if p.exists() else {}
     data[row] = entry
     p.write_text(json.dumps(data, indent=1) + '\n')  # figures keep the order the test gave them
+
+
+# --- a node held by Fast DDS -----------------------------------------------------------------------
+
+#: A node steps every 10 ms; a silence this long in its stamps means its one thread was held.
+BLOCKED_S = 0.5
+HELD_EARLY_S = 0.1
+
+
+def _block(stamps: list[float], t0: float, t1: float) -> tuple[float, float] | None:
+    """The longest silence over BLOCKED_S in ``stamps`` (s, one node's output) from about ``t0`` to ``(t0, t1]``.
+
+    It may begin up to HELD_EARLY_S before ``t0``: a node can be held from just before the kill that
+    ``t0`` marks. An older silence is something else (the monitor not yet hearing a restarted node).
+
+    Fast DDS's shared-memory transport can hold a publishing thread for 1-2.5 s around the death of a peer killed by
+    SIGKILL (4 of 76 runs here; see RELIABILITY.md). The node cannot act while it is
+    held, so the tests measure such a block, report it, and assert what the node does once freed.
+    """
+    ts = sorted(t for t in stamps if t <= t1)
+    gaps = [(b - a, a, b) for a, b in zip(ts, ts[1:], strict=False) if b - a > BLOCKED_S and b > t0 and a >= t0 - HELD_EARLY_S]
+    return max(gaps)[1:] if gaps else None
+
+
+def acted_in_time(stamps: list[float], t_from: float, t_acted: float, bound_s: float, what: str) -> float:
+    """Assert that a node acted (braked, stopped) at ``t_acted`` within ``bound_s`` of ``t_from``, or,
+    if Fast DDS held it meanwhile (see :func:`_block`), at its first step once free. Returns the held time [s]."""
+    block = _block(stamps, t_from, t_acted)
+    if block is None:
+        assert t_acted - t_from < bound_s, f'{what} {t_acted - t_from:.3f} s after {t_from:.3f} s'
+        return 0.0
+    assert t_acted == block[1], f'held from {block[0]:.3f} to {block[1]:.3f} s, {what} at {t_acted:.3f} s'
+    return block[1] - block[0]

@@ -18,6 +18,7 @@ from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from reliability_harness import (
     CONTROLLER,
+    acted_in_time,
     TIMEOUT_S,
     Monitor,
     ProcessSet,
@@ -70,37 +71,6 @@ def loop(tmp_path_factory):
 
 def _wall_of(stream, pred) -> float | None:
     return next((x.wall for x in stream if pred(x)), None)
-
-
-#: A node steps every 10 ms; a silence this long in its stamps means its one thread was held.
-BLOCKED_S = 0.5
-HELD_EARLY_S = 0.1
-
-
-def _block(stamps: list[float], t0: float, t1: float) -> tuple[float, float] | None:
-    """The longest silence over BLOCKED_S in ``stamps`` (s, one node's output) from about ``t0`` to ``(t0, t1]``.
-
-    It may begin up to HELD_EARLY_S before ``t0``: a node can be held from just before the kill that
-    ``t0`` marks. An older silence is something else (the monitor not yet hearing a restarted node).
-
-    Fast DDS's shared-memory transport can hold a publishing thread for 1-2.5 s around the death of a peer killed by
-    SIGKILL (4 of 76 runs here; see RELIABILITY.md). The node cannot act while it is
-    held, so the tests measure such a block, report it, and assert what the node does once freed.
-    """
-    ts = sorted(t for t in stamps if t <= t1)
-    gaps = [(b - a, a, b) for a, b in zip(ts, ts[1:], strict=False) if b - a > BLOCKED_S and b > t0 and a >= t0 - HELD_EARLY_S]
-    return max(gaps)[1:] if gaps else None
-
-
-def _acted_in_time(stamps: list[float], t_from: float, t_acted: float, bound_s: float, what: str) -> float:
-    """Assert that a node acted (braked, stopped) at ``t_acted`` within ``bound_s`` of ``t_from``, or,
-    if Fast DDS held it meanwhile (see :func:`_block`), at its first step once free. Returns the held time [s]."""
-    block = _block(stamps, t_from, t_acted)
-    if block is None:
-        assert t_acted - t_from < bound_s, f'{what} {t_acted - t_from:.3f} s after {t_from:.3f} s'
-        return 0.0
-    assert t_acted == block[1], f'held from {block[0]:.3f} to {block[1]:.3f} s, {what} at {t_acted:.3f} s'
-    return block[1] - block[0]
 
 
 # --- parameter fuzzing ----------------------------------------------------------------------------------
@@ -261,7 +231,7 @@ def test_killed_plant_brakes_within_the_timeout_and_a_restarted_plant_resumes(lo
     assert last_odom <= max(m.record.stamp_ns for m in mon.odom_in) * 1e-9 + 1e-6
     time_to_brake = brake.t - last_odom
     assert time_to_brake > TIMEOUT_S, f'braked {time_to_brake:.3f} s after the last odom: too early'
-    held = _acted_in_time([c.t for c in mon.cmds], last_odom, brake.t, TIMEOUT_S + SLACK_S, 'braked')
+    held = acted_in_time([c.t for c in mon.cmds], last_odom, brake.t, TIMEOUT_S + SLACK_S, 'braked')
     mon.spin_for(0.3)
     assert all(zero(c) for c in mon.cmds_between(brake.t))
     # Restarted where the robot stood: the robot of a real base does not move while its driver is down.
@@ -315,7 +285,7 @@ def test_killed_controller_lets_the_plant_timeout_stop_the_robot_and_a_fresh_con
     t_stopped = stopped.record.stamp_ns * 1e-9
     time_to_stop = t_stopped - applied
     assert time_to_stop > 0.5, f'stopped {time_to_stop:.3f} s after the last command: too early'
-    held = _acted_in_time([m.record.stamp_ns * 1e-9 for m in odom], applied, t_stopped, 0.5 + SLACK_S, 'stopped')
+    held = acted_in_time([m.record.stamp_ns * 1e-9 for m in odom], applied, t_stopped, 0.5 + SLACK_S, 'stopped')
     stop_after_kill = stopped.wall - killed
     if not held:
         assert stop_after_kill < 0.5 + SLACK_S, stop_after_kill
