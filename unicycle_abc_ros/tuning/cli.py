@@ -71,40 +71,26 @@ class _Parser(argparse.ArgumentParser):
         raise _OptionError(message)
 
 
-def _positive(text: str) -> float:
-    try:
-        val = float(text)
-    except ValueError as err:
-        msg = f'expected a number, got {text!r}'
-        raise argparse.ArgumentTypeError(msg) from err
-    if not val > 0 or math.isnan(val):
-        msg = f'must be > 0 (inf: no limit), got {text!r}'
-        raise argparse.ArgumentTypeError(msg)
-    return val
+def _option(convert, kind: str, ok, rule: str):
+    """An argparse type: ``convert`` the text (else 'expected <kind>'), then check ``ok`` (else ``rule``)."""
+
+    def parse(text: str):
+        try:
+            val = convert(text)
+        except ValueError as err:
+            msg = f'expected {kind}, got {text!r}'
+            raise argparse.ArgumentTypeError(msg) from err
+        if not ok(val):
+            msg = f'must be {rule}, got {text!r}'
+            raise argparse.ArgumentTypeError(msg)
+        return val
+
+    return parse
 
 
-def _count(text: str) -> int:
-    try:
-        val = int(text)
-    except ValueError as err:
-        msg = f'expected an integer, got {text!r}'
-        raise argparse.ArgumentTypeError(msg) from err
-    if val < 1:
-        msg = f'must be >= 1, got {val}'
-        raise argparse.ArgumentTypeError(msg)
-    return val
-
-
-def _fraction(text: str) -> float:
-    try:
-        val = float(text)
-    except ValueError as err:
-        msg = f'expected a number, got {text!r}'
-        raise argparse.ArgumentTypeError(msg) from err
-    if not 0.0 <= val < 0.5:
-        msg = f'must be in [0, 0.5), got {text!r}'
-        raise argparse.ArgumentTypeError(msg)
-    return val
+_positive = _option(float, 'a number', lambda v: v > 0 and not math.isnan(v), '> 0 (inf: no limit)')
+_count = _option(int, 'an integer', lambda v: v >= 1, '>= 1')
+_fraction = _option(float, 'a number', lambda v: 0.0 <= v < 0.5, 'in [0, 0.5)')
 
 
 def parser() -> argparse.ArgumentParser:
