@@ -9,7 +9,7 @@ export FASTDDS_DEFAULT_PROFILES_FILE := $(CURDIR)/config/fastdds_localhost.xml
 export FASTRTPS_DEFAULT_PROFILES_FILE := $(CURDIR)/config/fastdds_localhost.xml
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: demo test bench robustness venv clean
+.PHONY: demo test bench soak robustness venv clean
 
 venv: $(STAMP)
 
@@ -30,6 +30,12 @@ test: $(STAMP)
 ONLY ?=
 bench: $(STAMP)
 	$(PY) -m unicycle_abc_ros.bench --out BENCHMARKS.md --notes unicycle_abc_ros/bench/notes.md $(if $(ONLY),--only $(ONLY))
+
+# make soak MINUTES=60: the live loop for that long, RSS and CPU of each process, the recorder's loss report
+# checked against the bag, the steady-state error; the figures go into RELIABILITY.md (section "Soak").
+MINUTES ?= 60
+soak: $(STAMP)
+	$(PY) -m unicycle_abc_ros.bench.soak --minutes $(MINUTES) --out RELIABILITY.md
 
 # The robustness study (README, "What will my base do to this controller?"): about a minute.
 robustness: $(STAMP)

@@ -12,6 +12,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -24,6 +25,7 @@ setup(
         'console_scripts': [
             'simulate = unicycle_abc_ros.entry_points:simulate',
             'controller = unicycle_abc_ros.entry_points:controller',
+            'managed_controller = unicycle_abc_ros.entry_points:managed_controller',
             'plant = unicycle_abc_ros.entry_points:plant',
             'reference = unicycle_abc_ros.entry_points:reference',
             'recorder = unicycle_abc_ros.entry_points:recorder',

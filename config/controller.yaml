@@ -24,6 +24,7 @@
     stamped_cmd_vel: false  # read-only; true for Jazzy's diff_drive_controller (TwistStamped)
     wheel_joint_names: [wheel_left_joint, wheel_right_joint]  # read-only, (left, right)
     joint_group_topic: ''  # read-only; e.g. wheel_velocity_controller/commands; empty = off
+    path_rate_hz: 5.0  # [Hz], [0, 50], read-only; robot_path, reference_path, reference_future, prediction/*; 0 = off
     executor: single_threaded  # read-only; single_threaded | events (EventsExecutor: 25-50 % less CPU)
     gains:  # adaptive laws, paper Eqs. 6, 7, 10, 11
       k1: 1.25  # [1/s], (0, 100]

@@ -29,7 +29,7 @@ BIN = Path(sys.executable).parent
 
 # What a colcon build needs from the checkout: the three setup files, the ament index marker,
 # the Python package and the config that data_files ships.
-PACKAGE_SOURCES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'unicycle_abc_ros', 'config')
+PACKAGE_SOURCES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'unicycle_abc_ros', 'config', 'launch')
 _SKIP_PARTS = {'__pycache__', '.venv', 'build', 'install', 'log', '.pytest_cache', '.hypothesis'}
 
 # Variables that would make the build depend on the caller's shell: a sourced ROS or colcon
@@ -272,6 +272,10 @@ def test_colcon_build_installs_what_ros2_run_looks_up(colcon_install: ColconInst
     assert installed == shipped
     assert 'fastdds_localhost.xml' in installed
     assert any(name.endswith('.yaml') for name in installed), f'no scenario YAML installed: {sorted(installed)}'
+    # Where `ros2 launch unicycle_abc_ros <file>` looks: share/<pkg>/launch, every launch file of the checkout.
+    launch_files = {p.name for p in (REPO / 'launch').glob('*.launch.py')}
+    assert {'sim.launch.py', 'controller.launch.py'} <= launch_files
+    assert {p.name for p in (share / 'launch').iterdir()} == launch_files
 
     # What ros2 run itself resolves after `. install/setup.sh`.
     env = colcon_install.sourced_env()

@@ -215,3 +215,69 @@ def test_sequence_gaps_count_exactly_the_messages_missing_from_the_bag(ros, spaw
     last = 0 if texts[-1] == 'first' else int(texts[-1].split()[1]) + 1
     assert f'dropped: /chatter {last + 1 - recorded}' in log
     assert 'publication sequence gap' in log
+
+
+def test_a_stopping_recorder_writes_what_its_subscriptions_still_hold(ros, tmp_path, domain_id):
+    # A stop ends the spin between two callbacks. Messages already acknowledged by the recorder's
+    # reader (so in its queue) but not yet taken must still reach the bag: the publishers of a loop
+    # stopped in order wait for that acknowledgement and then go, so nobody could send them again.
+    import rclpy
+    from rclpy.duration import Duration
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from unicycle_abc_ros.ros.recorder_node import RecorderNode
+
+    node, ex = ros
+    pub = node.create_publisher(String, 'chatter', 100)
+    bag = tmp_path / 'bag'
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain_id)
+    try:
+        rec = RecorderNode(context=ctx, parameter_overrides=[
+            Parameter('topics', Parameter.Type.STRING_ARRAY, ['chatter']), Parameter('output', value=str(bag))])  # fmt: skip
+        rex = SingleThreadedExecutor(context=ctx)
+        rex.add_node(rec)
+        both = lambda: (ex.spin_once(timeout_sec=0.01), rex.spin_once(timeout_sec=0.01))  # noqa: E731
+        assert wait_until(lambda: pub.get_subscription_count() >= 1, 20.0, spin=both), 'recorder never subscribed'
+        pub.publish(String(data='first'))
+        assert wait_until(lambda: rec.counts.get('/chatter') == 1, 10.0, spin=both)
+        for i in range(50):  # the recorder is not spun from here on
+            pub.publish(String(data=f'queued {i}'))
+        assert pub.wait_for_all_acked(Duration(seconds=10)), 'the recorder never acknowledged the messages'
+        rex.remove_node(rec)
+        rec.destroy_node()  # what spin_node does after a stop
+        rex.shutdown()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    with AnyReader([bag]) as r:
+        texts = [r.deserialize(raw, c.msgtype).data for c, _, raw in r.messages()]
+    assert texts == ['first', *(f'queued {i}' for i in range(50))]
+
+
+def test_a_stopping_node_first_waits_until_every_reliable_subscriber_has_what_it_sent(ros, domain_id):
+    # spin_node flushes before destroying the node: a writer that goes with samples in flight takes
+    # them along (the demo's recorder lost the last odom or cmd_vel so, 1 run in 7). Once flushed,
+    # the samples are in the reader's queue and outlive the writer.
+    import rclpy
+    from rclpy.node import Node
+
+    from unicycle_abc_ros.ros import flush_publications
+
+    node, ex = ros
+    got: list[str] = []
+    node.create_subscription(String, 'chatter', lambda m: got.append(m.data), 500)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain_id)
+    try:
+        talker = Node('talker', context=ctx)
+        pub = talker.create_publisher(String, 'chatter', 500)
+        assert wait_until(lambda: pub.get_subscription_count() >= 1, 20.0, spin=lambda: ex.spin_once(timeout_sec=0.02))
+        for i in range(300):
+            pub.publish(String(data=f'm {i}'))
+        assert flush_publications(talker, timeout_s=10.0)
+        talker.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    assert wait_until(lambda: len(got) >= 300, 10.0, spin=lambda: ex.spin_once(timeout_sec=0.02)), len(got)
+    assert got == [f'm {i}' for i in range(300)]

@@ -281,8 +281,18 @@ def test_killed_controller_lets_the_plant_timeout_stop_the_robot_and_a_fresh_con
     # Measured between stamps (one clock): from the last command the plant applied (odom reports the
     # twist it applied, which is that command exactly; the plant may have missed the very last ones
     # the monitor got) to the first odom with zero twist.
-    applied = max(c.t for c in mon.cmds if (c.v, c.omega) == (last_moving.record.v, last_moving.record.omega))
     t_stopped = stopped.record.stamp_ns * 1e-9
+    applied_twist = (last_moving.record.v, last_moving.record.omega)
+    seen = [c.t for c in mon.cmds if (c.v, c.omega) == applied_twist]
+    if seen:
+        applied = max(seen)
+    else:
+        # SIGKILL can land between the controller's deliveries of one command: the plant got it, the
+        # monitor never will. It was then sent after the last command the monitor saw (which precedes
+        # the stop), so timing from that one can only overstate the stop's delay, never hide an early one
+        # by more than that one step.
+        applied = max(c.t for c in mon.cmds if c.t < t_stopped)
+        assert t_stopped - applied < 0.5 + SLACK_S + 0.05, 'no command near the stop in the monitor'
     time_to_stop = t_stopped - applied
     assert time_to_stop > 0.5, f'stopped {time_to_stop:.3f} s after the last command: too early'
     held = acted_in_time([m.record.stamp_ns * 1e-9 for m in odom], applied, t_stopped, 0.5 + SLACK_S, 'stopped')

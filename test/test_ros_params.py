@@ -66,7 +66,9 @@ def test_every_parameter_says_what_breaks_and_its_default_is_in_range(specs):
 
 def test_shell_settings_that_cannot_change_while_running_are_read_only():
     ro = {s.name for s in params.controller_specs() if s.read_only}
-    assert ro == {'rate_hz', 'stamped_cmd_vel', 'wheel_joint_names', 'joint_group_topic', 'executor', 'trigger'}
+    assert ro == {
+        'rate_hz', 'stamped_cmd_vel', 'wheel_joint_names', 'joint_group_topic', 'executor', 'trigger', 'path_rate_hz',
+    }
     assert all(s.read_only for s in params.plant_specs() + params.reference_specs())
 
 
@@ -195,3 +197,48 @@ def test_base_profiles_are_plant_parameter_files():
     declared = {s.name for s in params.plant_specs()}
     for path in sorted(CONFIG.glob('base_*.yaml')):
         assert set(_yaml_params(path)) <= declared, path.name
+
+
+# --- the launch files' parameters are demo's (launch_support; the launch files themselves: test_launch_files.py)
+
+
+def test_launch_nodes_get_exactly_the_arguments_demo_gives_its_processes():
+    import argparse
+
+    from unicycle_abc_ros.ros import demo
+    from unicycle_abc_ros.ros.launch_support import launch_node, sim_nodes
+
+    nodes = sim_nodes(base='turtlebot3_burger', law='kanayama')
+    args = argparse.Namespace(scenario=None, base='turtlebot3_burger', law='kanayama', real_time=False, record=None)
+    # demo's own readers are the controller and its observer; a launch has no observer: one fewer.
+    specs = demo.loop_processes(args, 1, demo.demo_scenario(args))
+    assert [n.executable for n in nodes] == ['plant', 'reference', 'controller']
+    for node, spec in zip(nodes, specs, strict=True):
+        rules = spec.args[spec.args.index('--ros-args') + 1 :][1::2]
+        # Each -p name:=value, its value read as YAML (as rcl reads it), and nothing else.
+        assert node.parameters == {r.split(':=')[0]: yaml.safe_load(r.split(':=')[1]) for r in rules}
+    assert nodes[2].parameters['law'] == 'kanayama'
+    assert nodes[0].parameters['odometry.rate_hz'] == 30.0  # the Burger's profile, as demo passes it
+    with pytest.raises(ConfigError, match='only -p'):
+        launch_node('x', ['--ros-args', '-r', 'a:=b'])
+
+
+def test_launch_parameters_are_declared_by_the_nodes_they_go_to():
+    from unicycle_abc_ros.ros.launch_support import base_controller_parameters, controller_nodes, sim_nodes
+
+    declared = {
+        'plant': {s.name for s in params.plant_specs()},
+        'reference': {s.name for s in params.reference_specs()},
+        'controller': {s.name for s in params.controller_specs()},
+    }
+    for node in sim_nodes(base='jackal', record_dir=None):
+        assert set(node.parameters) - {'use_sim_time'} <= declared[node.executable], node.executable
+    overrides, reference = controller_nodes(base='turtlebot3_burger')
+    assert set(overrides) - {'use_sim_time'} <= declared['controller']
+    assert set(reference.parameters) - {'use_sim_time'} <= declared['reference']
+    assert reference.parameters['v_r'] == 0.15  # the Burger's own scenario, inside its limits
+    # The controller takes the base's limits, as tune --base does: the Burger's 0.22 m/s and 2.84 rad/s.
+    burger = base_controller_parameters('turtlebot3_burger')
+    assert burger['limits.max_linear'] == 0.22 and burger['limits.max_angular'] == 2.84
+    assert burger['geometry.wheel_radius'] == 0.033
+    assert math.isclose(burger['limits.max_wheel'], 0.22 / 0.033)  # no wheel limit in the profile: v_max / r

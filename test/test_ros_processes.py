@@ -147,15 +147,17 @@ def paper_run(tmp_path_factory):
         procs.append(NodeProcess(name, list(args), ros_env(domain_id), log_dir))
         return procs[-1]
 
-    watcher = Watcher(domain_id, sim=True)
+    # Stamped commands through the plant, which enforces their freshness (see the stamped test below).
+    watcher = Watcher(domain_id, sim=True, stamped=True)
     try:
-        _, _, plant = _start_lockstep_loop(start, watcher)
+        _, _, plant = _start_lockstep_loop(start, watcher, stamped=True)
         obs = watcher.observer
         assert watcher.spin_until(lambda: obs.t0_ns is not None, 60.0, tuple(procs)), plant.output()[-2000:]
         wall0 = time.monotonic()
         assert watcher.spin_until(lambda: obs.elapsed_s >= PAPER_DURATION_S, 120.0, tuple(procs))
         wall = time.monotonic() - wall0
-        yield {'observer': obs, 'wall_s': wall, 'cmds': list(watcher.cmds), 'sim_s': obs.elapsed_s}
+        yield {'observer': obs, 'wall_s': wall, 'cmds': list(watcher.cmds), 'sim_s': obs.elapsed_s,
+               'cmd_stamps': list(watcher.cmd_stamps)}
     finally:
         for proc in procs:
             proc.stop()
@@ -197,23 +199,18 @@ def test_closed_loop_commands_are_finite_and_move_the_robot(paper_run):
 # --- stamped commands through a consumer that enforces freshness --------------------------------
 
 
-def test_stamped_closed_loop_converges_through_a_freshness_checking_consumer(spawn, domain_id):
-    # The plant with stamped_cmd_vel drops any TwistStamped older than command_timeout (0.5 s) on its
-    # own clock, as diff_drive_controller does; a controller that stamped wrongly would not move it.
-    watcher = Watcher(domain_id, sim=True, stamped=True)
-    try:
-        procs = _start_lockstep_loop(spawn, watcher, stamped=True)
-        obs = watcher.observer
-        assert watcher.spin_until(lambda: obs.elapsed_s >= 10.0, 90.0, procs)
-        assert _max_error(obs.errors, PAPER.settle_s) < PAPER.tolerance
-        # Stamped with the node clock, which in lockstep only takes the plant's tick values k * 10 ms:
-        # a wall-clock stamp (1.7e9 s) or a zero stamp would fail here.
-        stamps = watcher.cmd_stamps
-        assert len(stamps) > 300  # of about 1000 sent: the watcher may miss some under load
-        assert all(s % 10_000_000 == 0 for s in stamps)
-        assert 0 < stamps[0] <= stamps[-1] <= obs.t0_ns + int(obs.elapsed_s * 1e9) + 1_000_000_000
-    finally:
-        watcher.close()
+def test_stamped_closed_loop_converges_through_a_freshness_checking_consumer(paper_run):
+    # The module's loop runs stamped: the plant with stamped_cmd_vel drops any TwistStamped older
+    # than command_timeout (0.5 s) on its own clock, as diff_drive_controller does; a controller that
+    # stamped wrongly would not move it, and the loop would not converge.
+    obs = paper_run['observer']
+    assert _max_error(obs.errors, PAPER.settle_s) < PAPER.tolerance
+    # Stamped with the node clock, which in lockstep only takes the plant's tick values k * 10 ms:
+    # a wall-clock stamp (1.7e9 s) or a zero stamp would fail here.
+    stamps = paper_run['cmd_stamps']
+    assert len(stamps) > 600  # of about 2000 sent: the watcher may miss some under load
+    assert all(s % 10_000_000 == 0 for s in stamps)
+    assert 0 < stamps[0] <= stamps[-1] <= obs.t0_ns + int(obs.elapsed_s * 1e9) + 1_000_000_000
 
 
 # --- stale input: a killed process -----------------------------------------------------------
@@ -222,12 +219,14 @@ def test_stamped_closed_loop_converges_through_a_freshness_checking_consumer(spa
 @pytest.mark.parametrize('victim', ['plant', 'reference'])
 def test_killed_input_process_brakes_within_the_timeout_and_restart_resumes(spawn, domain_id, victim):
     timeout_s = 0.5
-    watcher = Watcher(domain_id, sim=False)
+    # Stamped commands: the brake is timed on the controller's own step stamps (the system clock),
+    # not on when the watcher got them; a watcher held or starved for a while receives a burst.
+    watcher = Watcher(domain_id, sim=False, stamped=True)
     try:
         obs = watcher.observer
         procs = {
-            'plant': spawn('plant', *_plant_args()),
-            'controller': spawn('controller', *_p(input_timeout_s=timeout_s)),
+            'plant': spawn('plant', *_plant_args(stamped_cmd_vel=True)),
+            'controller': spawn('controller', *_p(input_timeout_s=timeout_s, stamped_cmd_vel=True)),
         }
         alive = lambda: tuple(p for p in procs.values() if p.alive())  # noqa: E731
         assert watcher.spin_until(lambda: bool(watcher.configs), 60.0, alive())
@@ -238,15 +237,17 @@ def test_killed_input_process_brakes_within_the_timeout_and_restart_resumes(spaw
         assert all(c != Twist2D(0.0, 0.0) for _, c in watcher.cmds[-50:])
 
         procs[victim].send_signal(signal.SIGKILL)
-        killed = time.monotonic()
+        killed = time.time()  # the controller's stamps read the system clock
         assert watcher.spin_until(lambda: watcher.cmds[-1][1] == Twist2D(0.0, 0.0), 5.0)
-        first_zero = next(t for t, c in watcher.cmds if t > killed and c == Twist2D(0.0, 0.0))
+        stamped = [(ns * 1e-9, c) for ns, (_, c) in zip(watcher.cmd_stamps, watcher.cmds, strict=True)]
+        first_zero = next(t for t, c in stamped if t > killed and c == Twist2D(0.0, 0.0))
         # Braked at the first control step after the last input aged past input_timeout_s; allow
         # 0.35 s for the two Python processes and DDS on a busy machine, or, if Fast DDS held the
         # controller's thread around the SIGKILL (RELIABILITY.md), at its first command once free.
-        acted_in_time([t for t, _ in watcher.cmds], killed, first_zero, timeout_s + 0.35, 'braked')
+        acted_in_time([t for t, _ in stamped], killed, first_zero, timeout_s + 0.35, 'braked')
         watcher.spin_for(1.0)
-        assert all(c == Twist2D(0.0, 0.0) for t, c in watcher.cmds if t > first_zero)
+        assert all(c == Twist2D(0.0, 0.0) for ns, (_, c) in zip(watcher.cmd_stamps, watcher.cmds, strict=True)
+                   if ns * 1e-9 > first_zero)  # fmt: skip
         assert obs.states[-1]['inputs_fresh'] == 0.0
         frozen = obs.states[-1]['v_hat']
 
@@ -255,25 +256,33 @@ def test_killed_input_process_brakes_within_the_timeout_and_restart_resumes(spaw
         # will be once the plant is up (~1.5 s), the reference where the stopped robot stands.
         if victim == 'plant':
             ref = obs.last_reference
-            procs[victim] = spawn('plant', *_plant_args(integrate_unicycle(ref.pose, ref.twist, 1.5)))
+            start = integrate_unicycle(ref.pose, ref.twist, 1.5)
+            procs[victim] = spawn('plant', *_plant_args(start, stamped_cmd_vel=True))
         else:
             robot = obs.last_odom.pose
             procs[victim] = spawn(
                 'reference', *_p(min_subscribers=2, start__x=robot.x, start__y=robot.y, start__theta=robot.theta)
             )
         assert watcher.spin_until(fresh, 30.0, alive()), procs['controller'].output()[-2000:]
-        resumed, n_resumed = time.monotonic(), len(obs.errors)
+        n_resumed = len(obs.errors)
         assert watcher.spin_until(lambda: watcher.cmds[-1][1] != Twist2D(0.0, 0.0), 2.0)
         # It resumes from the frozen estimates (no reset, no wind-up) and tracks again.
         assert obs.states[-1]['v_hat'] == pytest.approx(frozen, abs=0.05)
-        assert watcher.spin_until(lambda: time.monotonic() - resumed > 6.0, 10.0, alive())
-        assert obs.states[-1]['adapting'] == 1.0
-        # Measured: a restarted plant starts up to about 1 (m, rad) off and the law's slow y_e mode
-        # leaves about 0.05 after 6 s; a restarted reference starts at the stopped robot and the
-        # error stays near 0.03. So: small, or shrunk to under 30 % of its peak; never diverging.
+        # Tracks again: the error of the last second falls under 30 % of its peak since the restart (or
+        # under 0.05), and under 0.3. Observed, not timed: how far off a restarted plant starts depends
+        # on how long it took to come up (1.5 s guessed above), and the law's slow y_e mode takes longer
+        # from further away (once: a peak of 1.55, 0.36 left after 6 s). Diverging never gets there.
         worst = lambda errors: max(max(abs(c) for c in e) for _, e in errors)  # noqa: E731
-        peak, last_second = worst(obs.errors[n_resumed:]), worst(obs.errors[-100:])
-        assert last_second < 0.3 and last_second < max(0.05, 0.3 * peak), (peak, last_second)
+
+        def tracking_again() -> bool:
+            if len(obs.errors) < n_resumed + 100:
+                return False
+            peak, last_second = worst(obs.errors[n_resumed:]), worst(obs.errors[-100:])
+            return last_second < 0.3 and last_second < max(0.05, 0.3 * peak)
+
+        assert watcher.spin_until(tracking_again, 30.0, alive()), (worst(obs.errors[n_resumed:]),
+                                                                   worst(obs.errors[-100:]))
+        assert obs.states[-1]['adapting'] == 1.0
     finally:
         watcher.close()
 

@@ -10,15 +10,24 @@ __all__ = [
     'CONTROLLER_STATE_FIELDS',
     'DEFAULT_RECORD_TOPICS',
     'ODOM_FRAME',
+    'PATH_FUTURE_S',
+    'PATH_HISTORY_S',
+    'PATH_SPACING_S',
     'REFERENCE_CHILD_FRAME',
     'TOPIC_CMD_VEL',
     'TOPIC_CONTROLLER_CONFIG',
     'TOPIC_CONTROLLER_STATE',
     'TOPIC_GROUND_TRUTH',
     'TOPIC_ODOM',
+    'TOPIC_PREDICTED_REFERENCE',
+    'TOPIC_PREDICTED_ROBOT',
     'TOPIC_REFERENCE',
+    'TOPIC_REFERENCE_FUTURE',
+    'TOPIC_REFERENCE_PATH',
+    'TOPIC_ROBOT_PATH',
     'TOPIC_WHEEL_SPEEDS',
     'TOPIC_TYPES',
+    'VISUALISATION_TOPIC_TYPES',
     'WHEEL_JOINTS',
 ]
 
@@ -33,6 +42,20 @@ TOPIC_CONTROLLER_CONFIG = 'controller_config'
 #: nav_msgs/msg/Odometry, odom -> base_link: the simulated robot's true pose and twist (the plant
 #: node, every step, stamped like the step), beside the odometry the base reports on ``odom``.
 TOPIC_GROUND_TRUTH = 'ground_truth'
+
+# For RViz and Foxglove: nav_msgs/msg/Path in frame odom, published by the controller at its
+# path_rate_hz (a few Hz), each bounded in length. Derived from the inputs, so not recorded.
+TOPIC_ROBOT_PATH = 'robot_path'  # odom poses received, the last PATH_HISTORY_S
+TOPIC_REFERENCE_PATH = 'reference_path'  # reference poses received, the last PATH_HISTORY_S
+#: The reference as the controller predicts it, from the last step's instant PATH_FUTURE_S ahead:
+#: carried by the estimates (v_hat, omega_hat; the baseline: the reference's twist). Empty while braking.
+TOPIC_REFERENCE_FUTURE = 'reference_future'
+#: The prediction of the last step: the odom pose at its stamp, then the pose at the step's instant.
+TOPIC_PREDICTED_ROBOT = 'prediction/robot'
+TOPIC_PREDICTED_REFERENCE = 'prediction/reference'  # the same for the reference
+PATH_HISTORY_S = 20.0  # [s] of stamps kept in robot_path and reference_path
+PATH_SPACING_S = 0.1  # [s] between two kept poses (by stamp)
+PATH_FUTURE_S = 2.0  # [s] ahead in reference_future, poses PATH_SPACING_S apart
 
 ODOM_FRAME = 'odom'
 CHILD_FRAME = 'base_link'
@@ -76,6 +99,11 @@ TOPIC_TYPES = {
     TOPIC_CONTROLLER_CONFIG: 'std_msgs/msg/String',
     TOPIC_GROUND_TRUTH: 'nav_msgs/msg/Odometry',
 }
+
+VISUALISATION_TOPIC_TYPES = dict.fromkeys(
+    (TOPIC_ROBOT_PATH, TOPIC_REFERENCE_PATH, TOPIC_REFERENCE_FUTURE, TOPIC_PREDICTED_ROBOT, TOPIC_PREDICTED_REFERENCE),
+    'nav_msgs/msg/Path',
+)
 
 DEFAULT_RECORD_TOPICS = (
     TOPIC_ODOM,

@@ -17,6 +17,7 @@ __all__ = [
     'controller',
     'demo',
     'fault_injector',
+    'managed_controller',
     'plant',
     'player',
     'recorder',
@@ -39,6 +40,7 @@ def _script(module: str, *, node: bool) -> Callable[[], int]:
 
 
 controller = _script('unicycle_abc_ros.ros.controller_node', node=True)
+managed_controller = _script('unicycle_abc_ros.ros.managed_controller_node', node=True)
 plant = _script('unicycle_abc_ros.ros.plant_node', node=True)
 reference = _script('unicycle_abc_ros.ros.reference_node', node=True)
 recorder = _script('unicycle_abc_ros.ros.recorder_node', node=True)

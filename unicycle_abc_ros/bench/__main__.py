@@ -19,7 +19,7 @@ from pathlib import Path
 
 from unicycle_abc_ros.bench.stats import Figure
 
-SECTIONS = ('law', 'sim', 'loop', 'recorder', 'analysis', 'tune')
+SECTIONS = ('law', 'sim', 'loop', 'fleet', 'recorder', 'analysis', 'tune')
 
 
 def _section(name: str, smoke: bool) -> list[Figure]:
@@ -35,6 +35,10 @@ def _section(name: str, smoke: bool) -> list[Figure]:
         from unicycle_abc_ros.bench.loop import bench_loop
 
         return bench_loop(smoke)
+    if name == 'fleet':
+        from unicycle_abc_ros.bench.fleet import bench_fleet
+
+        return bench_fleet(smoke)
     if name == 'recorder':
         from unicycle_abc_ros.bench.recorder import bench_recorder
 

@@ -1,7 +1,8 @@
 """The ``tune`` benchmark: a full ``tune --scenario paper`` against its evaluator's floor.
 
 The floor is the batched simulator alone: as many ``simulate_batch`` calls of a population's robots
-(popsize x starts x plants) as the run has generations, measured in the same run. Their ratio is the
+(popsize x starts x the tuner's plant variations: ideal, wheel radius +-1 %, odometry 20 ms late) as the
+run has generations, measured in the same run. Their ratio is the
 tuner's own cost (CMA-ES, bookkeeping, the held-out scoring and the figures at the end).
 """
 
@@ -16,6 +17,8 @@ import numpy as np
 
 from unicycle_abc_ros.bench.stats import Figure, Sample
 from unicycle_abc_ros.sim.batch import BatchSpec, simulate_batch
+from unicycle_abc_ros.sim.plant import PlantConfig
+from unicycle_abc_ros.sim.tune import plant_variations
 
 __all__ = ['bench_tune']
 
@@ -38,9 +41,11 @@ def bench_tune(smoke: bool = False) -> list[Figure]:
         msg = f'tune exited with {code}'
         raise RuntimeError(msg)
     generations = -(-budget // _POPSIZE)
-    n = _POPSIZE * (2 if smoke else _STARTS) * _PLANTS
+    starts = 2 if smoke else _STARTS
+    n = _POPSIZE * starts * _PLANTS
+    plants = [pc for _ in range(_POPSIZE) for _, pc in plant_variations(PlantConfig()) for _ in range(starts)]
     spec = BatchSpec(np.full(n, 1.25), np.full(n, 3.5), np.tile([0.5, 0.4, 0.5], (n, 1)), np.full(n, 0.5),
-                     np.full(n, 0.6), duration_s=duration)  # fmt: skip
+                     np.full(n, 0.6), duration_s=duration, plant=plants)  # fmt: skip
     t0 = time.perf_counter()
     simulate_batch(spec)
     floor = (time.perf_counter() - t0) * generations
@@ -50,7 +55,8 @@ def bench_tune(smoke: bool = False) -> list[Figure]:
             Sample((wall,), 's'),
             f'{generations} x simulate_batch of {n} robots (the evaluator alone)',
             Sample((floor,), 's'),
-            '≤ 300 s' if not smoke else '',
-            wall <= 300.0 if not smoke else None,
+            # The issue "the simulator's speed back": a full default run within a minute.
+            '≤ 60 s' if not smoke else '',
+            wall <= 60.0 if not smoke else None,
         )
     ]

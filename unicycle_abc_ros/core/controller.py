@@ -29,6 +29,8 @@ from unicycle_abc_ros.core.types import (
 )
 from unicycle_abc_ros.errors import ConfigError
 
+_isfinite = math.isfinite
+
 __all__ = ['ControlStep', 'ControllerConfig', 'TrackingController', 'config_from_dict', 'config_to_dict', 'make_law']
 
 
@@ -138,18 +140,19 @@ class TrackingController:
         cfg = self._config
         est = self._estimates
         out = self._law.evaluate(error, est, reference)
-        sat = saturate(Twist2D(out.v, out.omega), cfg.limits, cfg.geometry)
-        finite = math.isfinite(out.v) and math.isfinite(out.omega)
+        v, omega = out.v, out.omega
+        sat = saturate(Twist2D(v, omega), cfg.limits, cfg.geometry)
         e = cfg.estimator
-        adapt = finite and not (sat.saturated and e.freeze_when_saturated)
+        adapt = _isfinite(v) and _isfinite(omega) and not (sat.saturated and e.freeze_when_saturated)
         if adapt:
             v_new = est.v_hat + dt * out.v_hat_dot
             w_new = est.omega_hat + dt * out.omega_hat_dot
-            if math.isfinite(v_new) and math.isfinite(w_new):
-                self._estimates = Estimates(
-                    min(max(v_new, e.v_hat_min), e.v_hat_max),
-                    min(max(w_new, e.omega_hat_min), e.omega_hat_max),
-                )
+            if _isfinite(v_new) and _isfinite(w_new):
+                # min(max(x, lo), hi) with the same comparisons and no builtin calls (every step runs it).
+                v_lo, v_hi, w_lo, w_hi = e.v_hat_min, e.v_hat_max, e.omega_hat_min, e.omega_hat_max
+                v_new = v_lo if v_lo > v_new else v_new
+                w_new = w_lo if w_lo > w_new else w_new
+                self._estimates = Estimates(v_hi if v_hi < v_new else v_new, w_hi if w_hi < w_new else w_new)
             else:
                 adapt = False
         return ControlStep(sat.twist, sat.wheels, out, est, sat.scale, sat.saturated, adapt)

@@ -12,7 +12,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-__all__ = ['make_executor', 'spin_node']
+__all__ = ['flush_publications', 'make_executor', 'spin_node']
+
+#: How long a stopping node waits, in all, for its reliable subscribers to acknowledge what it sent [s].
+FLUSH_TIMEOUT_S = 1.0
 
 
 def make_executor(kind: str):
@@ -24,6 +27,40 @@ def make_executor(kind: str):
     from rclpy.executors import SingleThreadedExecutor
 
     return SingleThreadedExecutor()
+
+
+def flush_publications(node, timeout_s: float = FLUSH_TIMEOUT_S) -> bool:
+    """Wait until every reliable subscriber has acknowledged what ``node`` published, or ``timeout_s`` in all.
+
+    A writer destroyed with samples still in flight takes them with it: a recorder lost the last
+    odom or cmd_vel of a loop stopped in order (`make demo` replayed INCOMPLETE 1 run in 7). An
+    acknowledged sample is in the reader's history and survives the writer. A subscriber that died
+    without leaving the graph never acknowledges; the bound keeps the exit prompt then. Returns
+    whether everything was acknowledged.
+    """
+    import time
+
+    from rclpy.duration import Duration
+
+    deadline = time.monotonic() + timeout_s
+    acked = True
+    for pub in list(node.publishers):
+        left = max(deadline - time.monotonic(), 0.0)
+        try:
+            acked = pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))) and acked
+        except Exception:  # noqa: BLE001 - an rmw without the call, or a context already invalid: nothing to wait for
+            acked = False
+    return acked
+
+
+def _refuse_unknown_parameters(node) -> None:
+    """Raise ConfigError naming every override the node did not declare (a typo would run the default)."""
+    from unicycle_abc_ros.errors import ConfigError
+    from unicycle_abc_ros.ros import params
+
+    unknown = params.unknown_parameters(node)
+    if unknown:
+        raise ConfigError(params.unknown_parameters_message(node.get_fully_qualified_name(), unknown))
 
 
 def spin_node(
@@ -52,7 +89,8 @@ def spin_node(
 
     A node that cannot start because of a bad parameter or input (a :class:`UnicycleAbcError`
     such as :class:`ConfigError`, or an rclpy range or type error from ``--params-file``) is
-    reported in one line, ``<prog>: error: ...``, and gives exit code 1.
+    reported in one line, ``<prog>: error: ...``, and gives exit code 1; so is a parameter override
+    (``-p`` or ``--params-file``) that the node does not declare, with the nearest declared name.
     """
     import sys
     from pathlib import Path
@@ -74,6 +112,8 @@ def spin_node(
         try:
             rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
             node = make_node()
+            if not getattr(node, 'validates_own_parameters', False):
+                _refuse_unknown_parameters(node)
             executor = make_executor(executor_kind(node) if executor_kind is not None else 'single_threaded')
             executor.add_node(node)
             while stop_requested() is None and rclpy.ok() and not (finished is not None and finished(node)):
@@ -90,6 +130,7 @@ def spin_node(
             if executor is not None:
                 executor.shutdown(timeout_sec=1.0)
             if node is not None:
+                flush_publications(node)
                 node.destroy_node()
             rclpy.try_shutdown()
     return code

@@ -26,17 +26,23 @@ per fault, with the count of what the throttle held back:
   dropped, and the node brakes until fresh ones arrive on the new time line.
 - **clock stalled**: a wall-clock watchdog publishes zeros once no control step has run for
   ``input_timeout_s`` of wall time, which happens when ``/clock`` stops under ``use_sim_time``.
+
+Parameters that the node does not declare (a typo in a params file or a ``-p``) are refused at
+configure, each named with its nearest declared name. For RViz and Foxglove it publishes
+nav_msgs/Path topics (the contract's VISUALISATION_TOPIC_TYPES) at ``path_rate_hz``, from bounded
+histories that the input callbacks fill. :mod:`.managed_controller_node` is this class on
+rclpy.lifecycle.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections import Counter
+from collections import Counter, deque
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Twist, TwistStamped
-from nav_msgs.msg import Odometry
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -50,18 +56,28 @@ from std_srvs.srv import Trigger
 from unicycle_abc_ros.contract import (
     CHILD_FRAME,
     CONTROLLER_STATE_FIELDS,
+    ODOM_FRAME,
+    PATH_FUTURE_S,
+    PATH_HISTORY_S,
+    PATH_SPACING_S,
     TOPIC_CMD_VEL,
     TOPIC_CONTROLLER_CONFIG,
     TOPIC_CONTROLLER_STATE,
     TOPIC_ODOM,
+    TOPIC_PREDICTED_REFERENCE,
+    TOPIC_PREDICTED_ROBOT,
     TOPIC_REFERENCE,
+    TOPIC_REFERENCE_FUTURE,
+    TOPIC_REFERENCE_PATH,
+    TOPIC_ROBOT_PATH,
     TOPIC_WHEEL_SPEEDS,
+    VISUALISATION_TOPIC_TYPES,
 )
 from unicycle_abc_ros.core.controller import ControllerConfig, ControlStep, TrackingController
 from unicycle_abc_ros.core.geometry import tracking_error
-from unicycle_abc_ros.core.kinematics import motion_residual
+from unicycle_abc_ros.core.kinematics import integrate_unicycle, motion_residual
 from unicycle_abc_ros.core.timing import InputSample, InputTiming, Prediction, timing_record
-from unicycle_abc_ros.core.types import TrackingError, Twist2D, WheelSpeeds
+from unicycle_abc_ros.core.types import Pose2D, TrackingError, Twist2D, WheelSpeeds
 from unicycle_abc_ros.errors import ConfigError, SingularityError
 from unicycle_abc_ros.ros import params, spin_node
 from unicycle_abc_ros.ros.conversions import (
@@ -71,6 +87,8 @@ from unicycle_abc_ros.ros.conversions import (
     ns_to_time_msg,
     odometry_problem,
     odometry_sample,
+    path_msg,
+    pose_stamped_msg,
     twist_msg,
     twist_stamped_msg,
     wheel_joint_state,
@@ -122,37 +140,123 @@ class _FaultWarnings:
         self._logger.warning(text if n == 1 else f'{text} [{n} times since the last warning]')
 
 
-class ControllerNode(Node):
-    """Adaptive backstepping (or baseline) tracking controller; see the module docstring."""
+class _PathHistory:
+    """Poses of one input for a nav_msgs/Path: one per PATH_SPACING_S of stamps, the last PATH_HISTORY_S.
 
-    def __init__(self, **kwargs) -> None:
-        super().__init__('controller', **kwargs)
+    Bounded, and O(1) per message: a kept pose is converted to its PoseStamped once, when kept (10
+    a second), so that publishing a path costs the executor about a millisecond, not one conversion
+    per pose. The newest pose is kept apart and ends the path, so that it does not lag by up to one
+    spacing.
+    """
+
+    def __init__(self, history_s: float = PATH_HISTORY_S, spacing_s: float = PATH_SPACING_S) -> None:
+        self._spacing_ns = _seconds_to_ns(spacing_s)
+        self._kept: deque[tuple[int, Pose2D]] = deque(maxlen=int(round(history_s / spacing_s)))
+        self._msgs: deque[PoseStamped] = deque(maxlen=self._kept.maxlen)
+        self._frame = ''
+        self._newest: tuple[int, Pose2D] | None = None
+
+    def add(self, stamp_ns: int, pose: Pose2D, frame_id: str = ODOM_FRAME) -> None:
+        if (self._newest is not None and stamp_ns < self._newest[0]) or frame_id != self._frame:
+            self.clear()  # a clock jumped back (the old time line would draw a false segment), or a new frame
+            self._frame = frame_id
+        self._newest = (stamp_ns, pose)
+        if not self._kept or stamp_ns - self._kept[-1][0] >= self._spacing_ns:
+            self._kept.append(self._newest)
+            self._msgs.append(pose_stamped_msg(stamp_ns, pose, frame_id))
+
+    def clear(self) -> None:
+        self._kept.clear()
+        self._msgs.clear()
+        self._newest = None
+
+    def poses(self) -> list[tuple[int, Pose2D]]:
+        out = list(self._kept)
+        if self._newest is not None and (not out or out[-1] is not self._newest):
+            out.append(self._newest)
+        return out
+
+    def messages(self) -> list[PoseStamped]:
+        out = list(self._msgs)
+        if self._newest is not None and (not self._kept or self._kept[-1] is not self._newest):
+            out.append(pose_stamped_msg(*self._newest, self._frame))
+        return out
+
+
+class ControllerNode(Node):
+    """Adaptive backstepping (or baseline) tracking controller; see the module docstring.
+
+    Its life has the stages of a managed node, which :class:`ManagedControllerNode` exposes as
+    lifecycle transitions: parameters are declared at construction (so that ``ros2 param describe``
+    works before anything else), :meth:`_configure` validates them and builds the law, the
+    publishers and the subscriptions, :meth:`_activate` starts the timers, :meth:`_deactivate`
+    publishes one zero command and stops them, :meth:`_cleanup` drops what configure built. This
+    unmanaged node runs configure and activate in its constructor.
+    """
+
+    #: It checks its overrides itself, in configure: a managed controller then fails that transition.
+    validates_own_parameters = True
+
+    #: Lifecycle publishers and transitions instead of starting at once (ManagedControllerNode).
+    managed = False
+
+    def __init__(self, node_name: str = 'controller', **kwargs) -> None:
+        super().__init__(node_name, **kwargs)
         self._specs = params.controller_specs()
         values = params.declare(self, self._specs)
+        self.executor_kind = str(values['executor'])
+        if self.executor_kind not in params.EXECUTORS:
+            msg = f'executor must be one of {", ".join(params.EXECUTORS)}, got {self.executor_kind!r}'
+            raise ConfigError(msg)
+        self._controller: TrackingController | None = None
+        self._active = False
+        self._entities: list = []  # publishers, subscriptions and services of configure
+        self._timers: list = []  # of activate
+        self._robot_path, self._reference_path = _PathHistory(), _PathHistory()
+        self._last_prediction: tuple | None = None
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        if not self.managed:
+            self._configure()
+            self._activate()
+
+    # --- the stages of the node's life ---------------------------------------------------------
+
+    def _configure(self) -> None:
+        """Validate every parameter (typos included) through core, build the law and the I/O."""
+        unknown = params.unknown_parameters(self)
+        if unknown:
+            raise ConfigError(params.unknown_parameters_message(self.get_fully_qualified_name(), unknown))
+        values = params.values_of(self, self._specs)
+        self._joint_names = list(values['wheel_joint_names'])
+        if len(self._joint_names) != 2:
+            msg = f'wheel_joint_names must name exactly (left, right), got {self._joint_names!r}'
+            raise ConfigError(msg)
         self._controller = TrackingController(params.controller_config_from_values(values))
         self._rate_hz = float(values['rate_hz'])
         self._dt = 1.0 / self._rate_hz
+        self._path_rate_hz = float(values['path_rate_hz'])
         self._warnings = _FaultWarnings(self.get_logger(), float(values['warning_period_s']))
         self._timing = InputTiming(params.timing_config_from_values(values))
         self._trigger = self._timing.config.trigger
         self._read_input_checks(values)
         self._stamped = bool(values['stamped_cmd_vel'])
-        self.executor_kind = str(values['executor'])
-        if self.executor_kind not in params.EXECUTORS:
-            msg = f'executor must be one of {", ".join(params.EXECUTORS)}, got {self.executor_kind!r}'
-            raise ConfigError(msg)
-        self._joint_names = list(values['wheel_joint_names'])
-        if len(self._joint_names) != 2:
-            msg = f'wheel_joint_names must name exactly (left, right), got {self._joint_names!r}'
-            raise ConfigError(msg)
 
-        self._cmd_pub = self.create_publisher(TwistStamped if self._stamped else Twist, TOPIC_CMD_VEL, 10)
-        self._wheel_pub = self.create_publisher(JointState, TOPIC_WHEEL_SPEEDS, 10)
+        pub = self.create_lifecycle_publisher if self.managed else self.create_publisher
+        self._cmd_pub = pub(TwistStamped if self._stamped else Twist, TOPIC_CMD_VEL, 10)
+        self._wheel_pub = pub(JointState, TOPIC_WHEEL_SPEEDS, 10)
         group_topic = values['joint_group_topic']
-        self._group_pub = self.create_publisher(Float64MultiArray, group_topic, 10) if group_topic else None
-        self._state_pub = self.create_publisher(JointState, TOPIC_CONTROLLER_STATE, 10)
-        self._config_pub = self.create_publisher(String, TOPIC_CONTROLLER_CONFIG, CONFIG_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._group_pub = pub(Float64MultiArray, group_topic, 10) if group_topic else None
+        self._state_pub = pub(JointState, TOPIC_CONTROLLER_STATE, 10)
+        self._config_pub = pub(String, TOPIC_CONTROLLER_CONFIG, CONFIG_QOS)
+        self._diag_pub = pub(DiagnosticArray, '/diagnostics', 10)
+        self._path_pubs = {}
+        if self._path_rate_hz > 0.0:
+            self._path_pubs = {topic: pub(Path, topic, 1) for topic in VISUALISATION_TOPIC_TYPES}
+        self._entities = [
+            p for p in (self._cmd_pub, self._wheel_pub, self._group_pub, self._state_pub, self._config_pub,
+                        self._diag_pub, *self._path_pubs.values()) if p is not None
+        ]  # fmt: skip
 
         self._was_fresh = False
         self._counters = _Counters()
@@ -160,16 +264,22 @@ class ControllerNode(Node):
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._last_step_wall_ns: int | None = None
 
-        self.create_subscription(Odometry, TOPIC_ODOM, self._on_odom, INPUT_QOS)
-        self.create_subscription(Odometry, TOPIC_REFERENCE, self._on_reference, INPUT_QOS)
-        self.create_service(Trigger, '~/reset', self._on_reset)
-        # Registered after declaring, so that declaration itself does not run them.
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
+        # rclpy does not manage subscriptions: their callbacks return at once unless active.
+        self._entities.append(self.create_subscription(Odometry, TOPIC_ODOM, self._on_odom, INPUT_QOS))
+        self._entities.append(self.create_subscription(Odometry, TOPIC_REFERENCE, self._on_reference, INPUT_QOS))
+        self._entities.append(self.create_service(Trigger, '~/reset', self._on_reset))
 
-        self.create_timer(self._dt, self._on_timer)
-        self.create_timer(_DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
-        self.create_timer(_WATCHDOG_PERIOD_S, self._on_watchdog, clock=self._wall)
+    def _activate(self) -> None:
+        """Start the control, diagnostics, watchdog and path timers; publish the configuration in force."""
+        self._active = True
+        self._last_step_wall_ns = None  # the watchdog counts from the first step of this activation
+        self._timers = [
+            self.create_timer(self._dt, self._on_timer),
+            self.create_timer(_DIAGNOSTICS_PERIOD_S, self._publish_diagnostics),
+            self.create_timer(_WATCHDOG_PERIOD_S, self._on_watchdog, clock=self._wall),
+        ]
+        if self._path_pubs:
+            self._timers.append(self.create_timer(1.0 / self._path_rate_hz, self._publish_paths))
         self._publish_config()
         timing = self._timing.config
         self.get_logger().info(
@@ -177,6 +287,45 @@ class ControllerNode(Node):
             f'{"on" if timing.latency_compensation else "off"}, cmd_vel as '
             f'{"TwistStamped" if self._stamped else "Twist"}; waiting for odom and reference'
         )
+
+    def _deactivate(self, reason: str = 'deactivated') -> None:
+        """Publish one zero command, then stop every timer: nothing is published after that zero."""
+        self._brake_once(reason)
+        self._active = False
+        for timer in self._timers:
+            self.destroy_timer(timer)
+        self._timers = []
+
+    def _brake_once(self, reason: str) -> None:
+        if self._controller is None:
+            return
+        self._was_fresh = False
+        self._last_reasons = [reason]
+        self._last_prediction = None
+        now_ns = self.get_clock().now().nanoseconds
+        self._publish(now_ns, _ZERO, _ZERO_WHEELS, self._state_values(None, None), tracking=False)
+
+    def _cleanup(self) -> None:
+        """Drop what configure built; the estimates start again from v_hat0, omega_hat0."""
+        if self._active:
+            self._deactivate()
+        if self._controller is not None:
+            self._controller.reset()
+        for entity in self._entities:
+            if self.managed and entity in self.publishers:
+                self.destroy_lifecycle_publisher(entity)
+            elif entity in self.publishers:
+                self.destroy_publisher(entity)
+            elif entity in self.subscriptions:
+                self.destroy_subscription(entity)
+            else:
+                self.destroy_service(entity)
+        self._entities = []
+        self._path_pubs = {}
+        self._robot_path.clear()
+        self._reference_path.clear()
+        self._last_prediction = None
+        self._controller = None
 
     # --- accessors for tests and composition -------------------------------------------------
 
@@ -214,12 +363,15 @@ class ControllerNode(Node):
         return now
 
     def _on_odom(self, msg: Odometry) -> None:
+        if not self._active:
+            return
         now = self._now()
         if self._accept(msg, TOPIC_ODOM, now.nanoseconds) and self._trigger == 'odom':
             self._step(now.nanoseconds)
 
     def _on_reference(self, msg: Odometry) -> None:
-        self._accept(msg, TOPIC_REFERENCE, self._now().nanoseconds)
+        if self._active:
+            self._accept(msg, TOPIC_REFERENCE, self._now().nanoseconds)
 
     def _accept(self, msg: Odometry, topic: str, now_ns: int) -> bool:
         problem = odometry_problem(msg, self._quaternion_tolerance)
@@ -245,6 +397,8 @@ class ControllerNode(Node):
                     f'{topic} jumped by {distance:.3f} m and {angle:.3f} rad in {dt_s:.3f} s beyond what its '
                     'twist explains (a teleport or relocalisation?); using it',
                 )
+        history = self._robot_path if topic == TOPIC_ODOM else self._reference_path
+        history.add(sample.stamp_ns, sample.pose, msg.header.frame_id or ODOM_FRAME)
         return True
 
     # --- the control step ------------------------------------------------------------------------
@@ -294,6 +448,8 @@ class ControllerNode(Node):
         c.in_band += self.config.law != 'kanayama' and abs(step.law.w_bar) < self.config.singularity_threshold
         c.ages[TOPIC_ODOM].append(pred.odom_age_s)
         c.ages[TOPIC_REFERENCE].append(pred.reference_age_s)
+        # Kept for the path timer: a reference to what the step computed anyway, nothing more.
+        self._last_prediction = (t_ns, self._timing.last(TOPIC_ODOM), pred, reference, carry)
         self._publish(t_ns, step.command, step.wheels, self._state_values(error, step, pred, dt), tracking=True)
 
     def _brake(
@@ -311,6 +467,7 @@ class ControllerNode(Node):
             self._warnings.warn(fault, f'braking to zero, adaptation frozen: {text}')
         self._was_fresh = False
         self._last_reasons = reasons
+        self._last_prediction = None
         state = self._state_values(error, None, pred)
         if error is not None:
             state['inputs_fresh'] = 1.0
@@ -334,6 +491,7 @@ class ControllerNode(Node):
         self._counters.braking += 1
         self._was_fresh = False
         self._last_reasons = ['clock stalled']
+        self._last_prediction = None
         now_ns = self.get_clock().now().nanoseconds
         self._publish(now_ns, _ZERO, _ZERO_WHEELS, self._state_values(None, None), tracking=False)
 
@@ -405,6 +563,8 @@ class ControllerNode(Node):
 
     def _apply_parameters(self, changed: list[Parameter]) -> None:
         # Runs on the executor thread, so it falls between two control steps: atomic.
+        if self._controller is None:
+            return  # not configured: configure reads the values in force
         values = params.values_of(self, self._specs)
         self._read_input_checks(values)
         config = params.controller_config_from_values(values)
@@ -424,6 +584,32 @@ class ControllerNode(Node):
                 self.config, rate_hz=self._rate_hz, stamped_cmd_vel=self._stamped, **timing_record(self._timing.config)
             )
         )
+
+    # --- paths for RViz and Foxglove ----------------------------------------------------------
+
+    def _publish_paths(self) -> None:
+        """robot_path, reference_path, reference_future and the last step's prediction, as nav_msgs/Path."""
+        frame = self._frame_id or ODOM_FRAME
+        stamp = self.get_clock().now().to_msg()
+        robot, reference, future = [], [], []
+        if self._last_prediction is not None:
+            t_ns, odom, pred, ref, carry = self._last_prediction
+            robot = [(odom.stamp_ns, odom.pose), (t_ns, pred.robot)]
+            reference = [(ref.stamp_ns, ref.pose), (t_ns, pred.reference)]
+            n = int(round(PATH_FUTURE_S / PATH_SPACING_S))
+            future = [
+                (t_ns + _seconds_to_ns(k * PATH_SPACING_S), integrate_unicycle(pred.reference, carry, k * PATH_SPACING_S))
+                for k in range(n + 1)
+            ]
+        paths = {
+            TOPIC_ROBOT_PATH: self._robot_path.messages(),
+            TOPIC_REFERENCE_PATH: self._reference_path.messages(),
+            TOPIC_REFERENCE_FUTURE: future,
+            TOPIC_PREDICTED_ROBOT: robot,
+            TOPIC_PREDICTED_REFERENCE: reference,
+        }
+        for topic, poses in paths.items():
+            self._path_pubs[topic].publish(path_msg(poses, stamp, frame))
 
     # --- services and diagnostics ------------------------------------------------------------
 

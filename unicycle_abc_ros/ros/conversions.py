@@ -15,8 +15,8 @@ from collections.abc import Mapping, Sequence
 from typing import NamedTuple
 
 from builtin_interfaces.msg import Time as TimeMsg
-from geometry_msgs.msg import Twist, TwistStamped
-from nav_msgs.msg import Odometry
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry, Path
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
@@ -39,7 +39,9 @@ __all__ = [
     'odometry_msg',
     'odometry_problem',
     'odometry_sample',
+    'path_msg',
     'pose_covariance',
+    'pose_stamped_msg',
     'quaternion_from_yaw',
     'time_msg_to_ns',
     'time_msg_to_sec',
@@ -212,6 +214,26 @@ def odometry_msg(
         msg.pose.covariance = [float(c) for c in pose_cov]
     if twist_cov is not None:
         msg.twist.covariance = [float(c) for c in twist_cov]
+    return msg
+
+
+def pose_stamped_msg(t_ns: int, pose: Pose2D, frame_id: str) -> PoseStamped:
+    ps = PoseStamped()
+    ps.header.stamp = ns_to_time_msg(t_ns)
+    ps.header.frame_id = frame_id
+    ps.pose.position.x = float(pose.x)
+    ps.pose.position.y = float(pose.y)
+    o = ps.pose.orientation
+    o.x, o.y, o.z, o.w = quaternion_from_yaw(pose.theta)
+    return ps
+
+
+def path_msg(poses: Sequence[tuple[int, Pose2D] | PoseStamped], stamp: TimeMsg, frame_id: str) -> Path:
+    """A nav_msgs/Path of ``(stamp [ns], pose)`` pairs (or ready PoseStamped), each pose stamped with its instant."""
+    msg = Path()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.poses = [p if isinstance(p, PoseStamped) else pose_stamped_msg(*p, frame_id) for p in poses]
     return msg
 
 

@@ -12,8 +12,8 @@ from 8 s on, and the final estimates against ``v_r = 0.5`` and ``omega_r = 0.6``
 
 With ``--record`` the bag is complete: simulated time starts only once the recorder subscribes to
 every topic of the loop, and the loop is stopped (clock master first, then the controller) before
-the recorder, which gets time to drain. Then ``analyze`` writes its report and figures next to the
-bag, and ``replay`` checks that the controller computed exactly what the law says.
+the recorder, which then writes everything its publishers sent. Then ``analyze`` writes its report
+and figures next to the bag, and ``replay`` checks that the controller computed exactly what the law says.
 
 Paper scenario (Simulation Studies): reference circle ``v_r = 0.5``, ``omega_r = 0.6`` from pose
 ``(0, 0, 0)``; robot start pose such that ``(x_e, y_e, theta_e)(0) = (0.5, 0.4, 0.5)``;
@@ -575,22 +575,22 @@ def run(args: argparse.Namespace) -> int:
 
 
 _STOP_ORDER = ('plant', 'controller', 'reference')
-_DRAIN_S = 0.5  # [s], for the recorder to receive what the loop sent before it stopped
 
 
 def _stop_in_order(children: list[ChildProcess]) -> None:
-    """Stop the loop, clock master first, then the recorder once it has drained, then the rest.
+    """Stop the loop, clock master first, then the recorder, then the rest.
 
     Stopping the clock first freezes simulated time, so the controller takes no further step; it
     is stopped before its stall watchdog fires (input_timeout_s of wall time), so the last step
-    recorded is a whole one.
+    recorded is a whole one. The bag is complete without waiting on a guess: each loop process,
+    once stopped, waits until every reliable subscriber, the recorder among them, acknowledged what
+    it sent (:func:`~unicycle_abc_ros.ros.flush_publications`) before its writers go, and the
+    recorder writes what its queues still hold before it closes the bag.
     """
     rank = {name: i for i, name in enumerate(_STOP_ORDER)}
     loop = sorted((c for c in children if c.name in rank), key=lambda c: rank[c.name])
     for child in loop:
         child.stop()
-    if any(c.name == 'recorder' and c.alive() for c in children):
-        time.sleep(_DRAIN_S)
     for child in children:
         if child.name not in rank:
             child.stop()

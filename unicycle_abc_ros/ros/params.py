@@ -18,6 +18,7 @@ the whole-set check, which builds the core config (``__post_init__`` validates i
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from typing import Any, NamedTuple
@@ -54,6 +55,8 @@ __all__ = [
     'reference_shell_specs',
     'reference_specs',
     'timing_config_from_values',
+    'unknown_parameters',
+    'unknown_parameters_message',
     'values_of',
 ]
 
@@ -410,6 +413,15 @@ def controller_shell_specs() -> list[ParamSpec]:
             read_only=True,
         ),
         ParamSpec(
+            'path_rate_hz',
+            5.0,
+            'Rate [Hz, node clock] of the paths for RViz and Foxglove (robot_path, reference_path, '
+            'reference_future, prediction/robot, prediction/reference); 0 = off. They are built off the '
+            'control step, each bounded in length; too high only costs CPU that the control rate competes for.',
+            (0.0, 50.0),
+            read_only=True,
+        ),
+        ParamSpec(
             'executor',
             'single_threaded',
             'rclpy executor that spins the node: single_threaded (SingleThreadedExecutor) or events '
@@ -607,6 +619,37 @@ def declare(node: Any, specs: Sequence[ParamSpec]) -> dict[str, Any]:
 
 def values_of(node: Any, specs: Sequence[ParamSpec]) -> dict[str, Any]:
     return {spec.name: node.get_parameter(spec.name).value for spec in specs}
+
+
+# --- parameters the node does not know: typos ----------------------------------------------------
+
+def unknown_parameters(node: Any) -> list[tuple[str, str | None]]:
+    """``(name, nearest declared name or None)`` for every override that names no declared parameter.
+
+    rclpy applies an override (``--params-file`` or ``-p``) only when the node declares that name; with
+    ``allow_undeclared_parameters=False`` the rest is dropped without a word, so ``gains.kk2: 3.0``
+    would leave k2 at its default. rclpy keeps the overrides meant for this node (the params-file
+    sections that match its name, ``/**``, and ``-p``) in ``Node._parameter_overrides``; there is no
+    public accessor in Jazzy. Call it after the last declaration.
+    """
+    declared = list(node.list_parameters([], 0).names)
+    known = set(declared)
+    out = []
+    for name in sorted(set(node._parameter_overrides) - known):  # noqa: SLF001 - see the docstring
+        near = difflib.get_close_matches(name, declared, n=1, cutoff=0.6)
+        out.append((name, near[0] if near else None))
+    return out
+
+
+def unknown_parameters_message(node_name: str, unknown: Sequence[tuple[str, str | None]]) -> str:
+    """One line that names every unknown parameter with its nearest known one."""
+    parts = [
+        f'{name!r} (did you mean {near!r}?)' if near else f'{name!r} (nothing similar; `ros2 param list {node_name}`)'
+        for name, near in unknown
+    ]
+    if len(unknown) == 1:
+        return f'unknown parameter {parts[0]}: refused, since its default would run in its place'
+    return f'unknown parameters {", ".join(parts)}: refused, since their defaults would run in their place'
 
 
 # --- whole-set validation: flat values -> core objects ----------------------------------------

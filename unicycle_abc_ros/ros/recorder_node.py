@@ -21,15 +21,26 @@ synced to disk every ``flush_interval_s`` (0.5 s by default), so a SIGKILL or a 
 at most about that much; ``recover`` rebuilds an indexed bag from what is on disk.
 
 **Clean stop.** SIGINT and SIGTERM only set a flag; the spin loop then stops between two
-callbacks, so no message is half written, and the bag is closed explicitly (footer, summary,
-``metadata.yaml``) and the message counts are logged. (rosbags' ``Writer`` context manager
+callbacks, so no message is half written; the messages already queued in the subscriptions are
+then written too, and the bag is closed explicitly (footer, summary, ``metadata.yaml``) and the
+message counts are logged. (rosbags' ``Writer`` context manager
 aborts rather than closes when an exception passes through it, so it is not used.)
 
-**Drops** are detected two ways, logged (throttled) and summarised at the end: gaps in the
-publication sequence numbers of a topic with a single publisher (exact: it counts every message
-overwritten in a full queue or lost by a best-effort link), and the middleware's
-``message_lost`` QoS event (which Fast DDS raises for only some losses). The summary reports the
-larger of the two per topic.
+**Drops** are counted per publisher and summarised at the end (``dropped: <topic> N (...)``, then
+``publishers: <topic>: <node> [#k, gid ...] received R, lost L of M; ...``), two ways: gaps in the
+publication sequence numbers, and the middleware's ``message_lost`` QoS event (which Fast DDS
+raises for only some losses); ``dropped`` is the larger of the two per topic. Jazzy's rclpy gives
+no publisher id with a message, so the numbers are sorted into one stream per publisher with the
+help of the graph (each endpoint's GID and node name); see :class:`PublisherStreams` for the rule.
+
+Guarantee: with no message lost, no loss is reported, however publishers come, go, restart or
+share a node name. A run of N lost messages of one publisher is reported as exactly N, against
+that publisher, when no publisher left between its last message before the loss and the next
+one, and every publisher in the graph (one that appeared meanwhile included) had sent by
+``grace_s`` (0.5 s) after it. A publisher's count never exceeds what it numbered while recorded.
+Limits: a loss while a publisher leaves, or while one in the graph sends nothing, is not counted
+(an undercount, never a false loss); a loss before a publisher's first or after its last recorded
+message cannot be seen.
 """
 
 from __future__ import annotations
@@ -40,8 +51,11 @@ import importlib
 import os
 import sys
 import time
+from collections import deque
+from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
+from typing import NamedTuple
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -60,8 +74,10 @@ from unicycle_abc_ros.ros import params, spin_node
 __all__ = [
     'BagWriter',
     'FlushingMcapWriter',
+    'PublisherStreams',
     'RecorderNode',
     'SequenceGapCounter',
+    'SequenceStream',
     'main',
     'message_class',
     'new_bag_path',
@@ -133,11 +149,10 @@ def new_bag_path(output: str, output_root: str, now: datetime) -> Path:
 
 
 class SequenceGapCounter:
-    """Messages lost on one topic, from gaps in the publisher's sequence numbers.
+    """Single-publisher gap counter, kept for callers of the old API; the node uses :class:`PublisherStreams`.
 
-    Only meaningful while one publisher is matched (sequence numbers are per publisher and the
-    message info carries no publisher id); a number that does not increase means a new or
-    restarted publisher and starts over without counting.
+    A number that does not increase starts over without counting; with ``single_publisher`` false
+    nothing is counted.
     """
 
     def __init__(self) -> None:
@@ -154,6 +169,253 @@ class SequenceGapCounter:
             self.lost += gap
         self.last = seq
         return gap
+
+
+@dataclass
+class SequenceStream:
+    """The messages of one publisher (as far as its numbers tell) on one topic."""
+
+    index: int  # order of appearance on the topic, from 1
+    first: int  # first publication sequence number received
+    last: int  # newest one received
+    born_tick: int  # PublisherStreams' message counter at the first message
+    born_s: float  # [s], caller's clock (monotonic) at the first message
+    fed_tick: int
+    fed_s: float
+    received: int = 1
+    lost: int = 0  # gaps counted inside this stream
+    provisional: bool = False  # started with a gap after some other stream: may still merge into it
+    publishers: int = 0  # endpoints in the graph at its first message
+    gid: bytes | None = None  # the graph endpoint it was matched to, if any
+    node: str = ''  # that endpoint's node name
+    retired: bool = False
+
+    @property
+    def numbered(self) -> int:
+        """Messages this publisher numbered while recorded (received + lost); never more than it sent."""
+        return self.last - self.first + 1
+
+    def label(self) -> str:
+        gid = self.gid.hex()[:24] if self.gid else 'unmatched'
+        return f'{self.node or "?"} [#{self.index}, gid {gid}]'
+
+
+class _Endpoint(NamedTuple):
+    node: str
+    first_seen_s: float
+
+
+class PublisherStreams:
+    """Messages lost on one topic, counted per publisher from publication sequence numbers.
+
+    Jazzy's rclpy gives no publisher id with a message, only its publication sequence number
+    (per DDS writer: 1, 2, 3, ... from the writer's creation, whether anyone listens or not); the
+    graph gives each publisher's endpoint GID and node name, polled, so late. Numbers are sorted
+    into *streams*, each meant to be one publisher:
+
+    * a number ``s`` joins the live stream whose last number is ``s - 1`` (of several, the most
+      recently fed; a recently retired stream is revived the same way): consecutive, no gap;
+    * any other number starts a new stream. It is *provisional* (it may be a publisher's next
+      message after a loss) when some live stream ends below ``s``; else it is a new publisher at
+      once (a restarted one starts below every stream);
+    * ``grace_s`` after it started (at :meth:`close`, at once) a provisional stream is merged into
+      the *orphan*, and the gap between them is counted, if all of these hold: the orphan got
+      nothing since the provisional stream started and ends below it; its endpoint was in the graph
+      from its last message until the provisional stream's last, and no endpoint left in between;
+      as many other streams were born since its last message as endpoints appeared since (the
+      graph lags behind the data: this may be a new publisher's first message); every
+      publisher in the graph, now and when the provisional stream started, holds a stream. Of
+      several orphans, the one with the largest last number (the smaller gap). Otherwise the
+      provisional stream is a new publisher;
+    * streams are matched to unclaimed endpoints (see :meth:`_match_all`); a provisional stream that
+      gets one cannot merge while that endpoint is unexplained. A stream is retired when its
+      endpoint leaves; with more live streams than publishers,
+      streams not fed for ``stale_s`` are retired, least recently fed first.
+
+    Guarantee: with no message lost, nothing is counted, whatever publishers come, go, restart or
+    share a name. Every message of a publisher but its first finds its predecessor as the last
+    number of a live or recently retired stream; a first message merges into nothing, because it
+    starts below every stream, or its publisher has no stream yet while in the graph, or it appeared
+    since the would-be orphan's last message with no stream to explain it. A run of N lost messages
+    of one publisher is counted as exactly N, against it, when no publisher left between its last
+    message before the loss and the next one, and every publisher of the graph had sent by
+    ``grace_s`` after that. A stream's count never exceeds what it numbered: ``lost = last - first +
+    1 - received``. Limits: a loss while a publisher leaves, or while one of the graph sends nothing,
+    is not counted (an undercount, never a false loss); a loss before a stream's first or after its
+    last recorded message cannot be seen; a false loss needs a new publisher that is still not in
+    the graph ``grace_s`` after its first message arrived, with its number above a stream that fell
+    silent just before; two publishers whose numbers coincide may swap streams (the counts per
+    stream then mix them; the total is unchanged).
+    """
+
+    def __init__(self, grace_s: float = 0.5, stale_s: float = 2.0, dormant: int = 16) -> None:
+        self.grace_s = grace_s
+        self.stale_s = stale_s
+        self.live: list[SequenceStream] = []
+        self.retired: list[SequenceStream] = []
+        self._dormant: deque[SequenceStream] = deque(maxlen=dormant)
+        self._endpoints: dict[bytes, _Endpoint] = {}  # present in the graph
+        self._claimed: set[bytes] = set()
+        self._appeared: deque[tuple[int, bytes]] = deque(maxlen=64)  # (message counter, endpoint) on appearing
+        self._left: dict[bytes, int] = {}  # endpoint -> message counter when it left the graph (the last 64)
+        self._born = 0
+        self._publishers: int | None = None  # endpoints in the graph; None before the first graph()
+        self._tick = 0
+        self.unnumbered = 0  # messages without a sequence number (an rmw that gives none)
+
+    @property
+    def lost(self) -> int:
+        return sum(s.lost for s in self.streams)
+
+    @property
+    def streams(self) -> list[SequenceStream]:
+        """Every stream so far, in order of appearance."""
+        return sorted([*self.retired, *self.live], key=lambda s: s.index)
+
+    def observe(self, seq: int | None, now_s: float) -> None:
+        """One received message with publication sequence number ``seq``, at ``now_s`` [s]."""
+        if seq is None or seq <= 0:
+            self.unnumbered += 1
+            return
+        self._tick += 1
+        best = None
+        for stream in self.live:
+            if stream.last == seq - 1 and (best is None or stream.fed_tick > best.fed_tick):
+                best = stream
+        if best is None:
+            best = next((s for s in reversed(self._dormant) if s.last == seq - 1), None)
+            if best is not None:  # retired too early (its endpoint looked gone, or it looked stale)
+                self._dormant.remove(best)
+                self.retired.remove(best)
+                best.retired = False
+                self.live.append(best)
+        if best is not None:
+            best.last, best.fed_tick, best.fed_s = seq, self._tick, now_s
+            best.received += 1
+            return
+        self._born += 1
+        stream = SequenceStream(self._born, seq, seq, self._tick, now_s, self._tick, now_s)
+        stream.provisional = any(s.last < seq for s in self.live)  # it may continue one of those
+        stream.publishers = self._publishers or 0
+        self.live.append(stream)
+        if not stream.provisional:  # a provisional one competes at the next graph() with what arrives meanwhile
+            self._match_all()
+
+    def graph(self, endpoints: dict[bytes, str], now_s: float) -> list[tuple[SequenceStream, int]]:
+        """The topic's publishers now (endpoint GID -> node name); returns the gaps this counted."""
+        gone = [g for g in self._endpoints if g not in endpoints]
+        new = [g for g in endpoints if g not in self._endpoints]
+        self._appeared.extend((self._tick, gid) for gid in new)
+        for gid in gone:
+            del self._endpoints[gid]
+            self._left[gid] = self._tick
+            if len(self._left) > 64:
+                del self._left[next(iter(self._left))]
+        for gid in new:
+            self._endpoints[gid] = _Endpoint(endpoints[gid], now_s)
+        for gid, node in endpoints.items():  # a node name may be learnt after its endpoint
+            if self._endpoints[gid].node != node:
+                self._endpoints[gid] = self._endpoints[gid]._replace(node=node)
+                for stream in self.live:
+                    if stream.gid == gid:
+                        stream.node = node
+        self._publishers = len(endpoints)
+        self._match_all()  # before resolving: a stream that got its endpoint explains that appearance
+        gaps = self.resolve(now_s)
+        self._match_all()
+        if any(s.provisional for s in self.live):  # a stream to retire may still be the orphan of one
+            return gaps
+        for stream in [s for s in self.live if s.gid is not None and s.gid not in self._endpoints]:
+            self._retire(stream)
+        excess = len(self.live) - self._publishers
+        if excess > 0:
+            stale = [s for s in self.live if not s.provisional and now_s - s.fed_s >= self.stale_s]
+            stale.sort(key=lambda s: s.fed_tick)
+            for stream in stale[:excess]:
+                self._retire(stream)
+        return gaps
+
+    def resolve(self, now_s: float, final: bool = False) -> list[tuple[SequenceStream, int]]:
+        """Decide the provisional streams older than ``grace_s`` (all with ``final``): merge or keep."""
+        gaps = []
+        for stream in sorted((s for s in self.live if s.provisional), key=lambda s: s.born_tick):
+            if not final and now_s - stream.born_s < self.grace_s:
+                break
+            confirmed = [s for s in self.live if not s.provisional]
+            present = self._present()
+            here = {id(s) for s in present}
+            # The orphan's publisher must have been in the graph from its last message until this stream
+            # stopped being fed: one that left before cannot have sent it, nor one still sending after.
+            orphans = [
+                s for s in confirmed
+                if s.born_tick < stream.born_tick and s.fed_tick < stream.born_tick and s.last < stream.first
+                and (id(s) in here or stream.fed_tick < self._left.get(s.gid, -1))
+                and not any(s.fed_tick <= tick < stream.born_tick for tick in self._left.values())
+            ]  # fmt: skip
+            orphan = max(orphans, key=lambda s: (s.last, s.fed_tick), default=None)
+            # Every publisher of the graph, now and when this stream started, has a stream already:
+            # this one cannot be another. And no publisher appeared since the orphan's last message
+            # (this may be the first message of one: the graph often lags behind the data).
+            # (A stream whose publisher left after this one started counts: it was there, with its stream.)
+            held = sum(1 for s in confirmed if id(s) in here or self._left.get(s.gid, -1) >= stream.born_tick)
+            full = self._publishers is not None and held >= max(self._publishers, stream.publishers)
+            if full and orphan is not None and self._explained(orphan.fed_tick, stream):
+                gap = stream.first - orphan.last - 1
+                orphan.lost += gap + stream.lost
+                orphan.received += stream.received
+                orphan.last, orphan.fed_tick, orphan.fed_s = stream.last, stream.fed_tick, stream.fed_s
+                self.live.remove(stream)
+                if stream.gid is not None:  # it was not that endpoint's publisher after all
+                    self._claimed.discard(stream.gid)
+                gaps.append((orphan, gap))
+            else:
+                stream.provisional = False
+        return gaps
+
+    def close(self, now_s: float) -> list[tuple[SequenceStream, int]]:
+        """Decide every provisional stream; the counts are final."""
+        return self.resolve(now_s, final=True)
+
+    def _explained(self, since_tick: int, stream: SequenceStream) -> bool:
+        """Whether the endpoints that appeared from ``since_tick`` on are as many as the streams born since.
+
+        Each new publisher starts a stream; if there are fewer, ``stream`` may be one's first message.
+        """
+        appeared = sum(1 for tick, _ in self._appeared if tick >= since_tick)
+        if not appeared:
+            return True
+        born = sum(1 for s in (*self.live, *self.retired)
+                   if s is not stream and not s.provisional and s.born_tick > since_tick)  # fmt: skip
+        return born >= appeared
+
+    def _present(self) -> list[SequenceStream]:
+        """The confirmed live streams whose endpoint is in the graph (or not known)."""
+        return [s for s in self.live if not s.provisional and (s.gid is None or s.gid in self._endpoints)]
+
+    def _match_all(self) -> None:
+        """Match unmatched streams (provisional ones too) to unclaimed endpoints.
+
+        Preferred, in order: a stream fed since the endpoint appeared (a silent one may be a publisher
+        the graph never showed), a confirmed one, the one that started nearest the appearance.
+        """
+        free = [(g, e) for g, e in self._endpoints.items() if g not in self._claimed]
+        waiting = [s for s in self.live if s.gid is None]
+        pairs = sorted(
+            (s.fed_s < e.first_seen_s, s.provisional, abs(e.first_seen_s - s.born_s), -s.born_tick, i, j)
+            for i, (g, e) in enumerate(free) for j, s in enumerate(waiting)
+        )  # fmt: skip
+        for *_, i, j in pairs:
+            (gid, endpoint), stream = free[i], waiting[j]
+            if gid in self._claimed or stream.gid is not None:
+                continue
+            self._claimed.add(gid)
+            stream.gid, stream.node = gid, endpoint.node
+
+    def _retire(self, stream: SequenceStream) -> None:
+        self.live.remove(stream)
+        stream.retired = True
+        self.retired.append(stream)
+        self._dormant.append(stream)
 
 
 # --- QoS between rclpy and rosbags ------------------------------------------------------------------
@@ -292,13 +554,11 @@ class RecorderNode(Node):
         self._subs: dict[str, object] = {}
         self._conns: dict[str, object] = {}
         self.counts: dict[str, int] = {}
-        self._gaps: dict[str, SequenceGapCounter] = {}
-        self._single: dict[str, bool] = {}
+        self.streams: dict[str, PublisherStreams] = {}
         self.lost_events: dict[str, int] = {}
         self._skipped: set[str] = set()
         self._started_ns = time.monotonic_ns()
         self._warned_waiting = False
-        self._ticks = 0
 
         # Discovery and flushing run on the wall clock: with use_sim_time a paused /clock (a lockstep
         # loop waiting for its subscribers, the recorder among them) must not stop either.
@@ -311,16 +571,14 @@ class RecorderNode(Node):
     # --- discovery ---------------------------------------------------------------------------
 
     def _discover(self) -> None:
-        self._ticks += 1
         for topic in self._wanted:
             if topic in self._subs or topic in self._skipped:
                 continue
             infos = self.get_publishers_info_by_topic(topic)
             if infos:
                 self._subscribe(topic, infos)
-        if self._ticks % 10 == 0:  # once a second: is each topic fed by exactly one publisher?
-            for topic in self._subs:
-                self._single[topic] = self.count_publishers(topic) == 1
+        for topic in self._subs:
+            self._graph(topic, self.get_publishers_info_by_topic(topic))
         waiting = [t for t in self._wanted if t not in self._subs and t not in self._skipped]
         if waiting and not self._warned_waiting and self._elapsed_s() > _WAIT_WARNING_S:
             self._warned_waiting = True
@@ -347,8 +605,8 @@ class RecorderNode(Node):
         )
         self.counts[topic] = 0
         self.lost_events[topic] = 0
-        self._gaps[topic] = SequenceGapCounter()
-        self._single[topic] = len(infos) == 1
+        self.streams[topic] = PublisherStreams()
+        self._graph(topic, infos)
         qos = subscription_qos(offered, self._depth)
         callback = functools.partial(self._on_message, topic)
         events = self._event_callbacks(topic)
@@ -384,10 +642,17 @@ class RecorderNode(Node):
             log_ns = int(info.get('received_timestamp') or self.get_clock().now().nanoseconds)
         self._writer.write(self._conns[topic], log_ns, data)
         self.counts[topic] += 1
-        gap = self._gaps[topic].observe(info.get('publication_sequence_number'), self._single.get(topic, False))
-        if gap:
+        self.streams[topic].observe(info.get('publication_sequence_number'), time.monotonic())
+
+    def _graph(self, topic: str, infos) -> None:
+        endpoints = {bytes(i.endpoint_gid): _node_name(i) for i in infos}
+        self._warn_gaps(topic, self.streams[topic].graph(endpoints, time.monotonic()))
+
+    def _warn_gaps(self, topic: str, gaps) -> None:
+        for stream, gap in gaps:
             self.get_logger().warning(
-                f'{topic}: {gap} messages lost (publication sequence gap)', throttle_duration_sec=_WARN_PERIOD_S
+                f'{topic}: {gap} messages lost (publication sequence gap) from {stream.label()}',
+                throttle_duration_sec=_WARN_PERIOD_S,
             )
 
     def _flush(self) -> None:
@@ -402,25 +667,59 @@ class RecorderNode(Node):
         (the event fires for only some of them), so the larger of the two is a lower bound, not
         their sum.
         """
-        return {t: max(self._gaps[t].lost, self.lost_events[t]) for t in self._subs}
+        return {t: max(self.streams[t].lost, self.lost_events[t]) for t in self._subs}
+
+    def _drain(self) -> int:
+        """Write every message already received but not yet taken; return how many.
+
+        A stop request ends the spin between two callbacks, with messages still queued in the
+        subscriptions; the loop's publishers acknowledged them (they are in this node's queues), so
+        a bag closed without taking them would miss the last ones its publishers sent.
+        """
+        taken = 0
+        for topic, sub in self._subs.items():
+            for _ in range(self._depth):  # at most a full queue: a live publisher cannot keep this going
+                try:
+                    with sub.handle:
+                        got = sub.handle.take_message(sub.msg_type, sub.raw)
+                except Exception:  # noqa: BLE001 - a context already shut down: nothing more to take
+                    break
+                if got is None:
+                    break
+                self._on_message(topic, *got)
+                taken += 1
+        return taken
 
     def close(self) -> None:
         """Write the summary, footer and metadata.yaml, and log what was recorded. Idempotent."""
         if self._closed:
             return
+        self._drain()
         self._closed = True
         self._writer.close()
+        for topic, streams in self.streams.items():  # the last provisional streams, with the graph of now
+            try:
+                self._graph(topic, self.get_publishers_info_by_topic(topic))
+            except Exception:  # noqa: BLE001 - a context already shut down: decide with the last graph seen
+                pass
+            self._warn_gaps(topic, streams.close(time.monotonic()))
         total = sum(self.counts.values())
         per_topic = ', '.join(f'{t} {n}' for t, n in self.counts.items()) or 'no topics'
         dropped = {t: n for t, n in self.dropped.items() if n}
         self.get_logger().info(f'closed {self.path}: {total} messages ({per_topic})')
         if dropped:
             self.get_logger().warning('dropped: ' + ', '.join(
-                f'{t} {n} (sequence gaps {self._gaps[t].lost}, message_lost events {self.lost_events[t]})'
+                f'{t} {n} (sequence gaps {self.streams[t].lost}, message_lost events {self.lost_events[t]})'
                 for t, n in dropped.items()
             ))  # fmt: skip
         else:
             self.get_logger().info('dropped: none detected')
+        self.get_logger().info('publishers: ' + '; '.join(
+            f'{t}: ' + ', '.join(
+                f'{s.label()} received {s.received}, lost {s.lost} of {s.numbered}' for s in streams.streams
+            )
+            for t, streams in self.streams.items() if streams.streams
+        ))  # fmt: skip
         never = [t for t in self._wanted if t not in self._subs]
         if never:
             self.get_logger().warning(f'never recorded (no publisher): {", ".join(never)}')
@@ -428,6 +727,11 @@ class RecorderNode(Node):
     def destroy_node(self) -> None:
         self.close()
         super().destroy_node()
+
+
+def _node_name(info) -> str:
+    ns = info.node_namespace.rstrip('/')
+    return f'{ns}/{info.node_name}' if ns else info.node_name
 
 
 # --- command line ---------------------------------------------------------------------------------

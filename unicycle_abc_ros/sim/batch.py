@@ -42,7 +42,7 @@ from unicycle_abc_ros.core.laws import adaptive_terms
 from unicycle_abc_ros.core.timing import TimingConfig
 from unicycle_abc_ros.core.types import EstimatorConfig, KanayamaGains, Limits, WheelGeometry
 from unicycle_abc_ros.errors import ConfigError
-from unicycle_abc_ros.sim.plant import BatchPlant, PlantConfig
+from unicycle_abc_ros.sim.plant import BatchPlant, PlantConfig, is_exact_base, stamps_fall_on_ticks
 
 __all__ = ['BATCH_COLUMNS', 'BatchResult', 'BatchSpec', 'simulate_batch']
 
@@ -226,10 +226,19 @@ def _errors(xr, yr, thr, x, y, th):
     return c * dx + s * dy, -s * dx + c * dy, _wrap(thr - th)
 
 
-def simulate_batch(spec: BatchSpec, progress: Callable[[int, int], None] | None = None) -> BatchResult:
+def simulate_batch(
+    spec: BatchSpec, progress: Callable[[int, int], None] | None = None, *, fast_path: bool = True
+) -> BatchResult:
     """Run every robot of ``spec`` in lockstep: the controller at ``rate_hz`` with ZOH on its base.
 
     ``progress(done_steps, steps)`` is called about a hundred times over the run, if given.
+
+    When every base is exact (:func:`~unicycle_abc_ros.sim.plant.is_exact_base`: ideal, no delay,
+    latency or noise), the controller's reading is the truth stamped at its own tick: nothing is
+    stale and the prediction is the identity, so the loop skips the odometry queue, the staleness
+    test and the dead-reckoning ring, and steps the plant by :meth:`~unicycle_abc_ros.sim.plant.
+    BatchPlant.step_exact`. The result is bit for bit that of the general path, which
+    ``fast_path=False`` forces (the tests compare the two).
     """
     n = spec.n
     dt = 1.0 / spec.rate_hz
@@ -253,6 +262,8 @@ def simulate_batch(spec: BatchSpec, progress: Callable[[int, int], None] | None 
     c, s = np.cos(th), np.sin(th)
     start = np.column_stack([-(c * ex - s * ey), -(s * ex + c * ey), th])
     plant = BatchPlant(spec.plant if isinstance(spec.plant, PlantConfig) else list(spec.plant), n, start)
+    exact = fast_path and all(map(is_exact_base, plant.configs)) and stamps_fall_on_ticks(spec.rate_hz, steps)
+    reference_at = _reference_table(spec.v_r, spec.omega_r, steps, dt)
     v_hat = np.full(n, est.v_hat0)
     omega_hat = np.full(n, est.omega_hat0)
     # Dead reckoning of the sent commands (see the module docstring): ring[k % H] = D_k.
@@ -273,6 +284,7 @@ def simulate_batch(spec: BatchSpec, progress: Callable[[int, int], None] | None 
     braked = np.zeros(n, dtype=np.int64)
     finite = np.ones(n, dtype=bool)
     half_b = 0.5 * geo.wheel_separation
+    clips = any(math.isfinite(a) for a in (lim.max_linear, lim.max_angular, lim.max_wheel))
     settle_k = int(np.ceil(spec.settle_from_s * spec.rate_hz - 1e-9))
     # Windows as sim.simulator.steady_rms_position: t >= t_end - W (+1e-9), and the W before that.
     t_end, win = (steps - 1) * dt, spec.steady_window_s
@@ -286,32 +298,16 @@ def simulate_batch(spec: BatchSpec, progress: Callable[[int, int], None] | None 
 
     with np.errstate(all='ignore'):
         for k in range(steps):
-            # Reference at t = k dt, exactly (constant v_r, omega_r from the origin).
             t = k * dt
-            t_ns = _ns(t)
-            half = 0.5 * spec.omega_r * t
-            chord = spec.v_r * t * _sinc(half)
-            xr, yr, thr = chord * np.cos(half), chord * np.sin(half), _wrap(2.0 * half)
-            seen = plant.odometry_at(t)  # the newest odometry delivered by t
-            stamp_ns = np.round(plant.seen_stamp * 1e9).astype(np.int64)
-            received = np.isfinite(plant.seen_at)
-            received_ns = np.round(np.where(received, plant.seen_at, 0.0) * 1e9).astype(np.int64)
-            stale = ~received | (t_ns - received_ns > timeout_ns) | (t_ns - stamp_ns > max_age_ns)
-            robot = seen.T
-            if compensate:
-                # CommandHistory.advance from the stamp (a plant step boundary) to t: D_s^-1 D_k.
-                s_k = np.round(plant.seen_stamp * spec.rate_hz).astype(np.int64)
-                ds = ring[np.where(stale, k, s_k) % ring_len, :, robots].T
-                dk = ring[k % ring_len]
-                cs, ss = np.cos(ds[2]), np.sin(ds[2])
-                dx, dy = dk[0] - ds[0], dk[1] - ds[1]
-                rx, ry, rth = cs * dx + ss * dy, -ss * dx + cs * dy, dk[2] - ds[2]
-                co, so = np.cos(robot[2]), np.sin(robot[2])
-                carried = (robot[0] + co * rx - so * ry, robot[1] + so * rx + co * ry, _wrap(robot[2] + rth))
-                same = s_k == k  # age 0: the identity, exactly
-                robot = [np.where(same, a, b) for a, b in zip(robot, carried)]
-            ex, ey, eth = err = tuple(np.where(stale, 0.0, e) for e in _errors(xr, yr, thr, *robot))
-            true_err = _errors(xr, yr, thr, plant.x, plant.y, plant.theta)
+            xr, yr, thr = reference_at(k)
+            if exact:
+                # The truth, stamped at this tick: fresh, and carried by the identity.
+                ex, ey, eth = err = true_err = _errors(xr, yr, thr, plant.x, plant.y, plant.theta)
+                stale = False
+            else:
+                err, true_err, stale = _observe(plant, k, t, xr, yr, thr, ring, robots, compensate, timeout_ns,
+                                                max_age_ns, spec.rate_hz)  # fmt: skip
+                ex, ey, eth = err
             se, ce = np.sin(eth), np.cos(eth)
             if spec.law == 'kanayama':
                 u1 = spec.v_r * ce + kx * ex
@@ -322,29 +318,39 @@ def simulate_batch(spec: BatchSpec, progress: Callable[[int, int], None] | None 
                 psi, dpsi = _psi(w, eps)
                 u1, u2, vdot, wdot, *_ = adaptive_terms(ex, ey, eth, v_hat, omega_hat, se, ce, psi, dpsi, g, printed=printed)
             # Saturation: one factor for v and omega (core.kinematics.saturate, vectorised).
-            bad = ~(np.isfinite(u1) & np.isfinite(u2)) & ~stale
+            bad = ~(np.isfinite(u1) & np.isfinite(u2))
+            if not exact:
+                bad &= ~stale
             finite &= ~bad
-            u1 = np.where(bad | stale, 0.0, u1)
-            u2 = np.where(bad | stale, 0.0, u2)
-            wheel = (np.abs(u1) + half_b * np.abs(u2)) / geo.wheel_radius
-            scale = np.minimum.reduce([
-                np.ones(n),
-                np.where(np.abs(u1) > lim.max_linear, lim.max_linear / np.abs(u1), 1.0),
-                np.where(np.abs(u2) > lim.max_angular, lim.max_angular / np.abs(u2), 1.0),
-                np.where(wheel > lim.max_wheel, lim.max_wheel / wheel, 1.0),
-            ])  # fmt: skip
-            saturated = scale < 1.0
-            u1, u2 = u1 * scale, u2 * scale
+            stop = bad if exact else bad | stale
+            u1 = np.where(stop, 0.0, u1)
+            u2 = np.where(stop, 0.0, u2)
+            held = bad  # no adaptation
+            if clips:  # without a finite limit every factor is 1
+                wheel = (np.abs(u1) + half_b * np.abs(u2)) / geo.wheel_radius
+                scale = np.minimum.reduce([
+                    np.ones(n),
+                    np.where(np.abs(u1) > lim.max_linear, lim.max_linear / np.abs(u1), 1.0),
+                    np.where(np.abs(u2) > lim.max_angular, lim.max_angular / np.abs(u2), 1.0),
+                    np.where(wheel > lim.max_wheel, lim.max_wheel / wheel, 1.0),
+                ])  # fmt: skip
+                u1, u2 = u1 * scale, u2 * scale
+                if est.freeze_when_saturated:
+                    held = bad | (scale < 1.0)
             if k == last_k:
                 est_at_window = np.column_stack([v_hat, omega_hat])
             if spec.law != 'kanayama':
-                adapt = ~bad & ~stale & ~(saturated & est.freeze_when_saturated)
+                adapt = ~held
+                if not exact:
+                    adapt &= ~stale
                 v_hat = np.clip(np.where(adapt, v_hat + dt * vdot, v_hat), est.v_hat_min, est.v_hat_max)
                 omega_hat = np.clip(np.where(adapt, omega_hat + dt * wdot, omega_hat), est.omega_hat_min, est.omega_hat_max)
-            braked += stale
+            if not exact:
+                braked += stale
             if k >= settle_k:
                 np.maximum(max_pos, np.maximum(np.abs(ex), np.abs(ey)), out=max_pos)
                 np.maximum(max_head, np.abs(eth), out=max_head)
+            if k >= settle_k and not exact:  # exact: the same as the two above (copied at the end)
                 np.maximum(true_pos, np.maximum(np.abs(true_err[0]), np.abs(true_err[1])), out=true_pos)
                 np.maximum(true_head, np.abs(true_err[2]), out=true_head)
             e2 = true_err[0] ** 2 + true_err[1] ** 2
@@ -357,14 +363,19 @@ def simulate_batch(spec: BatchSpec, progress: Callable[[int, int], None] | None 
             np.maximum(peak_w, np.abs(u2), out=peak_w)
             # The controller's record of what it sent (a brake too), then the base: receives the
             # command now and drives it for dt.
-            if compensate:
-                dk = ring[k % ring_len]
-                ring[(k + 1) % ring_len] = _arc(dk[0], dk[1], dk[2], u1, u2, dt)
-            plant.command(u1, u2, t)  # zero while braking
-            plant.step(t, dt)
+            if exact:
+                plant.step_exact(u1, u2, dt)
+            else:
+                if compensate:
+                    dk = ring[k % ring_len]
+                    ring[(k + 1) % ring_len] = _arc(dk[0], dk[1], dk[2], u1, u2, dt)
+                plant.command(u1, u2, t)  # zero while braking
+                plant.step(t, dt)
             np.maximum(peak_wheel, np.maximum(np.abs(plant.wheel_left), np.abs(plant.wheel_right)), out=peak_wheel)
             if progress is not None and ((k + 1) % every == 0 or k + 1 == steps):
                 progress(k + 1, steps)
+    if exact:
+        true_pos, true_head = max_pos.copy(), max_head.copy()
     finite &= np.isfinite(max_pos) & np.isfinite(max_head) & np.isfinite(true_pos)
     rms_last = np.sqrt(sq_last / (steps - last_k))
     rms_prev = np.sqrt(sq_prev / (last_k - prev_k)) if prev_k is not None and last_k > prev_k else np.full(n, np.nan)
@@ -373,6 +384,63 @@ def simulate_batch(spec: BatchSpec, progress: Callable[[int, int], None] | None 
         steps, np.column_stack(true_err), true_pos, true_head, iae, peak_wheel, rms_last, rms_prev, est_at_window,
         braked,
     )  # fmt: skip
+
+
+def _observe(plant, k, t, xr, yr, thr, ring, robots, compensate, timeout_ns, max_age_ns, rate_hz):
+    """The general path's inputs at step ``k``: (error seen, true error, stale), as core.timing decides."""
+    t_ns = _ns(t)
+    seen = plant.odometry_at(t)  # the newest odometry delivered by t
+    stamp_ns = np.round(plant.seen_stamp * 1e9).astype(np.int64)
+    received = np.isfinite(plant.seen_at)
+    received_ns = np.round(np.where(received, plant.seen_at, 0.0) * 1e9).astype(np.int64)
+    stale = ~received | (t_ns - received_ns > timeout_ns) | (t_ns - stamp_ns > max_age_ns)
+    robot = seen.T
+    if compensate:
+        # CommandHistory.advance from the stamp (a plant step boundary) to t: D_s^-1 D_k.
+        s_k = np.round(plant.seen_stamp * rate_hz).astype(np.int64)
+        ring_len = len(ring)
+        ds = ring[np.where(stale, k, s_k) % ring_len, :, robots].T
+        dk = ring[k % ring_len]
+        cs, ss = np.cos(ds[2]), np.sin(ds[2])
+        dx, dy = dk[0] - ds[0], dk[1] - ds[1]
+        rx, ry, rth = cs * dx + ss * dy, -ss * dx + cs * dy, dk[2] - ds[2]
+        co, so = np.cos(robot[2]), np.sin(robot[2])
+        carried = (robot[0] + co * rx - so * ry, robot[1] + so * rx + co * ry, _wrap(robot[2] + rth))
+        same = s_k == k  # age 0: the identity, exactly
+        robot = [np.where(same, a, b) for a, b in zip(robot, carried)]
+    err = tuple(np.where(stale, 0.0, e) for e in _errors(xr, yr, thr, *robot))
+    return err, _errors(xr, yr, thr, plant.x, plant.y, plant.theta), stale
+
+
+def _reference_table(v_r: np.ndarray, omega_r: np.ndarray, steps: int, dt: float) -> Callable:
+    """``k -> (x_r, y_r, theta_r)`` of every robot at ``t = k dt``: the exact circle from the origin.
+
+    Computed once for each distinct (v_r, omega_r) over the whole run (a tuner's or benchmark's
+    robots share one), with the arithmetic of the per-step form, elementwise, so the same bits.
+    """
+    keys = np.ascontiguousarray(np.column_stack([v_r, omega_r]), dtype=np.float64)
+    _, first, inverse = np.unique(keys.view(np.int64), axis=0, return_index=True, return_inverse=True)
+    u = len(first)
+    if u * steps > 2_000_000:  # too many distinct ones to tabulate: per step
+
+        def per_step(k: int):
+            t = k * dt
+            half = 0.5 * omega_r * t
+            chord = v_r * t * _sinc(half)
+            return chord * np.cos(half), chord * np.sin(half), _wrap(2.0 * half)
+
+        return per_step
+    t = np.arange(steps, dtype=np.float64) * dt  # float(k) * dt, as k * dt
+    table = np.empty((3, steps, u))
+    for j, i in enumerate(first):
+        half = 0.5 * omega_r[i] * t
+        chord = v_r[i] * t * _sinc(half)
+        table[:, :, j] = chord * np.cos(half), chord * np.sin(half), _wrap(2.0 * half)
+    if u == 1:
+        col = table[:, :, 0]
+        return lambda k: (col[0, k], col[1, k], col[2, k])
+    inverse = inverse.reshape(-1)
+    return lambda k: (table[0, k][inverse], table[1, k][inverse], table[2, k][inverse])
 
 
 def _arc(x: np.ndarray, y: np.ndarray, th: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float) -> np.ndarray:

@@ -77,7 +77,9 @@ __all__ = [
     'OdometryReading',
     'PlantConfig',
     'UnicyclePlant',
+    'is_exact_base',
     'plant_config_from_mapping',
+    'stamps_fall_on_ticks',
 ]
 
 _TWO_PI = 2.0 * math.pi
@@ -287,6 +289,8 @@ class BatchPlant:
         self._max_linear = g(lambda c: c.limits.max_linear)
         self._max_angular = g(lambda c: c.limits.max_angular)
         self._max_wheel = g(lambda c: c.limits.max_wheel)
+        # Without a finite limit the clip is the identity (every factor is 1).
+        self._clips = bool(np.isfinite(np.concatenate([self._max_linear, self._max_angular, self._max_wheel])).any())
         self._r = g(lambda c: c.geometry.wheel_radius)
         self._b = g(lambda c: c.geometry.wheel_separation)
         self._r_left = self._r * (1.0 + g(lambda c: c.calibration_error.left_radius))
@@ -305,9 +309,11 @@ class BatchPlant:
         self._quantised = ticks > 0
         self._rad_per_tick = np.where(self._quantised, _TWO_PI / np.where(self._quantised, ticks, 1.0), 0.0)
         self._exact_odom = ~self._quantised & self._calibrated
+        self._all_exact, self._any_quantised = bool(self._exact_odom.all()), bool(self._quantised.any())
         self._period_ns = np.array(
             [round(1e9 / c.odometry.rate_hz) if c.odometry.rate_hz > 0 else 0 for c in configs], dtype=np.int64
         )
+        self._every_step = bool((self._period_ns == 0).all())
         self._latency = g(lambda c: c.odometry.latency)
         self._noise_pos = g(lambda c: c.noise_position_std)
         self._noise_head = g(lambda c: c.noise_heading_std)
@@ -386,7 +392,8 @@ class BatchPlant:
         stale = (t - self._cmd_time) > self._timeout
         v = np.where(stale, 0.0, self._cmd_v)
         w = np.where(stale, 0.0, self._cmd_w)
-        v, w = self._clip(v, w)
+        if self._clips:
+            v, w = self._clip(v, w)
         if self._lin_active:
             v = limit_speed(v, self._prev_v[0], self._prev_v[1], dt, self._lin_lim)
         if self._ang_active:
@@ -412,10 +419,27 @@ class BatchPlant:
         clipped = scale < 1.0
         return np.where(clipped, v * scale, v), np.where(clipped, w * scale, w)
 
-    def _drive(self, v: np.ndarray, w: np.ndarray, dt: float) -> None:
+    def step_exact(self, v: np.ndarray, omega: np.ndarray, dt: float) -> None:
+        """:meth:`command` at ``t`` then :meth:`step` from ``t``, for a batch of exact bases only.
+
+        Every robot must satisfy :func:`is_exact_base` and ``v``, ``omega`` (N,) must be finite. The
+        command then takes effect at once and never times out, and the truth is the odometry, so
+        this computes only the clip and the one arc of :meth:`step`, bit for bit, and no readings:
+        the caller reads the truth (``x, y, theta``). Do not mix it with :meth:`step` on one batch.
+        """
+        if self._clips:
+            v, omega = self._clip(v, omega)
+        self.wheel_left, self.wheel_right = self._targets(v, omega)
+        self.x, self.y, self.theta = self._arc(self.x, self.y, self.theta, v, omega, dt)
+        self.v, self.omega = v, omega
+
+    def _targets(self, v: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         # Wheel targets from the nominal geometry (the base's inverse kinematics).
         half = 0.5 * self._b * w
-        tl, tr = (v - half) / self._r, (v + half) / self._r
+        return (v - half) / self._r, (v + half) / self._r
+
+    def _drive(self, v: np.ndarray, w: np.ndarray, dt: float) -> None:
+        tl, tr = self._targets(v, w)
         x0, y0, th0 = self.x, self.y, self.theta
         if self._lagged.any():
             m = self._substeps
@@ -463,49 +487,65 @@ class BatchPlant:
     # --- odometry ----------------------------------------------------------------------------------
 
     def _odometry(self, t: float, dt: float) -> None:
-        # Encoders: true angles quantised down to whole ticks.
-        with np.errstate(divide='ignore', invalid='ignore'):
-            ql = np.where(self._quantised, np.floor(self._phi_l / self._rad_per_tick) * self._rad_per_tick, self._phi_l)
-            qr = np.where(self._quantised, np.floor(self._phi_r / self._rad_per_tick) * self._rad_per_tick, self._phi_r)
-        # Odometry::updateFromPosition with the nominal geometry.
-        dl = self._r * (ql - self._enc_l)
-        dr = self._r * (qr - self._enc_r)
-        self._enc_l, self._enc_r = ql, qr
-        lin = 0.5 * (dl + dr)
-        ang = (dr - dl) / self._b
-        small = np.abs(ang) < _RK2_BELOW
-        th1 = self._oth + ang
-        mid = self._oth + 0.5 * ang
-        with np.errstate(divide='ignore', invalid='ignore'):
-            rad = lin / ang  # unused where |ang| is small
-            ox = np.where(small, self._ox + lin * np.cos(mid), self._ox + rad * (np.sin(th1) - np.sin(self._oth)))
-            oy = np.where(small, self._oy + lin * np.sin(mid), self._oy - rad * (np.cos(th1) - np.cos(self._oth)))
+        # A branch that no robot of the batch needs is skipped (where it would select nothing).
         exact = self._exact_odom
-        self._ox = np.where(exact, self.x, ox)
-        self._oy = np.where(exact, self.y, oy)
-        self._oth = np.where(exact, self.theta, _wrap(th1))
-        self._acc_lin = self._acc_lin + lin
-        self._acc_ang = self._acc_ang + ang
-        self._acc_dt = self._acc_dt + dt
+        if self._all_exact:  # the odometry is the truth: no encoders to integrate
+            self._ox, self._oy, self._oth = self.x, self.y, self.theta
+        else:
+            # Encoders: true angles quantised down to whole ticks.
+            ql, qr = self._phi_l, self._phi_r
+            if self._any_quantised:
+                with np.errstate(divide='ignore', invalid='ignore'):
+                    ql = np.where(self._quantised, np.floor(ql / self._rad_per_tick) * self._rad_per_tick, ql)
+                    qr = np.where(self._quantised, np.floor(qr / self._rad_per_tick) * self._rad_per_tick, qr)
+            # Odometry::updateFromPosition with the nominal geometry.
+            dl = self._r * (ql - self._enc_l)
+            dr = self._r * (qr - self._enc_r)
+            self._enc_l, self._enc_r = ql, qr
+            lin = 0.5 * (dl + dr)
+            ang = (dr - dl) / self._b
+            small = np.abs(ang) < _RK2_BELOW
+            th1 = self._oth + ang
+            mid = self._oth + 0.5 * ang
+            with np.errstate(divide='ignore', invalid='ignore'):
+                rad = lin / ang  # unused where |ang| is small
+                ox = np.where(small, self._ox + lin * np.cos(mid), self._ox + rad * (np.sin(th1) - np.sin(self._oth)))
+                oy = np.where(small, self._oy + lin * np.sin(mid), self._oy - rad * (np.cos(th1) - np.cos(self._oth)))
+            self._ox = np.where(exact, self.x, ox)
+            self._oy = np.where(exact, self.y, oy)
+            self._oth = np.where(exact, self.theta, _wrap(th1))
+            self._acc_lin = self._acc_lin + lin
+            self._acc_ang = self._acc_ang + ang
+            self._acc_dt = self._acc_dt + dt
         # Publication: diff_drive_controller's publish_rate, in integer nanoseconds.
         stamp = t + dt
         now_ns = round(stamp * 1e9)
-        every = self._period_ns == 0
-        due = every | ~self._published_once | (self._last_pub_ns + self._period_ns < now_ns)
-        self._last_pub_ns = np.where(
-            due, np.where(self._published_once & ~every, self._last_pub_ns + self._period_ns, now_ns), self._last_pub_ns
-        )
+        if self._every_step:
+            due = np.ones(self.n, dtype=bool)
+            self._last_pub_ns = np.full(self.n, now_ns, dtype=np.int64)
+        else:
+            every = self._period_ns == 0
+            due = every | ~self._published_once | (self._last_pub_ns + self._period_ns < now_ns)
+            self._last_pub_ns = np.where(
+                due, np.where(self._published_once & ~every, self._last_pub_ns + self._period_ns, now_ns),
+                self._last_pub_ns,
+            )  # fmt: skip
         self._published_once |= due
         pose = np.column_stack([self._ox, self._oy, self._oth])
-        with np.errstate(divide='ignore', invalid='ignore'):
-            est = np.column_stack([self._acc_lin / self._acc_dt, self._acc_ang / self._acc_dt])
-        twist = np.where(exact[:, None], np.column_stack([self.v, self.omega]), est)
+        truth = np.column_stack([self.v, self.omega])
+        if self._all_exact:
+            twist = truth
+        else:
+            with np.errstate(divide='ignore', invalid='ignore'):
+                est = np.column_stack([self._acc_lin / self._acc_dt, self._acc_ang / self._acc_dt])
+            twist = np.where(exact[:, None], truth, est)
         for i in self._noisy:
             if due[i]:
                 nrm = self._rngs[int(i)].standard_normal(3)
                 pose[i] += (self._noise_pos[i] * nrm[0], self._noise_pos[i] * nrm[1], self._noise_head[i] * nrm[2])
-        for acc in (self._acc_lin, self._acc_ang, self._acc_dt):
-            acc[due] = 0.0
+        if not self._all_exact:
+            for acc in (self._acc_lin, self._acc_ang, self._acc_dt):
+                acc[due] = 0.0
         publish = stamp + self._latency
         stamps = np.full(self.n, stamp)
         self.last_readings = (due, stamps, publish, pose, twist)
@@ -549,6 +589,35 @@ def _ideal_base(c: PlantConfig) -> bool:
         and c.odometry.ticks_per_rev == 0
         and c.odometry.rate_hz == 0.0
     )
+
+
+def is_exact_base(c: PlantConfig) -> bool:
+    """Whether the base reports its true pose at once: ideal, and no command delay, latency or noise.
+
+    A controller stepped at the plant's rate then always holds a reading stamped at its own tick
+    (see :func:`stamps_fall_on_ticks`), so every prediction of its timing model is the identity
+    and nothing is ever stale; the simulator and the batch skip that machinery (their fast path).
+    """
+    return (
+        _ideal_base(c)
+        and c.command_delay == 0.0
+        and c.odometry.latency == 0.0
+        and c.noise_position_std == 0.0
+        and c.noise_heading_std == 0.0
+    )
+
+
+def stamps_fall_on_ticks(rate_hz: float, steps: int) -> bool:
+    """Whether each reading, stamped ``t_k + dt`` by the step that starts at ``t_k = k dt``, rounds
+    to the same nanosecond as the next tick ``t_(k+1)``, for every step of a run.
+
+    True for any sane rate (the two differ by ulps); where it fails, a reading would arrive one
+    tick late and a fast path that assumes otherwise must not run. Same arithmetic as the loops
+    (``int(round(s * 1e9))`` is ``np.rint`` of the same double).
+    """
+    dt = 1.0 / rate_hz
+    k = np.arange(max(steps - 1, 0), dtype=np.float64)
+    return bool(np.array_equal(np.rint((k * dt + dt) * 1e9), np.rint((k + 1.0) * dt * 1e9)))
 
 
 def _scalar_arc(x, y, th, v, w, dt):

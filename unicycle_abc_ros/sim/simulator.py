@@ -7,11 +7,18 @@ the scenario's injected ``timing`` delay), runs the node's timing model on them
 one command, and the plant model (:class:`~unicycle_abc_ros.sim.plant.UnicyclePlant`, the one the
 plant node steps) drives it for ``dt``. The ideal base drives an exact arc (Eq. 1) and reports its
 true pose at every step; without delays every prediction is then the identity.
+
+That case (:func:`takes_fast_path`) runs a loop without the machinery that is the identity there:
+the message queues, the timing model's acceptance, staleness and prediction, and the plant's
+command queue; the timing columns and the message tables are filled afterwards from what they
+provably hold. Its result equals the general loop's bit for bit (``simulate(s, fast_path=False)``
+forces the general one; the tests compare them).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,10 +28,11 @@ import numpy as np
 from unicycle_abc_ros import contract
 from unicycle_abc_ros.core.controller import TrackingController, config_to_dict
 from unicycle_abc_ros.core.geometry import tracking_error
+from unicycle_abc_ros.core.kinematics import integrate_unicycle, saturate
 from unicycle_abc_ros.core.timing import INPUTS, ODOM, REFERENCE, InputSample, InputTiming, timing_record
 from unicycle_abc_ros.core.types import TrackingError, Twist2D, WheelSpeeds
 from unicycle_abc_ros.errors import SingularityError
-from unicycle_abc_ros.sim.plant import OdometryReading, UnicyclePlant
+from unicycle_abc_ros.sim.plant import OdometryReading, UnicyclePlant, is_exact_base, stamps_fall_on_ticks
 from unicycle_abc_ros.sim.scenario import Scenario
 
 __all__ = [
@@ -36,6 +44,7 @@ __all__ = [
     'simulate',
     'steady_rms_position',
     'summarize',
+    'takes_fast_path',
     'write_bag',
 ]
 
@@ -91,10 +100,31 @@ class SimResult:
         return np.column_stack([c * dx + s * dy, -s * dx + c * dy, dth])
 
 
-def simulate(scenario: Scenario) -> SimResult:
-    """Run ``scenario`` and return every signal at every control step."""
+def takes_fast_path(scenario: Scenario) -> bool:
+    """Whether :func:`simulate` runs ``scenario`` on its fast path: an exact base
+    (:func:`~unicycle_abc_ros.sim.plant.is_exact_base`), no link delay, and stamps on the ticks."""
+    tm = scenario.timing
+    return (
+        is_exact_base(scenario.plant)
+        and tm.odom_delay_s == 0.0
+        and tm.reference_delay_s == 0.0
+        and stamps_fall_on_ticks(scenario.rate_hz, _steps(scenario))
+    )
+
+
+def _steps(scenario: Scenario) -> int:
+    return int(round(scenario.duration_s * scenario.rate_hz)) + 1
+
+
+def simulate(scenario: Scenario, *, fast_path: bool = True) -> SimResult:
+    """Run ``scenario`` and return every signal at every control step.
+
+    ``fast_path=False`` runs the general loop even where :func:`takes_fast_path` holds.
+    """
+    if fast_path and takes_fast_path(scenario):
+        return _simulate_exact(scenario)
     dt = 1.0 / scenario.rate_hz
-    steps = int(round(scenario.duration_s * scenario.rate_hz)) + 1
+    steps = _steps(scenario)
     reference = scenario.make_reference()
     controller = TrackingController(scenario.controller)
     give_twist = controller.needs_reference_twist
@@ -153,6 +183,74 @@ def simulate(scenario: Scenario) -> SimResult:
     data = np.array(rows, dtype=np.float64).reshape(-1, len(SIGNALS))
     odometry, references = (np.array(messages[n], dtype=np.float64).reshape(-1, len(MESSAGE_COLUMNS)) for n in INPUTS)
     ground_truth = np.array(truth, dtype=np.float64).reshape(-1, len(MESSAGE_COLUMNS))
+    return SimResult(scenario, data, stopped, odometry, references, ground_truth)
+
+
+def _simulate_exact(scenario: Scenario) -> SimResult:
+    """:func:`simulate` on an exact base without link delays, with what is the identity there skipped.
+
+    At tick ``t_k`` the controller then holds the odometry stamped ``t_k`` (the plant's true pose,
+    published by the step that ended there) and the reference sampled at ``t_k``: both fresh, ages
+    zero, the prediction the identity (``CommandHistory.advance`` with ``from == to`` returns the
+    pose itself), the step's dt the period. The base takes each command at once (no delay, never
+    timed out) and reports the truth, so one exact arc of the clipped command is its whole step.
+    """
+    dt = 1.0 / scenario.rate_hz
+    steps = _steps(scenario)
+    reference = scenario.make_reference()
+    controller = TrackingController(scenario.controller)
+    give_twist = controller.needs_reference_twist
+    pc = scenario.plant
+    clips = any(map(math.isfinite, (pc.limits.max_linear, pc.limits.max_angular, pc.limits.max_wheel)))
+    sample, step, error, drive = reference.sample, controller.step, tracking_error, integrate_unicycle
+    pose = scenario.robot_start()
+    rows = []
+    append = rows.append
+    stopped = ''
+    last = None  # the pose and reference of a step that stopped the run: its messages were sent
+    for k in range(steps):
+        t = k * dt
+        ref = sample(t)
+        err = error(pose, ref.pose)
+        try:
+            st = step(err, dt, ref.twist if give_twist else None)
+        except SingularityError as exc:
+            stopped = f't = {t:.2f} s: {exc}'
+            last = (pose, ref)
+            break
+        out, cmd = st.law, st.command
+        applied = saturate(cmd, pc.limits, pc.geometry).twist if clips else cmd
+        append((t, *pose, *ref.pose, *ref.twist, *err, *cmd, *st.wheels, out.v, out.omega, out.z, out.w_bar,
+                out.phi, *st.estimates, out.lyapunov, st.scale, float(st.adapted), *applied))  # fmt: skip
+        pose = drive(pose, applied, dt)
+    m = len(rows)
+    table = np.array(rows, dtype=np.float64).reshape(m, 28)
+    data = np.empty((m, len(SIGNALS)))
+    data[:, :26] = table[:, :26]
+    c = _COL
+    # The timing columns: fresh, both stamps the tick (in ns, as the general loop stores them),
+    # ages zero, the prediction's shift hypot(x - x, y - y) (zero for a finite pose), dt the period.
+    t_ns = np.rint(np.arange(m + (last is not None), dtype=np.float64) * dt * 1e9) * 1e-9
+    data[:, c['inputs_fresh']] = 1.0
+    data[:, c['odom_stamp']] = data[:, c['reference_stamp']] = t_ns[:m]
+    data[:, c['odom_age']] = data[:, c['reference_age']] = 0.0
+    x, y = data[:, c['x']], data[:, c['y']]
+    data[:, c['odom_prediction']] = np.hypot(x - x, y - y)
+    xr, yr = data[:, c['x_r']], data[:, c['y_r']]
+    data[:, c['reference_prediction']] = np.hypot(xr - xr, yr - yr)
+    data[:, c['step_dt']] = dt
+    # Messages: the truth at each tick with the twist of the step before (zero at t = 0), and the
+    # reference samples; a step that stopped the run had received both.
+    twist = np.vstack([np.zeros((1, 2)), table[:, 26:28]])
+    poses = data[:, [c['x'], c['y'], c['theta']]]
+    refs = data[:, [c['x_r'], c['y_r'], c['theta_r'], c['v_r'], c['omega_r']]]
+    if last is not None:
+        poses = np.vstack([poses, [last[0]]])
+        refs = np.vstack([refs, [(*last[1].pose, *last[1].twist)]])
+    k_all = len(poses)
+    odometry = np.column_stack([t_ns, t_ns, poses, twist[:k_all]])
+    references = np.column_stack([t_ns, t_ns, refs])
+    ground_truth = np.column_stack([data[:, c['t']], data[:, c['t']], poses[:m], twist[:m]])
     return SimResult(scenario, data, stopped, odometry, references, ground_truth)
 
 
