@@ -231,6 +231,8 @@ class Monitor:
             n.create_subscription(Odometry, 'odom_raw', self.truth.on_odom, 200)
             n.create_subscription(Odometry, 'reference_raw', self.truth.on_reference, 200)
         self.cmds: list[Cmd] = []
+        #: [t0, t1] windows of a deliberate wind-up (freeze off): the estimates there need only be finite.
+        self.windup: list[tuple[float, float]] = []
         self.wheels: list[Wheels] = []
         self.states: list[State] = []
         self.odom_in: list[OdomIn] = []
@@ -436,8 +438,8 @@ class Monitor:
     ) -> dict[str, float]:
         """Assert the invariants of every fault over ``[t0, t1]``; return the figures.
 
-        Every command and wheel speed finite and within its limit; every estimate finite and within
-        ``estimate_bound`` (the estimates are bounded). ``wall``: the window is in monotonic receipt
+        Every command and wheel speed finite and within its limit; every estimate finite and, outside
+        the deliberate wind-ups in :attr:`windup`, within ``estimate_bound`` (the estimates are bounded). ``wall``: the window is in monotonic receipt
         times, for a clock that jumped (stamps no longer order the records).
         """
         def pick(records):
@@ -453,9 +455,12 @@ class Monitor:
             assert max(abs(w.left), abs(w.right)) <= MAX_WHEEL + _EPS, f'wheel speed over its limit: {w}'
         v_hat = [s.values['v_hat'] for s in states]
         omega_hat = [s.values['omega_hat'] for s in states]
+        winding = [any(a <= s.t <= b for a, b in self.windup) for s in states]
         for name, est in (('v_hat', v_hat), ('omega_hat', omega_hat)):
-            assert all(math.isfinite(e) and abs(e) <= estimate_bound for e in est), (
-                f'{name} unbounded: [{min(est)}, {max(est)}]'
+            assert all(math.isfinite(e) for e in est), f'{name} non-finite: [{min(est)}, {max(est)}]'
+            bounded = [e for e, w in zip(est, winding, strict=True) if not w]
+            assert all(abs(e) <= estimate_bound for e in bounded), (
+                f'{name} unbounded: [{min(bounded)}, {max(bounded)}]'
             )
         return {
             'max_abs_v': max(abs(c.v) for c in cmds),

@@ -608,7 +608,7 @@ def test_long_saturation_freezes_the_estimates_and_without_freezing_they_wind_up
     recovered_frozen = mon.recover(t_relaxed, ps.alive())
     safe = mon.safety(t_on, mon.now_s())
     # Not frozen: the same saturation winds the estimates up (the comparison the freeze is for).
-    _, _, free_states = _saturate(ps, mon, seconds, **{'estimator.freeze_when_saturated': False})
+    t_free, _, free_states = _saturate(ps, mon, seconds, **{'estimator.freeze_when_saturated': False})
     wound = _excursion(free_states)
     assert max(wound) > 5 * max(max(frozen), 0.1), (frozen, wound)
     # Back to the default, from the initial estimates: wound-up estimates take tens of seconds to
@@ -619,8 +619,12 @@ def test_long_saturation_freezes_the_estimates_and_without_freezing_they_wind_up
     assert r.successful, r.reason
     mon.reset_controller()
     t_reset = mon.now_s()
+    # The deliberate wind-up, from the freeze off to the reset: without the freeze the estimates grow
+    # without bound, the faster the further behind the robot falls (4.6 once; 774 in a run whose loaded
+    # machine let the robot fall further), so there they need only be finite (commands: every check).
+    mon.windup.append((t_free, t_reset + STEP_S))
     recovered_reset = mon.recover(t_reset, ps.alive())
-    mon.safety(t_on, mon.now_s(), estimate_bound=100.0)
+    mon.safety(t_on, mon.now_s())
     record(
         'saturation_windup',
         fault='saturation for a long time',
@@ -718,8 +722,8 @@ def mon_heading(loop) -> float:
 def test_no_command_of_the_whole_run_was_non_finite_or_over_its_limits(loop, request):
     ps, mon = loop
     # Every command, wheel speed and estimate since the loop started, across every fault above (the
-    # estimates wound up on purpose once, with the freeze off).
-    figures = mon.safety(0.0, mon.now_s(), estimate_bound=100.0)
+    # estimates wound up on purpose once, with the freeze off: there they need only be finite).
+    figures = mon.safety(0.0, mon.now_s())
     complete = mon.steps_with_their_command()
     assert complete >= 0.99, f'the monitor missed the commands of {1 - complete:.1%} of the steps'
     record(

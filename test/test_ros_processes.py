@@ -248,7 +248,8 @@ def test_killed_input_process_brakes_within_the_timeout_and_restart_resumes(spaw
         watcher.spin_for(1.0)
         assert all(c == Twist2D(0.0, 0.0) for ns, (_, c) in zip(watcher.cmd_stamps, watcher.cmds, strict=True)
                    if ns * 1e-9 > first_zero)  # fmt: skip
-        assert obs.states[-1]['inputs_fresh'] == 0.0
+        # Reports stale inputs (the watcher's states may lag: Fast DDS can hold a reader around a SIGKILL).
+        assert watcher.spin_until(lambda: obs.states[-1]['inputs_fresh'] == 0.0, 5.0)
         frozen = obs.states[-1]['v_hat']
 
         procs[victim].stop()
@@ -266,8 +267,10 @@ def test_killed_input_process_brakes_within_the_timeout_and_restart_resumes(spaw
         assert watcher.spin_until(fresh, 30.0, alive()), procs['controller'].output()[-2000:]
         n_resumed = len(obs.errors)
         assert watcher.spin_until(lambda: watcher.cmds[-1][1] != Twist2D(0.0, 0.0), 2.0)
-        # It resumes from the frozen estimates (no reset, no wind-up) and tracks again.
-        assert obs.states[-1]['v_hat'] == pytest.approx(frozen, abs=0.05)
+        # It resumes from the frozen estimates (no reset, no wind-up): its first tracking step after the
+        # outage (the latest state seen may be many steps later, once the estimates have moved on).
+        k = next(i for i in range(len(obs.states) - 1, -1, -1) if obs.states[i]['inputs_fresh'] == 0.0)
+        assert obs.states[k + 1]['v_hat'] == pytest.approx(frozen, abs=0.05)
         # Tracks again: the error of the last second falls under 30 % of its peak since the restart (or
         # under 0.05), and under 0.3. Observed, not timed: how far off a restarted plant starts depends
         # on how long it took to come up (1.5 s guessed above), and the law's slow y_e mode takes longer
@@ -280,8 +283,9 @@ def test_killed_input_process_brakes_within_the_timeout_and_restart_resumes(spaw
             peak, last_second = worst(obs.errors[n_resumed:]), worst(obs.errors[-100:])
             return last_second < 0.3 and last_second < max(0.05, 0.3 * peak)
 
-        assert watcher.spin_until(tracking_again, 30.0, alive()), (worst(obs.errors[n_resumed:]),
-                                                                   worst(obs.errors[-100:]))
+        assert watcher.spin_until(tracking_again, 30.0, alive()), (
+            f'peak {worst(obs.errors[n_resumed:]):.3f} since the restart; worst of each second after it: '
+            + ', '.join(f'{worst(obs.errors[i:i + 100]):.3f}' for i in range(n_resumed, len(obs.errors), 100)))
         assert obs.states[-1]['adapting'] == 1.0
     finally:
         watcher.close()

@@ -248,6 +248,9 @@ class Summary(NamedTuple):
     pairs: int  # reference samples with an odom to compare against
 
 
+_PENDING = 200  # reference samples kept waiting for odometry (2 s at 100 Hz); older ones are not compared
+
+
 class TrackingObserver:
     """Observes odom, reference and controller_state; computes the tracking error on its own.
 
@@ -268,6 +271,7 @@ class TrackingObserver:
         self.node = node
         self._max_gap_ns = int(2e9 / rate_hz)
         self._odom = []  # OdometrySample, in arrival order
+        self._pending = []  # reference samples waiting for the odometry of their instant
         self.errors: list[tuple[float, TrackingError]] = []
         self.states: list[dict[str, float]] = []
         self.reference_count = 0
@@ -288,6 +292,7 @@ class TrackingObserver:
         if sample is not None:
             self._odom.append(sample)
             del self._odom[:-200]
+            self._compare()
 
     @property
     def last_odom(self):
@@ -306,12 +311,27 @@ class TrackingObserver:
         if self.t0_ns is None or (resting and not self.moving):
             self.t0_ns, self.t0_wall = ref.stamp_ns, time.monotonic()
             self.errors.clear()
+            self._pending.clear()
         self.moving = self.moving or not resting
         self.last_ns = ref.stamp_ns
-        odom = self._odom_at(ref.stamp_ns)
-        if odom is not None:
-            pose = integrate_unicycle(odom.pose, odom.twist, (ref.stamp_ns - odom.stamp_ns) * 1e-9)
-            self.errors.append(((ref.stamp_ns - self.t0_ns) * 1e-9, tracking_error(pose, ref.pose)))
+        self._pending.append(ref)
+        del self._pending[:-_PENDING]
+        self._compare()
+
+    def _compare(self) -> None:
+        """Compare each waiting reference sample once the odometry of its instant is known.
+
+        That is once an odom stamped at or after it has arrived (odom comes in stamp order): the two
+        topics' callbacks run in no fixed order, so a reference can be processed before the odom of
+        its instant, and comparing it at once would skip it (a loaded run compared none after 8 s).
+        """
+        newest = self._odom[-1].stamp_ns if self._odom else None
+        while self._pending and newest is not None and newest >= self._pending[0].stamp_ns:
+            ref = self._pending.pop(0)
+            odom = self._odom_at(ref.stamp_ns)
+            if odom is not None:
+                pose = integrate_unicycle(odom.pose, odom.twist, (ref.stamp_ns - odom.stamp_ns) * 1e-9)
+                self.errors.append(((ref.stamp_ns - self.t0_ns) * 1e-9, tracking_error(pose, ref.pose)))
 
     def _odom_at(self, stamp_ns: int):
         for sample in reversed(self._odom):  # the newest odom not after the reference sample
