@@ -23,9 +23,8 @@ $(STAMP): requirements.txt setup.py package.xml
 demo: $(STAMP)
 	$(PY) -m unicycle_abc_ros.ros.demo --record bags $(if $(BASE),--base $(BASE))
 
-# Two workers (test/conftest.py): the DDS tests in order on one, the pure tests beside them at nice 19.
 test: $(STAMP)
-	$(PY) -m pytest -n 2 --dist loadgroup
+	$(PY) -m pytest
 
 # make bench ONLY=loop (or ONLY="loop recorder"): re-measure those sections, keep the others in BENCHMARKS.md.
 ONLY ?=

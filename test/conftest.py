@@ -15,23 +15,6 @@ os.environ['RMW_IMPLEMENTATION'] = 'rmw_fastrtps_cpp'
 os.environ.setdefault('MPLBACKEND', 'Agg')
 
 
-def pytest_collection_modifyitems(items):
-    """For ``make test`` (``-n 2 --dist loadgroup``): every DDS test on one worker, in order; the rest on the other."""
-    for item in items:
-        item.add_marker(pytest.mark.xdist_group('dds' if item.get_closest_marker('ros') is not None else 'pure'))
-
-
-def pytest_runtest_setup(item):
-    """The worker of the pure tests runs at nice 19, so it takes only the CPU that the DDS tests leave.
-
-    The DDS tests time wall-clock loops: beside a worker at normal priority (a core of simulation and
-    hypothesis) they failed by the dozen; at nice 19 the scheduler gives that worker about 1.5 % of a
-    core while they want it, and all of the time they spend waiting. One worker, alone: no change.
-    """
-    if os.environ.get('PYTEST_XDIST_WORKER') and item.get_closest_marker('ros') is None and os.nice(0) < 19:
-        os.nice(19 - os.nice(0))
-
-
 @pytest.fixture
 def domain_id():
     """A ROS domain id that no other test on this machine uses at the same time."""
