@@ -218,6 +218,7 @@ def test_killed_plant_brakes_within_the_timeout_and_a_restarted_plant_resumes(lo
     t_kill = mon.now_s()  # every command before the kill moves: the loop tracks
     ps.procs['plant'].stop(signal.SIGKILL)
     killed = time.monotonic()
+    t_dead = mon.now_s()  # the plant stamps nothing after this (the system clock, as its stamps)
     assert mon.spin_until(lambda: mon.cmds and zero(mon.cmds[-1]), 5.0)
     brake = mon.first_cmd(t_kill, zero)
     assert mon.spin_until(lambda: any(s.t == brake.t for s in mon.states), 2.0), 'no controller_state of the brake'
@@ -228,7 +229,9 @@ def test_killed_plant_brakes_within_the_timeout_and_a_restarted_plant_resumes(lo
     # the plant's last messages before the SIGKILL, and its timeout runs from what it had.
     used = [s for s in mon.states if s.t < brake.t and s.values['inputs_fresh'] == 1.0]
     last_odom = used[-1].values['odom_stamp']
-    assert last_odom <= max(m.record.stamp_ns for m in mon.odom_in) * 1e-9 + 1e-6
+    # An odom the plant sent before it died; maybe one the monitor never got: a SIGKILL can land
+    # between the plant's deliveries of one message (once: the controller's newest was 10 ms newer).
+    assert t_kill - 1.0 < last_odom <= t_dead
     time_to_brake = brake.t - last_odom
     assert time_to_brake > TIMEOUT_S, f'braked {time_to_brake:.3f} s after the last odom: too early'
     held = acted_in_time([c.t for c in mon.cmds], last_odom, brake.t, TIMEOUT_S + SLACK_S, 'braked')
