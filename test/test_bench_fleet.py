@@ -30,7 +30,10 @@ def test_fleet_section_measures_jitter_and_cpu_of_every_controller_while_each_on
             # that never ran: both would mean the measurement measured nothing.
             assert math.isfinite(f.value.median) and f.value.median > 0, f'{f.name}: {f.value}'
             assert f.baseline is not None and math.isfinite(f.baseline.median), f'{f.name}: {f.baseline}'
-            assert f.ratio is not None and math.isfinite(f.ratio), f'{f.name}: ratio {f.ratio}'
+            # A 0.6-s window of /proc/stat (10 ms ticks) can hold no busy tick of the bare timer's machine:
+            # a baseline of 0 has no ratio (seen once); any other must give one.
+            if f.baseline.median > 0:
+                assert f.ratio is not None and math.isfinite(f.ratio), f'{f.name}: ratio {f.ratio}'
         # Tracking, not braking: the controller brakes to exactly zero while an input is stale or
         # missing, so a non-zero share means it had fresh odom and reference from its own namespace.
         tracking = by_name[f'{prefix}: commands non-zero (tracking), least controller']
