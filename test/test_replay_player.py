@@ -99,9 +99,13 @@ def test_controller_runs_against_a_played_bag_and_reproduces_its_commands(ros, s
 
     node, ex = ros
     live = Path(__file__).resolve().parents[1] / 'bags' / 'reference_sim'
+    # The first 15 s of the 30 s bag (played at twice the speed): the estimates are within 1 % of
+    # the truth by then, and u1 within 0.004 of v_hat (the recorded run).
+    played_s = 15.0
     with AnyReader([live]) as r:
         conns = [c for c in r.connections if c.topic.lstrip('/') == 'cmd_vel']
-        recorded = [r.deserialize(raw, c.msgtype) for c, _, raw in r.messages(connections=conns)]
+        end_ns = r.start_time + round(played_s * 1e9)
+        recorded = [r.deserialize(raw, c.msgtype) for c, t, raw in r.messages(connections=conns) if t <= end_ns]
     rec_v = [m.linear.x for m in recorded]
     got: list[tuple[float, float]] = []
     node.create_subscription(Twist, 'cmd_vel', lambda m: got.append((m.linear.x, m.angular.z)), qos_profile_sensor_data)
@@ -112,12 +116,14 @@ def test_controller_runs_against_a_played_bag_and_reproduces_its_commands(ros, s
     # /clock at 400 Hz of wall time = 200 Hz of bag time, so no 10 ms control tick is skipped; the
     # bag starts only once the controller subscribes both topics (else it misses the start).
     player = spawn('player', str(live), '--topics', 'odom', 'reference', '--rate', '2.0',
+                   '--playback-duration', str(played_s),
                    '--ros-args', '-p', 'clock_hz:=400.0', '-p', 'wait_for_subscribers:=1')  # fmt: skip
     assert wait_until(lambda: not player.alive(), 90.0, spin=lambda: ex.spin_once(0.05)), 'player did not finish'
     ex.spin_once(0.2)
     moving = [v for v, _ in got if abs(v) > 1e-9]
     assert controller.alive()
-    assert len(moving) > 0.8 * len(rec_v), (len(moving), len(rec_v))
+    # /clock stopped at 15 s: a command per 10 ms tick up to there (a few late ones at most), no more.
+    assert 0.8 * len(rec_v) < len(moving) <= len(rec_v) + 10, (len(moving), len(rec_v))
     # The paper's u1 trajectory: 0.925 at the start, then down to v_r = 0.5. Open loop, the first
     # tracking step can come a few ticks late on a loaded machine, when u1 has already fallen (0.900
     # seen once in a full suite), so the peak is that of the first tenth of a second.

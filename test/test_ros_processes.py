@@ -320,14 +320,23 @@ def test_two_namespaced_loops_on_one_domain_do_not_interfere(spawn, domain_id):
             procs.append(spawn('reference', *ref, '-r', f'__ns:={ns}'))
         done = lambda: all(o.elapsed_s >= 10.0 for o in observers.values())  # noqa: E731
         assert watcher.spin_until(done, 60.0, tuple(procs))
+        node = watcher.nodes[0]
         for ns, obs in observers.items():
+            # The wiring itself: each loop topic has one publisher and one controller subscriber, both
+            # in this namespace (a crossed remap or a missing namespace shows here, whatever the load).
+            for topic, kind in (('odom', 'plant'), ('reference', 'reference'), ('cmd_vel', 'controller')):
+                pubs = node.get_publishers_info_by_topic(f'{ns}/{topic}')
+                assert [(p.node_namespace, p.node_name) for p in pubs] == [(ns, kind)], (ns, topic)
+            subs = {(s.node_namespace, s.node_name) for s in node.get_subscriptions_info_by_topic(f'{ns}/odom')}
+            assert (ns, 'controller') in subs and not any(n == 'controller' and s != ns for s, n in subs), subs
             omega_r = robots[ns][2]
-            # Not the paper's 0.02: on the wall clock, six node processes on two cores miss ticks when
-            # the rest of the suite loads the machine (0.009-0.010 alone, up to 0.026 seen in the full
-            # suite). Crossed topics give 0.054 or more, and the estimates below the wrong sign.
-            assert _max_error(obs.errors, PAPER.settle_s) < 0.04, ns
             # omega_r is 0.6 for one robot and -0.5 for the other: each estimate found its own.
             assert obs.states[-1]['omega_hat'] == pytest.approx(omega_r, abs=0.1), ns
+            # And it tracks its own circle. The headless law is at 0.009/0.011 over [8, 10] s; on the
+            # wall clock six node processes on two cores miss ticks under load (up to 0.047 over
+            # [8, 10] s seen beside the suite and a soak), so the bound is on the last second, where a
+            # crossed reference (metres away, or alternating) is still far out.
+            assert _max_error(obs.errors, 9.0) < 0.04, ns
     finally:
         watcher.close()
 

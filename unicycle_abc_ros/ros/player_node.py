@@ -10,8 +10,8 @@ messages of each tick, so nodes with ``use_sim_time`` run on the recorded timeli
 
 Names: a bag topic ``/odom`` is published as the relative name ``odom``, so a namespace
 (``--ros-args -r __ns:=/robot1``) or a remap (``--ros-args -r odom:=odom_recorded``) moves it.
-``topics`` selects what to play (all topics if not given). The node ends when the bag has been
-played.
+``topics`` selects what to play (all topics if not given); ``playback_duration_s`` (``--playback-duration``)
+only the first seconds of it. The node ends when that has been played.
 """
 
 from __future__ import annotations
@@ -74,6 +74,12 @@ def player_specs() -> list[params.ParamSpec]:
             (0, 100), read_only=True,
         ),
         params.ParamSpec(
+            'playback_duration_s', 0.0,
+            'Play only this much of the bag from its start [s, bag time], as ros2 bag play '
+            '--playback-duration. 0: the whole bag.',
+            (0.0, 1e9), read_only=True,
+        ),
+        params.ParamSpec(
             'start_delay_s', 1.0,
             'Wall time to wait before the first message, so that subscribers can be discovered; with '
             'too little, the first messages reach no one.',
@@ -122,6 +128,9 @@ class PlayerNode(Node):
         self._wait_deadline = self._steady.now().nanoseconds + round(_SUBSCRIBER_WAIT_S * 1e9)
         self._wall_start = None if self._wait_for else self._steady.now().nanoseconds + self._start_delay_ns
         self._bag_start = summary.start_ns
+        # The last bag instant to play: the end of the bag, or of the playback duration.
+        limit = values['playback_duration_s']
+        self._end_ns = min(summary.end_ns, summary.start_ns + round(limit * 1e9)) if limit > 0.0 else summary.end_ns
         self._next = next(self._messages, None)
         self.published = 0
         self.finished = Future()
@@ -144,7 +153,7 @@ class PlayerNode(Node):
         if wall < self._wall_start:
             return
         # Bag time now; it stops at the last message, so /clock never runs past the recording.
-        bag_now = min(self._bag_start + round((wall - self._wall_start) * self._rate), self.summary.end_ns)
+        bag_now = min(self._bag_start + round((wall - self._wall_start) * self._rate), self._end_ns)
         if self._clock_pub is not None:
             sec, nsec = divmod(bag_now, 1_000_000_000)
             msg = ClockMsg()
@@ -156,6 +165,8 @@ class PlayerNode(Node):
                 pub.publish(self._next.data)
                 self.published += 1
             self._next = next(self._messages, None)
+        if self._next is not None and self._next.log_ns > self._end_ns:
+            self._next = None  # past the playback duration
         if self._next is None:
             # Reliable subscribers may still be receiving the last burst; do not leave before they have it.
             for pub in self._pubs.values():
@@ -177,6 +188,8 @@ def _cli_overrides(argv: list[str]) -> list[Parameter]:
     p.add_argument('--no-clock', action='store_true', help='do not publish /clock')
     p.add_argument('--clock-hz', type=float, help='/clock rate [Hz] (default 100)')
     p.add_argument('--delay', type=float, help='wall seconds to wait before playing (default 1)')
+    p.add_argument('--playback-duration', type=float, metavar='S',
+                   help='play only the first S seconds of bag time (default: all)')
     args = p.parse_args(argv)
     out = []
     if args.bag is not None:
@@ -191,6 +204,8 @@ def _cli_overrides(argv: list[str]) -> list[Parameter]:
         out.append(Parameter('clock_hz', Parameter.Type.DOUBLE, args.clock_hz))
     if args.delay is not None:
         out.append(Parameter('start_delay_s', Parameter.Type.DOUBLE, args.delay))
+    if args.playback_duration is not None:
+        out.append(Parameter('playback_duration_s', Parameter.Type.DOUBLE, args.playback_duration))
     return out
 
 

@@ -199,11 +199,11 @@ class BatchResult:
         ])  # fmt: skip
 
 
-def _psi(w: np.ndarray, eps: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    # Vector form of core.laws.safe_inverse (same cubic inside |w| < eps), eps per robot.
-    with np.errstate(divide='ignore', invalid='ignore'):
-        inv = 1.0 / w
-    if np.all(eps == 0.0):
+def _psi(w: np.ndarray, eps: float | np.ndarray, unguarded: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    # Vector form of core.laws.safe_inverse (same cubic inside |w| < eps), eps per robot; the
+    # caller ignores floating-point errors (simulate_batch runs under np.errstate(all='ignore')).
+    inv = 1.0 / w
+    if unguarded:
         return inv, -inv * inv
     inside = np.abs(w) < eps
     e2 = 1.0 / (eps * eps)
@@ -212,7 +212,9 @@ def _psi(w: np.ndarray, eps: float | np.ndarray) -> tuple[np.ndarray, np.ndarray
 
 
 def _sinc(a: np.ndarray) -> np.ndarray:
-    return np.sinc(a / _PI)  # numpy's sinc is sin(pi x)/(pi x)
+    # sin(a)/a, 1 at 0 (numpy's sinc is sin(pi x)/(pi x), and a Python function of six calls).
+    with np.errstate(divide='ignore', invalid='ignore'):
+        return np.where(a == 0.0, 1.0, np.sin(a) / a)
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -248,7 +250,9 @@ def simulate_batch(
     lim, geo = spec.limits, spec.geometry
     eps = np.zeros(n) if spec.law == 'adaptive_unguarded' else gains['singularity_threshold']
     printed = spec.law == 'paper_printed'
+    unguarded = bool(np.all(eps == 0.0))
     est = spec.estimator
+    bounded = not all(math.isinf(b) for b in (est.v_hat_min, est.v_hat_max, est.omega_hat_min, est.omega_hat_max))
     g = _ArrayGains(k1, k2, gains['gamma_omega'], gains['gamma_v'])
     kx, ky, ktheta = gains['kx'], gains['ky'], gains['ktheta']
     timing = spec.timing()
@@ -315,7 +319,7 @@ def simulate_batch(
                 vdot = wdot = 0.0
             else:
                 w = k1 * eth + omega_hat
-                psi, dpsi = _psi(w, eps)
+                psi, dpsi = _psi(w, eps, unguarded)
                 u1, u2, vdot, wdot, *_ = adaptive_terms(ex, ey, eth, v_hat, omega_hat, se, ce, psi, dpsi, g, printed=printed)
             # Saturation: one factor for v and omega (core.kinematics.saturate, vectorised).
             bad = ~(np.isfinite(u1) & np.isfinite(u2))
@@ -323,9 +327,10 @@ def simulate_batch(
                 bad &= ~stale
             finite &= ~bad
             stop = bad if exact else bad | stale
-            u1 = np.where(stop, 0.0, u1)
-            u2 = np.where(stop, 0.0, u2)
-            held = bad  # no adaptation
+            if stop.any():  # the selects are the identity otherwise
+                u1 = np.where(stop, 0.0, u1)
+                u2 = np.where(stop, 0.0, u2)
+            held = stop  # no adaptation: a bad command, or a stale input
             if clips:  # without a finite limit every factor is 1
                 wheel = (np.abs(u1) + half_b * np.abs(u2)) / geo.wheel_radius
                 scale = np.minimum.reduce([
@@ -336,15 +341,18 @@ def simulate_batch(
                 ])  # fmt: skip
                 u1, u2 = u1 * scale, u2 * scale
                 if est.freeze_when_saturated:
-                    held = bad | (scale < 1.0)
+                    held = stop | (scale < 1.0)
             if k == last_k:
                 est_at_window = np.column_stack([v_hat, omega_hat])
             if spec.law != 'kanayama':
-                adapt = ~held
-                if not exact:
-                    adapt &= ~stale
-                v_hat = np.clip(np.where(adapt, v_hat + dt * vdot, v_hat), est.v_hat_min, est.v_hat_max)
-                omega_hat = np.clip(np.where(adapt, omega_hat + dt * wdot, omega_hat), est.omega_hat_min, est.omega_hat_max)
+                v_prev, w_prev = v_hat, omega_hat
+                v_hat, omega_hat = v_hat + dt * vdot, omega_hat + dt * wdot
+                if held.any():
+                    v_hat = np.where(held, v_prev, v_hat)
+                    omega_hat = np.where(held, w_prev, omega_hat)
+                if bounded:  # np.clip to (-inf, inf) is the identity
+                    v_hat = np.clip(v_hat, est.v_hat_min, est.v_hat_max)
+                    omega_hat = np.clip(omega_hat, est.omega_hat_min, est.omega_hat_max)
             if not exact:
                 braked += stale
             if k >= settle_k:
@@ -370,7 +378,7 @@ def simulate_batch(
                     dk = ring[k % ring_len]
                     ring[(k + 1) % ring_len] = _arc(dk[0], dk[1], dk[2], u1, u2, dt)
                 plant.command(u1, u2, t)  # zero while braking
-                plant.step(t, dt)
+                plant.advance(t, dt)
             np.maximum(peak_wheel, np.maximum(np.abs(plant.wheel_left), np.abs(plant.wheel_right)), out=peak_wheel)
             if progress is not None and ((k + 1) % every == 0 or k + 1 == steps):
                 progress(k + 1, steps)
@@ -391,9 +399,8 @@ def _observe(plant, k, t, xr, yr, thr, ring, robots, compensate, timeout_ns, max
     t_ns = _ns(t)
     seen = plant.odometry_at(t)  # the newest odometry delivered by t
     stamp_ns = np.round(plant.seen_stamp * 1e9).astype(np.int64)
-    received = np.isfinite(plant.seen_at)
-    received_ns = np.round(np.where(received, plant.seen_at, 0.0) * 1e9).astype(np.int64)
-    stale = ~received | (t_ns - received_ns > timeout_ns) | (t_ns - stamp_ns > max_age_ns)
+    # Nothing received yet: seen_at_ns is older than any timeout.
+    stale = (t_ns - plant.seen_at_ns > timeout_ns) | (t_ns - stamp_ns > max_age_ns)
     robot = seen.T
     if compensate:
         # CommandHistory.advance from the stamp (a plant step boundary) to t: D_s^-1 D_k.
@@ -405,11 +412,13 @@ def _observe(plant, k, t, xr, yr, thr, ring, robots, compensate, timeout_ns, max
         dx, dy = dk[0] - ds[0], dk[1] - ds[1]
         rx, ry, rth = cs * dx + ss * dy, -ss * dx + cs * dy, dk[2] - ds[2]
         co, so = np.cos(robot[2]), np.sin(robot[2])
-        carried = (robot[0] + co * rx - so * ry, robot[1] + so * rx + co * ry, _wrap(robot[2] + rth))
-        same = s_k == k  # age 0: the identity, exactly
-        robot = [np.where(same, a, b) for a, b in zip(robot, carried)]
-    err = tuple(np.where(stale, 0.0, e) for e in _errors(xr, yr, thr, *robot))
-    return err, _errors(xr, yr, thr, plant.x, plant.y, plant.theta), stale
+        carried = np.array([robot[0] + co * rx - so * ry, robot[1] + so * rx + co * ry, _wrap(robot[2] + rth)])
+        robot = np.where(s_k == k, robot, carried)  # age 0: the identity, exactly
+    # The error seen (row 0) and the true one (row 1), in one pass of (2, N) arrays.
+    both = _errors(xr, yr, thr, np.array([robot[0], plant.x]), np.array([robot[1], plant.y]),
+                   np.array([robot[2], plant.theta]))  # fmt: skip
+    err = np.where(stale, 0.0, np.array([e[0] for e in both]))
+    return tuple(err), tuple(e[1] for e in both), stale
 
 
 def _reference_table(v_r: np.ndarray, omega_r: np.ndarray, steps: int, dt: float) -> Callable:
@@ -448,7 +457,7 @@ def _arc(x: np.ndarray, y: np.ndarray, th: np.ndarray, v: np.ndarray, w: np.ndar
     half = 0.5 * w * dt
     chord = v * dt * _sinc(half)
     mid = th + half
-    return np.stack([x + chord * np.cos(mid), y + chord * np.sin(mid), _wrap(th + 2.0 * half)])
+    return np.array([x + chord * np.cos(mid), y + chord * np.sin(mid), _wrap(th + 2.0 * half)])
 
 
 def _ns(seconds: float) -> int:

@@ -83,6 +83,7 @@ __all__ = [
 ]
 
 _TWO_PI = 2.0 * math.pi
+_NEVER_NS = -(2**62)  # [ns], seen_at_ns before a first delivery: older than any timeout
 _RK2_BELOW = 1e-6  # [rad], Odometry::integrateExact switches to RK2 below this heading increment
 
 
@@ -226,7 +227,8 @@ class OdometryReading(NamedTuple):
 def _arc(x: np.ndarray, y: np.ndarray, th: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float):
     # Exact arc for a held twist (core.kinematics.integrate_unicycle, vectorised).
     half = 0.5 * w * dt
-    chord = v * dt * np.sinc(half / np.pi)
+    with np.errstate(divide='ignore', invalid='ignore'):  # sin(h)/h, 1 at 0 (np.sinc costs six calls)
+        chord = v * dt * np.where(half == 0.0, 1.0, np.sin(half) / half)
     mid = th + half
     return x + chord * np.cos(mid), y + chord * np.sin(mid), _wrap(th + 2.0 * half)
 
@@ -286,6 +288,8 @@ class BatchPlant:
         g = lambda fn: _stack(configs, fn)  # noqa: E731
         self._timeout = g(lambda c: c.command_timeout)
         self._delay = g(lambda c: c.command_delay)
+        self._delay_uniform = bool((self._delay == self._delay[0]).all())
+        self._all_waiting, self._none_waiting = np.ones(n, dtype=bool), np.zeros(n, dtype=bool)  # read-only
         self._max_linear = g(lambda c: c.limits.max_linear)
         self._max_angular = g(lambda c: c.limits.max_angular)
         self._max_wheel = g(lambda c: c.limits.max_wheel)
@@ -351,43 +355,66 @@ class BatchPlant:
         self._last_pub_ns = np.zeros(n, dtype=np.int64)
         self.last_readings: tuple[np.ndarray, ...] | None = None  # (mask, stamp, publish, pose(N,3), twist(N,2))
         # Delivery to a consumer (odometry_at).
-        self._in_flight: deque[list[np.ndarray]] = deque()  # [publish_ns, pose, twist, stamp, waiting mask]
-        self.seen_pose = p0.copy()  # newest delivered reading; before any: the start pose at t = 0
-        self.seen_twist = np.zeros((n, 2))
-        self.seen_stamp = np.zeros(n)
+        self._in_flight: deque[list[np.ndarray]] = deque()  # [publish_ns, reading (6, N), waiting mask]
+        # Newest delivered reading, rows (x, y, theta, v, omega, stamp); before any: the start pose at t = 0.
+        # One (6, N) array, so that a delivery is one select (see seen_pose, seen_twist, seen_stamp).
+        self._seen = np.vstack([p0.T, np.zeros((3, n))])
         # [s], when odometry_at first returned the newest reading; -inf: nothing delivered yet. Before
         # its first step a base reports where it stands, at rest, stamped 0 and delivered at its latency.
-        self.seen_at = np.full(n, -math.inf)
-        self._in_flight.append([np.round(self._latency * 1e9).astype(np.int64), p0.copy(), np.zeros((n, 2)),
-                                np.zeros(n), np.ones(n, dtype=bool)])  # fmt: skip
+        self.seen_at_ns = np.full(n, _NEVER_NS, dtype=np.int64)
+        self._in_flight.append([np.round(self._latency * 1e9).astype(np.int64), self._seen.copy(),
+                                np.ones(n, dtype=bool)])  # fmt: skip
+        self._all_due = np.ones(n, dtype=bool)  # read-only
 
     # --- commands ----------------------------------------------------------------------------------
 
     def command(self, v: Any, omega: Any, t: float) -> None:
         """Receive commands (N,) at time ``t`` [s]; a robot whose command is not finite ignores it."""
-        v = np.broadcast_to(np.asarray(v, dtype=float), (self.n,))
-        w = np.broadcast_to(np.asarray(omega, dtype=float), (self.n,))
+        v, w = np.asarray(v, dtype=float), np.asarray(omega, dtype=float)
+        if v.shape != (self.n,) or w.shape != (self.n,):
+            v, w = np.broadcast_to(v, (self.n,)), np.broadcast_to(w, (self.n,))
         ok = np.isfinite(v) & np.isfinite(w)
-        if ok.any():
+        if ok.all():  # every robot takes it: no selects when it arrives
+            self._pending.append([t + self._delay, v.copy(), w.copy(), None])
+        elif ok.any():
             self._pending.append([t + self._delay, v.copy(), w.copy(), ok])
 
     def _take_commands(self, t: float) -> None:
         # Per robot, commands arrive in order of due time: the newest due one wins.
         for entry in self._pending:
             due, v, w, waiting = entry
+            if waiting is None and self._delay_uniform:
+                if due[0] > t:
+                    break  # one delay for all: a later command is due later
+                self._cmd_v, self._cmd_w, self._cmd_time = v, w, due
+                entry[3] = self._none_waiting
+                continue
+            if waiting is None:
+                waiting = self._all_waiting
             take = waiting & (due <= t)
             if take.any():
                 self._cmd_v = np.where(take, v, self._cmd_v)
                 self._cmd_w = np.where(take, w, self._cmd_w)
                 self._cmd_time = np.where(take, due, self._cmd_time)
-                entry[3] = waiting & ~take
-        while self._pending and not self._pending[0][3].any():
+                waiting = waiting & ~take
+            entry[3] = waiting
+        while self._pending and self._pending[0][3] is not None and not self._pending[0][3].any():
             self._pending.popleft()
 
     # --- one step ----------------------------------------------------------------------------------
 
     def step(self, t: float, dt: float) -> np.ndarray:
         """Advance every robot from ``t`` to ``t + dt`` [s]; returns the true poses (N, 3)."""
+        self.advance(t, dt)
+        return np.column_stack([self.x, self.y, self.theta])
+
+    def advance(self, t: float, dt: float) -> None:
+        """:meth:`step` without building the poses (the truth is in ``x, y, theta``)."""
+        # A limit of 0, an encoder's 0/0 before it moved: the selects below take the right branch.
+        with np.errstate(divide='ignore', invalid='ignore'):
+            self._advance(t, dt)
+
+    def _advance(self, t: float, dt: float) -> None:
         self._take_commands(t)
         stale = (t - self._cmd_time) > self._timeout
         v = np.where(stale, 0.0, self._cmd_v)
@@ -402,7 +429,6 @@ class BatchPlant:
         self._prev_w = [w, self._prev_w[0]]
         self._drive(v, w, dt)
         self._odometry(t, dt)
-        return np.column_stack([self.x, self.y, self.theta])
 
     def _clip(self, v: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         # core.kinematics.saturate, vectorised: one factor for v and omega, so the curvature is kept.
@@ -504,13 +530,13 @@ class BatchPlant:
             self._enc_l, self._enc_r = ql, qr
             lin = 0.5 * (dl + dr)
             ang = (dr - dl) / self._b
-            small = np.abs(ang) < _RK2_BELOW
+            # integrateExact's r (sin th1 - sin th0) is lin cos(mid) sin(a/2)/(a/2); RK2 drops the last factor.
+            half = 0.5 * ang
             th1 = self._oth + ang
-            mid = self._oth + 0.5 * ang
-            with np.errstate(divide='ignore', invalid='ignore'):
-                rad = lin / ang  # unused where |ang| is small
-                ox = np.where(small, self._ox + lin * np.cos(mid), self._ox + rad * (np.sin(th1) - np.sin(self._oth)))
-                oy = np.where(small, self._oy + lin * np.sin(mid), self._oy - rad * (np.cos(th1) - np.cos(self._oth)))
+            mid = self._oth + half
+            chord = np.where(np.abs(ang) < _RK2_BELOW, lin, lin * (np.sin(half) / half))
+            ox = self._ox + chord * np.cos(mid)
+            oy = self._oy + chord * np.sin(mid)
             self._ox = np.where(exact, self.x, ox)
             self._oy = np.where(exact, self.y, oy)
             self._oth = np.where(exact, self.theta, _wrap(th1))
@@ -520,9 +546,8 @@ class BatchPlant:
         # Publication: diff_drive_controller's publish_rate, in integer nanoseconds.
         stamp = t + dt
         now_ns = round(stamp * 1e9)
-        if self._every_step:
-            due = np.ones(self.n, dtype=bool)
-            self._last_pub_ns = np.full(self.n, now_ns, dtype=np.int64)
+        if self._every_step:  # _last_pub_ns is read only by the branch below
+            due = self._all_due
         else:
             every = self._period_ns == 0
             due = every | ~self._published_once | (self._last_pub_ns + self._period_ns < now_ns)
@@ -531,27 +556,28 @@ class BatchPlant:
                 self._last_pub_ns,
             )  # fmt: skip
         self._published_once |= due
-        pose = np.column_stack([self._ox, self._oy, self._oth])
-        truth = np.column_stack([self.v, self.omega])
         if self._all_exact:
-            twist = truth
+            tv, tw = self.v, self.omega
         else:
-            with np.errstate(divide='ignore', invalid='ignore'):
-                est = np.column_stack([self._acc_lin / self._acc_dt, self._acc_ang / self._acc_dt])
-            twist = np.where(exact[:, None], truth, est)
+            tv = np.where(exact, self.v, self._acc_lin / self._acc_dt)
+            tw = np.where(exact, self.omega, self._acc_ang / self._acc_dt)
+        reading = np.array([self._ox, self._oy, self._oth, tv, tw, np.full(self.n, stamp)])  # (6, N), a copy
         for i in self._noisy:
             if due[i]:
                 nrm = self._rngs[int(i)].standard_normal(3)
-                pose[i] += (self._noise_pos[i] * nrm[0], self._noise_pos[i] * nrm[1], self._noise_head[i] * nrm[2])
+                reading[:3, i] += (self._noise_pos[i] * nrm[0], self._noise_pos[i] * nrm[1], self._noise_head[i] * nrm[2])
         if not self._all_exact:
-            for acc in (self._acc_lin, self._acc_ang, self._acc_dt):
-                acc[due] = 0.0
+            if self._every_step:
+                for acc in (self._acc_lin, self._acc_ang, self._acc_dt):
+                    acc.fill(0.0)
+            else:
+                for acc in (self._acc_lin, self._acc_ang, self._acc_dt):
+                    acc[due] = 0.0
         publish = stamp + self._latency
-        stamps = np.full(self.n, stamp)
-        self.last_readings = (due, stamps, publish, pose, twist)
-        if due.any():
+        self.last_readings = (due, reading[5], publish, reading[:3].T, reading[3:5].T)
+        if self._every_step or due.any():
             publish_ns = np.round(publish * 1e9).astype(np.int64)
-            self._in_flight.append([publish_ns, pose, twist, stamps, due.copy()])
+            self._in_flight.append([publish_ns, reading, due if self._every_step else due.copy()])
 
     def odometry_at(self, t: float) -> np.ndarray:
         """The newest reading each robot has delivered by time ``t`` [s] (its ``publish_s <= t``).
@@ -563,17 +589,35 @@ class BatchPlant:
         """
         t_ns = round(t * 1e9)
         for entry in self._in_flight:
-            publish_ns, pose, twist, stamps, waiting = entry
+            publish_ns, reading, waiting = entry
             take = waiting & (publish_ns <= t_ns)
             if take.any():
-                self.seen_pose = np.where(take[:, None], pose, self.seen_pose)
-                self.seen_twist = np.where(take[:, None], twist, self.seen_twist)
-                self.seen_stamp = np.where(take, stamps, self.seen_stamp)
-                self.seen_at = np.where(take, t, self.seen_at)
-                entry[4] = waiting & ~take
-        while self._in_flight and not self._in_flight[0][4].any():
+                self._seen = np.where(take, reading, self._seen)
+                self.seen_at_ns = np.where(take, t_ns, self.seen_at_ns)
+                entry[2] = waiting & ~take
+        while self._in_flight and not self._in_flight[0][2].any():
             self._in_flight.popleft()
         return self.seen_pose
+
+    @property
+    def seen_pose(self) -> np.ndarray:
+        """(N, 3) [m, m, rad], the pose of the newest reading delivered to :meth:`odometry_at`."""
+        return self._seen[:3].T
+
+    @property
+    def seen_twist(self) -> np.ndarray:
+        """(N, 2) [m/s, rad/s], its twist."""
+        return self._seen[3:5].T
+
+    @property
+    def seen_at(self) -> np.ndarray:
+        """(N,) [s], when :meth:`odometry_at` first returned it; ``-inf`` before any delivery."""
+        return np.where(self.seen_at_ns == _NEVER_NS, -math.inf, self.seen_at_ns * 1e-9)
+
+    @property
+    def seen_stamp(self) -> np.ndarray:
+        """(N,) [s], its stamp."""
+        return self._seen[5]
 
 
 # --- the scalar model: a batch of one ------------------------------------------------------------
