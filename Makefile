@@ -1,5 +1,7 @@
 # Two entry points for a fresh machine: `make demo` and `make test`. Both create or refresh
-# .venv from the pinned requirements, and skip the install when nothing changed.
+# .venv from the pinned requirements, and skip the install when nothing changed. --no-compile:
+# Python writes the bytecode of what it imports on first use, instead of pip compiling all of
+# numpy, matplotlib and ROS up front (20 s instead of 39 s for a fresh .venv here).
 PYTHON ?= python3
 VENV := .venv
 STAMP := $(VENV)/.installed
@@ -15,7 +17,7 @@ venv: $(STAMP)
 
 $(STAMP): requirements.txt setup.py package.xml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-compile -r requirements.txt
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
 	touch $(STAMP)
 

@@ -27,6 +27,21 @@
           <transport_id>shm_localhost</transport_id>
         </userTransports>
         <useBuiltinTransports>false</useBuiltinTransports>
+        <!--
+          Discovery: a participant announces itself 10 times 0.1 s apart at start-up (default 5),
+          then every 1 s (default 3 s). Measured here with the defaults, 4 in 16 controller starts
+          were discovered after 3.5 s instead of 0.5 s (a missed start-up burst waits for the next
+          periodic announcement); with these, 0 in 18. Localhost only, so the extra packets cost nothing.
+        -->
+        <builtin>
+          <discovery_config>
+            <initialAnnouncements>
+              <count>10</count>
+              <period><nanosec>100000000</nanosec></period>
+            </initialAnnouncements>
+            <leaseAnnouncement><sec>1</sec></leaseAnnouncement>
+          </discovery_config>
+        </builtin>
       </rtps>
     </participant>
   </profiles>

@@ -344,18 +344,19 @@ def test_two_namespaced_loops_on_one_domain_do_not_interfere(spawn, domain_id):
 # --- make demo -------------------------------------------------------------------------------------
 
 
-def test_demo_runs_the_paper_loop_and_reports_convergence(domain_id, capsys):
-    from unicycle_abc_ros.ros.demo import main
+def test_demo_summary_reports_an_unconverged_run_honestly_with_exit_1(capsys):
+    from unicycle_abc_ros.ros.demo import Summary, _print_summary
 
-    # 9 s: long enough for the error criterion (from 8 s on), too short for the 1 % estimate
-    # criterion (v_hat is about 0.487 at 9 s), so the demo must report that honestly with exit 1.
-    code = main(['--duration', '9', '--domain-id', str(domain_id)])
+    # A 9 s run (what the live demo printed for --duration 9): the errors meet the paper's criterion
+    # from 8 s on, v_hat (0.487 at 9 s) does not meet the 1 % estimate criterion yet.
+    code = _print_summary(Summary(TrackingError(0.004, 0.003, 0.006), 0.487, 0.598, 9.0, 9.6, 900))
     out = capsys.readouterr().out
-    assert 't =   8.0 s' in out and 't =   9.0 s' in out
     errors_line = next(line for line in out.splitlines() if line.startswith('max error from 8 s on'))
-    assert errors_line.endswith('[ok]')
     estimates_line = next(line for line in out.splitlines() if line.startswith('final estimates'))
-    assert estimates_line.endswith('[NOT CONVERGED]') and code == 1
+    assert errors_line.endswith('[ok]') and estimates_line.endswith('[NOT CONVERGED]') and code == 1
+    # Shorter than the settling time: no error window at all, which is not convergence either.
+    assert _print_summary(Summary(TrackingError(math.nan, math.nan, math.nan), 0.5, 0.6, 5.0, 5.2, 500)) == 1
+    assert 'shorter than 8 s [NOT CONVERGED]' in capsys.readouterr().out
 
 
 def test_demo_bag_is_complete_replays_exactly_and_tracks_like_simulate(domain_id, tmp_path, capsys):
@@ -375,8 +376,14 @@ def test_demo_bag_is_complete_replays_exactly_and_tracks_like_simulate(domain_id
     from unicycle_abc_ros.sim.simulator import simulate, steady_rms_position
 
     duration = 20.0
-    main(['--duration', str(duration), '--domain-id', str(domain_id), '--record', str(tmp_path)])
+    code = main(['--duration', str(duration), '--domain-id', str(domain_id), '--record', str(tmp_path)])
     out = capsys.readouterr().out
+    # What make demo prints: progress every 2 s of loop time, then the paper's two criteria, both met
+    # by 20 s (the errors from 8 s on, the estimates within 1 %), and exit 0.
+    assert 't =   8.0 s' in out and 't =  20.0 s' in out, out
+    errors_line = next(line for line in out.splitlines() if line.startswith('max error from 8 s on'))
+    estimates_line = next(line for line in out.splitlines() if line.startswith('final estimates'))
+    assert errors_line.endswith('[ok]') and estimates_line.endswith('[ok]') and code == 0, out
     (bag,) = [p for p in tmp_path.iterdir() if p.is_dir() and not p.name.endswith('_report')]
     assert f'report:  {bag}_report/report.md' in out and (tmp_path / f'{bag.name}_report' / 'report.md').is_file()
     # Complete: every step's inputs and command are in the bag, and replay reproduces each one exactly.

@@ -160,7 +160,7 @@ def _loop(args: argparse.Namespace, work: Path) -> Run:
         children['reference'] = demo.ChildProcess(reference, env, work)
         t0 = time.monotonic()
         end = t0 + 60.0 * args.minutes
-        next_sample = t0
+        next_sample = next_progress = t0
         intrude_at = t0 + args.intrude_at_s if args.intrude_at_s >= 0 else math.inf
         intrude_until = math.inf
         intruder_dir = work / 'intruder'
@@ -182,6 +182,10 @@ def _loop(args: argparse.Namespace, work: Path) -> Run:
                 out.samples.append(Sample(now - t0, {n: rss_kb(p) for n, p in pids.items()},
                                           {n: cpu_s(p) for n, p in pids.items()}))  # fmt: skip
                 next_sample += args.sample_s
+                if now >= next_progress:  # a line a minute: where it is, and each process's RSS
+                    rss = ', '.join(f'{n} {kb / 1024:.1f}' for n, kb in out.samples[-1].rss_kb.items())
+                    print(f'soak: {(now - t0) / 60:5.1f} / {args.minutes:g} min, RSS [MB]: {rss}', flush=True)
+                    next_progress += 60.0
             for child in children.values():
                 if not child.alive():
                     msg = f'{child.name} exited with {child.proc.returncode}:\n{child.tail()}'
