@@ -262,3 +262,46 @@ def test_cli_exits_0_with_one_interrupted_line_on_sigint_or_sigterm(spawn, tmp_p
     for t in targets:
         lines = t.proc.log_path.read_text().splitlines()
         assert lines and lines[-1] == 'interrupted' and lines.count('interrupted') == 1, t.describe(seed)
+
+
+# --- a harness that dies -----------------------------------------------------------------------------
+
+
+_PARENT = '''
+import subprocess, sys, time
+child = subprocess.Popen(sys.argv[2:], stdout=open(sys.argv[1], 'w'), stderr=subprocess.STDOUT)
+print(child.pid, flush=True)
+time.sleep(600)
+'''
+
+
+@pytest.mark.ros
+def test_node_of_a_killed_harness_closes_its_bag_and_exits_instead_of_running_on(tmp_path):
+    # The harness (here a bare Python parent) is SIGKILLed, so it stops nothing: the recorder it
+    # started must notice that it was re-parented, close its bag and exit, as on SIGTERM.
+    import subprocess
+    import sys
+
+    from ros_harness import executable, next_domain_id, release_domain_id, ros_env
+
+    domain = next_domain_id()
+    try:
+        bag = tmp_path / 'bag'
+        log = tmp_path / 'recorder.log'
+        parent = subprocess.Popen([sys.executable, '-c', _PARENT, str(log), executable('recorder'), 'chatter', '-o',
+                                   str(bag)], env=ros_env(domain), stdout=subprocess.PIPE, text=True)  # fmt: skip
+        child = int(parent.stdout.readline())
+        try:
+            assert wait_until(lambda: 'recording' in log.read_text(errors='replace'), 30.0), log.read_text()
+            parent.kill()
+            parent.wait(timeout=10)
+            gone = wait_until(lambda: not Path(f'/proc/{child}').exists(), 10.0)
+        finally:
+            if Path(f'/proc/{child}').exists():
+                os.kill(child, signal.SIGKILL)  # only if the test failed: never leave it running
+        text = log.read_text(errors='replace')
+        assert gone, f'the orphaned recorder is still running:\n{text[-2000:]}'
+        assert 'is gone: closing the bag' in text and f'closed {bag}' in text, text[-2000:]
+        assert not [p for p in FORBIDDEN if p in text], text[-2000:]
+    finally:
+        release_domain_id(domain)

@@ -15,8 +15,10 @@ from typing import IO
 
 from unicycle_abc_ros.paths import config_file
 
-__all__ = ['DomainLease', 'acquire_domain_id', 'profile_path', 'ros_env']
+__all__ = ['EXIT_WITH_PARENT', 'DomainLease', 'acquire_domain_id', 'profile_path', 'ros_env']
 
+#: Environment variable: ``1`` makes a node exit cleanly once its parent process is gone.
+EXIT_WITH_PARENT = 'UNICYCLE_ABC_EXIT_WITH_PARENT'
 _LOCK_DIR = Path(tempfile.gettempdir()) / 'unicycle_abc_ros_domain_locks'
 _start = itertools.count((os.getpid() % 50) * 2)
 
@@ -38,6 +40,9 @@ def ros_env(domain_id: int, base: dict[str, str] | None = None, **extra: str) ->
         FASTRTPS_DEFAULT_PROFILES_FILE=profile,
         RMW_IMPLEMENTATION='rmw_fastrtps_cpp',
         PYTHONUNBUFFERED='1',
+        # A node started by one of our harnesses ends when that parent dies (see ros.spin_node):
+        # an orphan would keep the domain busy, unseen, after the lease on it was released.
+        **{EXIT_WITH_PARENT: '1'},
     )
     env.update(extra)
     return env

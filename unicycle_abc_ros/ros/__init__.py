@@ -10,7 +10,10 @@ processes and observes them over DDS.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
+
+from unicycle_abc_ros.dds import EXIT_WITH_PARENT
 
 __all__ = ['flush_publications', 'make_executor', 'spin_node']
 
@@ -87,6 +90,11 @@ def spin_node(
     In Jazzy (rclpy 7.1) ``rclpy.init()`` returns ``None``, so ``with rclpy.init(args=args):``
     from newer ros2/examples cannot be used; this is the equivalent try/finally, written once.
 
+    With ``UNICYCLE_ABC_EXIT_WITH_PARENT=1`` in its environment (what :func:`~unicycle_abc_ros.dds.
+    ros_env` gives the processes of the demo, the soak, the benchmarks and the tests), the node also
+    ends, as on SIGTERM, once the process that started it is gone (it was re-parented): a killed
+    harness leaves no node running on its domain.
+
     A node that cannot start because of a bad parameter or input (a :class:`UnicycleAbcError`
     such as :class:`ConfigError`, or an rclpy range or type error from ``--params-file``) is
     reported in one line, ``<prog>: error: ...``, and gives exit code 1; so is a parameter override
@@ -105,6 +113,7 @@ def spin_node(
 
     argv = sys.argv if args is None else args
     prog = Path(argv[0]).stem if argv else 'node'
+    parent = os.getppid() if os.environ.get(EXIT_WITH_PARENT) == '1' else None
     node = None
     executor = None
     code = 0
@@ -116,11 +125,17 @@ def spin_node(
                 _refuse_unknown_parameters(node)
             executor = make_executor(executor_kind(node) if executor_kind is not None else 'single_threaded')
             executor.add_node(node)
+            orphaned = False
             while stop_requested() is None and rclpy.ok() and not (finished is not None and finished(node)):
                 executor.spin_once(timeout_sec=0.1)
+                if parent is not None and os.getppid() != parent:
+                    orphaned = True
+                    break
             stopped = stop_requested()
             if stopped is not None:
                 node.get_logger().info(f'{stopped.name}: {on_stop}')
+            elif orphaned:
+                node.get_logger().warning(f'the process that started this one ({parent}) is gone: {on_stop}')
         except ExternalShutdownException:
             pass  # in-process: another thread called rclpy.shutdown()
         except (UnicycleAbcError, ParameterException) as err:

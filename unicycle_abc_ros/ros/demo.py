@@ -38,7 +38,7 @@ from typing import NamedTuple
 from unicycle_abc_ros.core.geometry import robot_pose_from_error, tracking_error
 from unicycle_abc_ros.core.kinematics import integrate_unicycle
 from unicycle_abc_ros.core.types import Pose2D, TrackingError
-from unicycle_abc_ros.dds import DomainLease, acquire_domain_id
+from unicycle_abc_ros.dds import EXIT_WITH_PARENT, DomainLease, acquire_domain_id
 from unicycle_abc_ros.errors import UnicycleAbcError
 from unicycle_abc_ros.shutdown import quiet_signals, stop_requested
 
@@ -108,6 +108,7 @@ def child_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, s
         for key in _PROFILE_VARIABLES:
             env.setdefault(key, str(profile))
     env['PYTHONUNBUFFERED'] = '1'
+    env[EXIT_WITH_PARENT] = '1'  # a killed demo (or soak) leaves no node running
     return env
 
 
