@@ -11,7 +11,7 @@ export FASTDDS_DEFAULT_PROFILES_FILE := $(CURDIR)/config/fastdds_localhost.xml
 export FASTRTPS_DEFAULT_PROFILES_FILE := $(CURDIR)/config/fastdds_localhost.xml
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: demo test bench soak robustness venv clean
+.PHONY: demo test lint bench soak robustness venv clean
 
 venv: $(STAMP)
 
@@ -25,7 +25,13 @@ $(STAMP): requirements.txt setup.py package.xml
 demo: $(STAMP)
 	$(PY) -m unicycle_abc_ros.ros.demo --record bags $(if $(BASE),--base $(BASE))
 
-test: $(STAMP)
+# Lint and format check (ruff.toml), the type check of the ROS-free core (setup.cfg [mypy]), then the suite.
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(PY) -m mypy unicycle_abc_ros/core
+
+test: lint
 	$(PY) -m pytest
 
 # make bench ONLY=loop (or ONLY="loop recorder"): re-measure those sections, keep the others in BENCHMARKS.md.
@@ -44,4 +50,4 @@ robustness: $(STAMP)
 	$(PY) -m unicycle_abc_ros.sim.robustness --out docs/robustness --figure docs/figures/robustness.png
 
 clean:
-	rm -rf $(VENV) build install log .pytest_cache
+	rm -rf $(VENV) build install log .pytest_cache .mypy_cache .ruff_cache

@@ -13,7 +13,6 @@ lifecycle controller (``managed_controller``) unconfigured, for Nav2's lifecycle
 """
 
 import lifecycle_msgs.msg
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
 from launch.event_handlers import OnProcessStart
 from launch.events import matches_action
@@ -21,6 +20,8 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import LifecycleNode, Node
 from launch_ros.event_handlers import OnStateTransition
 from launch_ros.events.lifecycle import ChangeState
+
+from launch import LaunchDescription
 
 ARGUMENTS = {
     'namespace': ('', 'namespace of the nodes and their relative topics'),
@@ -62,10 +63,15 @@ def _nodes(context):
     )
     actions = [controller]
     if reference is not None:
-        actions.append(Node(package=PACKAGE, executable='reference', name='reference', parameters=[reference.parameters], **common))
+        actions.append(
+            Node(package=PACKAGE, executable='reference', name='reference', parameters=[reference.parameters], **common)
+        )
     if managed and truthy(arg['autostart']):
+
         def change(transition):
-            return EmitEvent(event=ChangeState(lifecycle_node_matcher=matches_action(controller), transition_id=transition))
+            return EmitEvent(
+                event=ChangeState(lifecycle_node_matcher=matches_action(controller), transition_id=transition)
+            )
 
         actions += [
             RegisterEventHandler(OnProcessStart(target_action=controller, on_start=[change(lifecycle_msgs.msg.Transition.TRANSITION_CONFIGURE)])),
@@ -79,6 +85,9 @@ def _nodes(context):
 
 def generate_launch_description():
     return LaunchDescription(
-        [DeclareLaunchArgument(name, default_value=default, description=text) for name, (default, text) in ARGUMENTS.items()]
+        [
+            DeclareLaunchArgument(name, default_value=default, description=text)
+            for name, (default, text) in ARGUMENTS.items()
+        ]
         + [OpaqueFunction(function=_nodes)]
     )

@@ -9,10 +9,11 @@ goes to every node of the loop, after them, so that its values win (sections by 
 ``/**/controller:``, or ``/**:`` for all). Ctrl-C ends every process with exit code 0.
 """
 
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
+from launch import LaunchDescription
 
 ARGUMENTS = {
     'namespace': ('', 'namespace of every node and topic, e.g. robot1'),
@@ -57,6 +58,9 @@ def _nodes(context):
 
 def generate_launch_description():
     return LaunchDescription(
-        [DeclareLaunchArgument(name, default_value=default, description=text) for name, (default, text) in ARGUMENTS.items()]
+        [
+            DeclareLaunchArgument(name, default_value=default, description=text)
+            for name, (default, text) in ARGUMENTS.items()
+        ]
         + [OpaqueFunction(function=_nodes)]
     )

@@ -116,11 +116,15 @@ class SyntheticBag:
     def cmd(self, log_ns, twist: Twist2D, stamp_ns=None):
         tw = T['geometry_msgs/msg/Twist'](linear=_vec(twist.v), angular=_vec(z=twist.omega))
         if self.types[contract.TOPIC_CMD_VEL].endswith('TwistStamped'):
-            tw = T['geometry_msgs/msg/TwistStamped'](header=_header(stamp_ns if stamp_ns is not None else log_ns), twist=tw)
+            tw = T['geometry_msgs/msg/TwistStamped'](
+                header=_header(stamp_ns if stamp_ns is not None else log_ns), twist=tw
+            )
         self.write(contract.TOPIC_CMD_VEL, log_ns, tw)
 
     def wheels(self, log_ns, stamp_ns, left, right):
-        self.write(contract.TOPIC_WHEEL_SPEEDS, log_ns, joint_state(stamp_ns, contract.WHEEL_JOINTS, velocity=(left, right)))
+        self.write(
+            contract.TOPIC_WHEEL_SPEEDS, log_ns, joint_state(stamp_ns, contract.WHEEL_JOINTS, velocity=(left, right))
+        )
 
     def state(self, log_ns, stamp_ns, **values):
         row = [float(values.get(f, 0.0)) for f in STATE_FIELDS]

@@ -399,15 +399,17 @@ class Monitor:
         recent = self.error_since(observer, last - hold_s)
         return recent[0][0] <= last - hold_s + 0.05 and all(e < tol for _, e in recent)
 
-    def wait_tracking(self, procs: Iterable[NodeProcess], observer: ErrorObserver | None = None,
-                      timeout: float = 60.0) -> None:
+    def wait_tracking(
+        self, procs: Iterable[NodeProcess], observer: ErrorObserver | None = None, timeout: float = 60.0
+    ) -> None:
         observer = observer or self.truth
         assert self.spin_until(lambda: self.tracking(observer), timeout, procs), (
             f'not tracking: last error {observer.errors[-1:]}, state {self.last_state()}'
         )
 
-    def recover(self, t_from: float, procs: Iterable[NodeProcess], observer: ErrorObserver | None = None,
-                timeout: float = 60.0) -> float:
+    def recover(
+        self, t_from: float, procs: Iterable[NodeProcess], observer: ErrorObserver | None = None, timeout: float = 60.0
+    ) -> float:
         """Wait until tracking again; returns the time [s] from ``t_from`` to the start of the good stretch."""
         observer = observer or self.truth
         self.wait_tracking(procs, observer, timeout)
@@ -416,11 +418,14 @@ class Monitor:
 
     def settle(self, procs: Iterable[NodeProcess] = (), timeout: float = 10.0) -> None:
         """Spin until every recorded stream has caught up with the clock (all stamps within two steps)."""
+
         def caught_up() -> bool:
             now = self.now_s()
             streams = [self.cmds, self.states, self.odom_in]
-            return all(x and (x[-1].t if not isinstance(x[-1], OdomIn) else x[-1].record.stamp_ns * 1e-9) >= now - 0.05
-                       for x in streams)
+            return all(
+                x and (x[-1].t if not isinstance(x[-1], OdomIn) else x[-1].record.stamp_ns * 1e-9) >= now - 0.05
+                for x in streams
+            )
 
         assert self.spin_until(caught_up, timeout, procs), 'the monitor fell behind the loop'
 
@@ -442,6 +447,7 @@ class Monitor:
         the deliberate wind-ups in :attr:`windup`, within ``estimate_bound`` (the estimates are bounded). ``wall``: the window is in monotonic receipt
         times, for a clock that jumped (stamps no longer order the records).
         """
+
         def pick(records):
             return [r for r in records if t0 <= (r.wall if wall else r.t) <= t1]
 
@@ -459,9 +465,7 @@ class Monitor:
         for name, est in (('v_hat', v_hat), ('omega_hat', omega_hat)):
             assert all(math.isfinite(e) for e in est), f'{name} non-finite: [{min(est)}, {max(est)}]'
             bounded = [e for e, w in zip(est, winding, strict=True) if not w]
-            assert all(abs(e) <= estimate_bound for e in bounded), (
-                f'{name} unbounded: [{min(bounded)}, {max(bounded)}]'
-            )
+            assert all(abs(e) <= estimate_bound for e in bounded), f'{name} unbounded: [{min(bounded)}, {max(bounded)}]'
         return {
             'max_abs_v': max(abs(c.v) for c in cmds),
             'max_abs_omega': max(abs(c.omega) for c in cmds),
@@ -469,7 +473,6 @@ class Monitor:
             'v_hat_range': [min(v_hat), max(v_hat)],
             'omega_hat_range': [min(omega_hat), max(omega_hat)],
         }
-
 
     def steps_with_their_command(self) -> float:
         """Share of the controller's steps (controller_state stamps) whose cmd_vel the monitor also got.
@@ -523,7 +526,11 @@ def _block(stamps: list[float], t0: float, t1: float) -> tuple[float, float] | N
     held, so the tests measure such a block, report it, and assert what the node does once freed.
     """
     ts = sorted(t for t in stamps if t <= t1)
-    gaps = [(b - a, a, b) for a, b in zip(ts, ts[1:], strict=False) if b - a > BLOCKED_S and b > t0 and a >= t0 - HELD_EARLY_S]
+    gaps = [
+        (b - a, a, b)
+        for a, b in zip(ts, ts[1:], strict=False)
+        if b - a > BLOCKED_S and b > t0 and a >= t0 - HELD_EARLY_S
+    ]
     return max(gaps)[1:] if gaps else None
 
 

@@ -96,7 +96,9 @@ class NodeProcess:
         return self.log_path.read_text(errors='replace')
 
 
-def wait_until(pred: Callable[[], bool], timeout: float, step: float = 0.05, spin: Callable[[], None] | None = None) -> bool:
+def wait_until(
+    pred: Callable[[], bool], timeout: float, step: float = 0.05, spin: Callable[[], None] | None = None
+) -> bool:
     """Poll ``pred`` until it is true or ``timeout`` [s] passes; ``spin`` runs between polls."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:

@@ -70,7 +70,10 @@ def test_fast_dds_parses_the_shipped_profile_without_an_error(tmp_path):
     # builtin transports (every interface): so a parse error is a leak, not a cosmetic problem.
     assert _fast_dds_errors(dds.profile_path()) == ''
     bad = tmp_path / 'bad.xml'
-    bad.write_text(dds.profile_path().read_text().replace('<useBuiltinTransports>', '<useBuiltinTransport>', 1)
-                   .replace('</useBuiltinTransports>', '</useBuiltinTransport>', 1))
+    bad.write_text(
+        dds.profile_path()
+        .read_text()
+        .replace('<useBuiltinTransports>', '<useBuiltinTransport>', 1)
+        .replace('</useBuiltinTransports>', '</useBuiltinTransport>', 1)
+    )
     assert 'Error' in _fast_dds_errors(bad)  # the check sees a rejected profile
-

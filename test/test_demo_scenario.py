@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from unicycle_abc_ros.ros.demo import demo_scenario, loop_processes, parser
 from unicycle_abc_ros.ros import params
+from unicycle_abc_ros.ros.demo import demo_scenario, loop_processes, parser
 
 
 def _params(spec) -> dict[str, str]:

@@ -59,7 +59,17 @@ def _parameters(context, node) -> list:
 
 def test_launch_files_declare_the_documented_arguments():
     sim = {a.name for a in _module('sim.launch.py').generate_launch_description().get_launch_arguments()}
-    assert sim == {'namespace', 'base', 'scenario', 'law', 'params_file', 'use_sim_time', 'record', 'record_dir', 'log_level'}
+    assert sim == {
+        'namespace',
+        'base',
+        'scenario',
+        'law',
+        'params_file',
+        'use_sim_time',
+        'record',
+        'record_dir',
+        'log_level',
+    }
     ctl = {a.name for a in _module('controller.launch.py').generate_launch_description().get_launch_arguments()}
     assert {'namespace', 'params_file', 'base', 'odom_topic', 'cmd_vel_topic', 'stamped', 'reference', 'managed'} <= ctl
 
@@ -73,12 +83,17 @@ def test_sim_launch_starts_the_loop_with_the_parameters_demo_gives_it():
         parameters = _parameters(context, node)  # [the demo's parameters, then the user's file]
         assert parameters[0] == spec.parameters, node.node_executable
         assert ('/tmp/mine.yaml' in parameters) == (node.node_executable != 'recorder')
-    assert _parameters(context, nodes[0])[0]['linear_limiter.max_velocity'] == 0.22  # the Burger's profile reached the plant
+    assert (
+        _parameters(context, nodes[0])[0]['linear_limiter.max_velocity'] == 0.22
+    )  # the Burger's profile reached the plant
 
 
 def test_controller_launch_remaps_stamps_and_takes_the_base_profile():
     context, actions = _actions(
-        'controller.launch.py', base='turtlebot3_burger', odom_topic='/odom', cmd_vel_topic='/diff_drive_controller/cmd_vel'
+        'controller.launch.py',
+        base='turtlebot3_burger',
+        odom_topic='/odom',
+        cmd_vel_topic='/diff_drive_controller/cmd_vel',
     )
     controller, reference = _nodes(actions)
     assert controller.node_executable == 'controller' and reference.node_executable == 'reference'
@@ -94,7 +109,9 @@ def test_controller_launch_remaps_stamps_and_takes_the_base_profile():
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(shutil.which('ros2') is None or shutil.which('colcon') is None, reason='needs ros2 and colcon on PATH')
+@pytest.mark.skipif(
+    shutil.which('ros2') is None or shutil.which('colcon') is None, reason='needs ros2 and colcon on PATH'
+)
 def test_ros2_launch_sim_converges_and_ctrl_c_ends_every_process_with_0(tmp_path, domain_id):
     import rclpy
     from rclpy.node import Node
@@ -107,7 +124,9 @@ def test_ros2_launch_sim_converges_and_ctrl_c_ends_every_process_with_0(tmp_path
     shutil.copytree(REPO, ws / 'src' / 'unicycle_abc_ros', ignore=shutil.ignore_patterns(
         '.venv', '.git', 'build', 'install', 'log', 'bags', '__pycache__', '.pytest_cache', '.hypothesis', 'docs'))  # fmt: skip
     env = ros_env(domain_id)
-    build = subprocess.run(['colcon', 'build'], cwd=ws, env=env, capture_output=True, text=True, timeout=300, check=False)
+    build = subprocess.run(
+        ['colcon', 'build'], cwd=ws, env=env, capture_output=True, text=True, timeout=300, check=False
+    )
     assert build.returncode == 0, build.stdout + build.stderr
     log = (tmp_path / 'launch.log').open('wb')
     proc = subprocess.Popen(
@@ -119,7 +138,12 @@ def test_ros2_launch_sim_converges_and_ctrl_c_ends_every_process_with_0(tmp_path
     try:
         node = Node('launch_probe', context=ctx)
         states = []
-        node.create_subscription(JointState, 'controller_state', lambda m: states.append((time_msg_to_sec(m.header.stamp), controller_state_from_msg(m))), 100)
+        node.create_subscription(
+            JointState,
+            'controller_state',
+            lambda m: states.append((time_msg_to_sec(m.header.stamp), controller_state_from_msg(m))),
+            100,
+        )
         executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
         executor.add_node(node)
         deadline = time.monotonic() + 90.0

@@ -34,8 +34,17 @@ _SKIP_PARTS = {'__pycache__', '.venv', 'build', 'install', 'log', '.pytest_cache
 
 # Variables that would make the build depend on the caller's shell: a sourced ROS or colcon
 # workspace, user colcon defaults and mixins, or another interpreter's PYTHONPATH.
-_LEAKY_ENV = ('AMENT_PREFIX_PATH', 'CMAKE_PREFIX_PATH', 'COLCON_PREFIX_PATH', 'COLCON_CURRENT_PREFIX',
-              'COLCON_DEFAULTS_FILE', 'COLCON_HOME', 'COLCON_LOG_PATH', 'PYTHONPATH', 'PYTHONSTARTUP')
+_LEAKY_ENV = (
+    'AMENT_PREFIX_PATH',
+    'CMAKE_PREFIX_PATH',
+    'COLCON_PREFIX_PATH',
+    'COLCON_CURRENT_PREFIX',
+    'COLCON_DEFAULTS_FILE',
+    'COLCON_HOME',
+    'COLCON_LOG_PATH',
+    'PYTHONPATH',
+    'PYTHONSTARTUP',
+)
 
 COLCON_TIMEOUT_S = 120.0  # a clean build takes about 1 s; the bound only stops a hung build
 RUN_TIMEOUT_S = 60.0
@@ -125,8 +134,18 @@ def _imported_top_level_names(root: Path) -> dict[str, set[str]]:
 
 
 _ROS_PACKAGES = {
-    'rclpy', 'ament_index_python', 'builtin_interfaces', 'rcl_interfaces', 'launch', 'launch_ros',
-    'launch_testing', 'launch_testing_ros', 'message_filters', 'rosbag2_py', 'rpyutils', 'tf2_ros',
+    'rclpy',
+    'ament_index_python',
+    'builtin_interfaces',
+    'rcl_interfaces',
+    'launch',
+    'launch_ros',
+    'launch_testing',
+    'launch_testing_ros',
+    'message_filters',
+    'rosbag2_py',
+    'rpyutils',
+    'tf2_ros',
 }
 
 
@@ -149,7 +168,10 @@ def _package_files() -> list[Path]:
     try:
         out = subprocess.run(
             ['git', 'ls-files', '--cached', '--others', '--exclude-standard', '-z', '--', *PACKAGE_SOURCES],
-            cwd=REPO, capture_output=True, check=True, timeout=30,
+            cwd=REPO,
+            capture_output=True,
+            check=True,
+            timeout=30,
         ).stdout.decode()
         files = [Path(p) for p in out.split('\0') if p]
     except (OSError, subprocess.SubprocessError):  # not a git checkout (an sdist, a copied tree)
@@ -190,8 +212,19 @@ class ColconInstall:
         """``. install/setup.sh`` in a POSIX shell, as a ROS user does before ``ros2 run``."""
         dump = 'import json, os; print(json.dumps(dict(os.environ)))'
         proc = subprocess.run(
-            ['sh', '-c', '. "$0" >/dev/null && exec "$1" -c "$2"', str(self.install / 'setup.sh'), sys.executable, dump],
-            env=self.env, capture_output=True, text=True, timeout=RUN_TIMEOUT_S, check=False,
+            [
+                'sh',
+                '-c',
+                '. "$0" >/dev/null && exec "$1" -c "$2"',
+                str(self.install / 'setup.sh'),
+                sys.executable,
+                dump,
+            ],
+            env=self.env,
+            capture_output=True,
+            text=True,
+            timeout=RUN_TIMEOUT_S,
+            check=False,
         )
         assert proc.returncode == 0, f'sourcing setup.sh failed:\n{proc.stderr}'
         return json.loads(proc.stdout.strip().splitlines()[-1])
@@ -201,7 +234,9 @@ class ColconInstall:
 def colcon_install(tmp_path_factory) -> ColconInstall:
     colcon = BIN / 'colcon'
     if not colcon.exists():
-        pytest.fail(f'{colcon} is missing: colcon-core, colcon-ros and colcon-python-setup-py are pinned in requirements.txt')
+        pytest.fail(
+            f'{colcon} is missing: colcon-core, colcon-ros and colcon-python-setup-py are pinned in requirements.txt'
+        )
     tmp = tmp_path_factory.mktemp('colcon')
     ws = tmp / 'ws'
     src = ws / 'src' / _package_name()
@@ -209,10 +244,22 @@ def colcon_install(tmp_path_factory) -> ColconInstall:
         (src / rel).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(REPO / rel, src / rel)
     env = _hermetic_env(tmp)
-    cmd = [str(colcon), '--log-base', str(ws / 'log'), 'build',
-           '--base-paths', 'src', '--build-base', 'build', '--install-base', 'install']
+    cmd = [
+        str(colcon),
+        '--log-base',
+        str(ws / 'log'),
+        'build',
+        '--base-paths',
+        'src',
+        '--build-base',
+        'build',
+        '--install-base',
+        'install',
+    ]
     try:
-        proc = subprocess.run(cmd, cwd=ws, env=env, capture_output=True, text=True, timeout=COLCON_TIMEOUT_S, check=False)
+        proc = subprocess.run(
+            cmd, cwd=ws, env=env, capture_output=True, text=True, timeout=COLCON_TIMEOUT_S, check=False
+        )
     except subprocess.TimeoutExpired as err:
         pytest.fail(f'colcon build did not finish within {COLCON_TIMEOUT_S} s:\n{err.stdout}\n{err.stderr}')
     output = f'$ {" ".join(cmd)}\n--- stdout\n{proc.stdout}\n--- stderr\n{proc.stderr}'
@@ -282,8 +329,13 @@ def test_colcon_build_installs_what_ros2_run_looks_up(colcon_install: ColconInst
     assert str(colcon_install.site_packages) in env.get('PYTHONPATH', '').split(os.pathsep)
     proc = subprocess.run(
         # cwd outside the checkout: `python -c` puts the cwd first on sys.path, which would shadow the install
-        [sys.executable, '-c', _ROS2_RUN_LOOKUP, pkg], env=env, cwd=colcon_install.ws, capture_output=True,
-        text=True, timeout=RUN_TIMEOUT_S, check=False,
+        [sys.executable, '-c', _ROS2_RUN_LOOKUP, pkg],
+        env=env,
+        cwd=colcon_install.ws,
+        capture_output=True,
+        text=True,
+        timeout=RUN_TIMEOUT_S,
+        check=False,
     )
     assert proc.returncode == 0, proc.stderr
     lookup = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -301,8 +353,13 @@ def test_colcon_installed_simulate_starts(colcon_install: ColconInstall) -> None
     # Exactly what `ros2 run unicycle_abc_ros simulate --help` executes: the file itself, whose
     # shebang is the interpreter colcon ran on, with PYTHONPATH from setup.sh.
     proc = subprocess.run(
-        [str(script), '--help'], env=colcon_install.sourced_env(), cwd=colcon_install.ws,
-        capture_output=True, text=True, timeout=RUN_TIMEOUT_S, check=False,
+        [str(script), '--help'],
+        env=colcon_install.sourced_env(),
+        cwd=colcon_install.ws,
+        capture_output=True,
+        text=True,
+        timeout=RUN_TIMEOUT_S,
+        check=False,
     )
     assert proc.returncode == 0, f'stdout:\n{proc.stdout}\nstderr:\n{proc.stderr}'
     assert 'usage' in proc.stdout.lower(), proc.stdout
@@ -325,7 +382,9 @@ def test_package_xml_declares_run_and_test_dependencies() -> None:
     assert not missing, f'ROS packages imported but not declared as <exec_depend>: {missing}'
 
     # Tests may also use test-only ROS packages (launch_testing, ...): declared as run or test dependencies.
-    test_ros = {name: files for name, files in _imported_top_level_names(REPO / 'test').items() if _is_ros_package(name)}
+    test_ros = {
+        name: files for name, files in _imported_top_level_names(REPO / 'test').items() if _is_ros_package(name)
+    }
     missing = {name: sorted(files) for name, files in test_ros.items() if name not in run_deps | test_deps}
     assert not missing, f'ROS packages imported by tests but not declared: {missing}'
 
@@ -431,8 +490,13 @@ def _ros_modules_imported_by_ros_free_layers(pythonpath: Path) -> dict[str, obje
     env['PYTHONPATH'] = str(pythonpath)
     env.setdefault('MPLBACKEND', 'Agg')
     proc = subprocess.run(
-        [sys.executable, '-c', _IMPORT_GUARD, json.dumps(_ROS_FREE)], cwd=pythonpath, env=env,
-        capture_output=True, text=True, timeout=RUN_TIMEOUT_S, check=False,
+        [sys.executable, '-c', _IMPORT_GUARD, json.dumps(_ROS_FREE)],
+        cwd=pythonpath,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=RUN_TIMEOUT_S,
+        check=False,
     )
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout.strip().splitlines()[-1])
@@ -441,7 +505,9 @@ def _ros_modules_imported_by_ros_free_layers(pythonpath: Path) -> dict[str, obje
 def test_core_sim_analysis_import_without_rclpy() -> None:
     result = _ros_modules_imported_by_ros_free_layers(REPO)
     assert 'unicycle_abc_ros.core.laws' in result['imported']  # the walk reached the submodules
-    assert result['report'] == {}, f'ROS modules imported by the ROS-free layers (module -> new ROS modules): {result["report"]}'
+    assert result['report'] == {}, (
+        f'ROS modules imported by the ROS-free layers (module -> new ROS modules): {result["report"]}'
+    )
     assert result['loaded_at_end'] == []
 
 

@@ -67,6 +67,7 @@ def loop(tmp_path_factory):
         ps.start('controller', 'controller', *ros_args(**sim, stamped_cmd_vel=True, **dotted(CONTROLLER)))
         ps.start('plant', 'plant', *ros_args(**sim, stamped_cmd_vel=True))
         ps.start('reference', 'reference', *ros_args(**sim, min_subscribers=2))
+
         def up() -> bool:
             n = mon.node
             return bool(mon.configs) and n.count_subscribers('odom') >= 2 and n.count_publishers('reference') >= 1
@@ -124,12 +125,17 @@ def test_stalled_clock_makes_the_wall_clock_watchdog_publish_zero_and_the_loop_r
         'clock_stall',
         fault='simulated clock stalls',
         injected=f'/clock stopped for {stall_s} s of wall time (use_sim_time on every node)',
-        asserted="zero within input_timeout_s + watchdog period + slack of the last tick (wall clock), repeated, "
+        asserted='zero within input_timeout_s + watchdog period + slack of the last tick (wall clock), repeated, '
         "only zero until the clock resumes; resumes; warning 'clock stalled' throttled",
         request=request,
-        figures={'time_to_zero_wall_s': time_to_zero, 'zeros_during_stall': len([c for c in during if zero(c)]),
-                 'time_to_resume_wall_s': moving.wall - resumed_at, 'time_to_recover_s': recovered, 'warnings': n,
-                 **mon.safety(wall0, time.monotonic(), wall=True)},  # fmt: skip
+        figures={
+            'time_to_zero_wall_s': time_to_zero,
+            'zeros_during_stall': len([c for c in during if zero(c)]),
+            'time_to_resume_wall_s': moving.wall - resumed_at,
+            'time_to_recover_s': recovered,
+            'warnings': n,
+            **mon.safety(wall0, time.monotonic(), wall=True),
+        },  # fmt: skip
     )
 
 
@@ -170,9 +176,12 @@ def test_clock_jumping_back_drops_the_old_inputs_and_resumes_on_the_new_time_lin
         asserted="warning 'clock jumped back'; no step uses an input of the old time line (stamped ahead of its "
         'clock); zero until new inputs arrive; resumes and recovers (the reference jumped 0.5 m with it)',
         request=request,
-        figures={'braked_steps': len(braked),
-                 'time_to_recover_s': recovered, 'warnings': n,
-                 **mon.safety(jumped, time.monotonic(), wall=True)},  # fmt: skip
+        figures={
+            'braked_steps': len(braked),
+            'time_to_recover_s': recovered,
+            'warnings': n,
+            **mon.safety(jumped, time.monotonic(), wall=True),
+        },  # fmt: skip
     )
 
 
@@ -187,6 +196,10 @@ def test_no_command_of_the_whole_clock_run_was_non_finite_or_over_its_limits(loo
         injected='both clock faults in sequence',
         asserted='no non-finite command or wheel speed, none over its limits, ever',
         request=request,
-        figures={'commands_checked': len(mon.cmds), 'wheel_speeds_checked': len(mon.wheels),
-                 'states_with_their_command': complete, **figures},  # fmt: skip
+        figures={
+            'commands_checked': len(mon.cmds),
+            'wheel_speeds_checked': len(mon.wheels),
+            'states_with_their_command': complete,
+            **figures,
+        },  # fmt: skip
     )

@@ -33,9 +33,9 @@ from reliability_harness import (
     CONTROLLER,
     MAX_LINEAR,
     OMEGA_R,
+    TIMEOUT_S,
     V_R,
     WARN_PERIOD_S,
-    TIMEOUT_S,
     Monitor,
     ProcessSet,
     dotted,
@@ -69,6 +69,7 @@ def loop(tmp_path_factory):
         relay = {'odom_in': 'odom_raw', 'reference_in': 'reference_raw'}
         ps.start('injector', 'fault_injector', *ros_args(relay, use_sim_time=True))
         ps.start('reference', 'reference', *ros_args({'reference': 'reference_raw'}, **SIM, min_subscribers=2))
+
         def up() -> bool:
             n = mon.node
             return bool(mon.configs) and n.count_subscribers('odom') >= 2 and n.count_publishers('odom') >= 1
@@ -231,8 +232,13 @@ def test_short_odom_dropout_below_the_timeout_keeps_driving(loop, request):
         injected='no odom stamped in 0.3 s (< input_timeout_s = 0.5 s)',
         asserted='no zero command, inputs fresh throughout; limits; estimates bounded',
         request=request,
-        figures={'silent_s': after - before, 'zero_commands': 0, 'max_error_m': max_error,
-                 'time_to_recover_s': recovered, **mon.safety(t0 - 0.5, mon.now_s())},  # fmt: skip
+        figures={
+            'silent_s': after - before,
+            'zero_commands': 0,
+            'max_error_m': max_error,
+            'time_to_recover_s': recovered,
+            **mon.safety(t0 - 0.5, mon.now_s()),
+        },  # fmt: skip
     )
 
 
@@ -289,8 +295,12 @@ def test_odom_delay_and_jitter_below_the_timeout_keep_tracking_within_a_bias(loo
         asserted='no brake; every step used odom >= delay_s and <= input_timeout_s old; stamps used '
         'never go back; error bias < 0.4; recovers',
         request=request,
-        figures={'stamp_age_used_s': [min(ages), max(ages)], 'max_error_during_m': bias,
-                 'time_to_recover_s': recovered, **mon.safety(t0 - 0.5, mon.now_s())},  # fmt: skip
+        figures={
+            'stamp_age_used_s': [min(ages), max(ages)],
+            'max_error_during_m': bias,
+            'time_to_recover_s': recovered,
+            **mon.safety(t0 - 0.5, mon.now_s()),
+        },  # fmt: skip
     )
 
 
@@ -298,6 +308,7 @@ def test_odom_delay_beyond_the_timeout_brakes_and_names_it(loop, request):
     delay_s, duration_s = 0.8, 2.0
     ps, mon, t0, wall0 = _fault(loop, {'kind': 'delay', 'delay_s': delay_s, 'duration_s': duration_s},
                                 duration_s=duration_s, tail_s=delay_s)  # fmt: skip
+
     # Delayed odom arrives from 0.8 s on, newer than the last accepted, so it is accepted; but its
     # stamp is older than the timeout: the controller keeps braking and never steps on it. After the
     # window, timely odom resumes; the late copies still arriving are older, and rejected.
@@ -341,8 +352,13 @@ def test_out_of_order_odom_is_rejected_and_named(loop, request):
         asserted='each late one rejected (diagnostics count), stamps used never go back, no brake, '
         "warning 'out-of-order or duplicate stamp' throttled",
         request=request,
-        figures={'out_of_order_sent': backwards, 'rejected': rejected, 'zero_commands': 0, 'warnings': n,
-                 **mon.safety(t0 - 0.5, mon.now_s())},  # fmt: skip
+        figures={
+            'out_of_order_sent': backwards,
+            'rejected': rejected,
+            'zero_commands': 0,
+            'warnings': n,
+            **mon.safety(t0 - 0.5, mon.now_s()),
+        },  # fmt: skip
     )
 
 
@@ -362,8 +378,13 @@ def test_duplicate_odom_stamps_are_rejected_and_named(loop, request):
         injected='every odom published twice for 1 s',
         asserted='each copy rejected (diagnostics count), no brake, warning throttled',
         request=request,
-        figures={'duplicates_sent': duplicates, 'rejected': rejected, 'zero_commands': 0, 'warnings': n,
-                 **mon.safety(t0 - 0.5, mon.now_s())},  # fmt: skip
+        figures={
+            'duplicates_sent': duplicates,
+            'rejected': rejected,
+            'zero_commands': 0,
+            'warnings': n,
+            **mon.safety(t0 - 0.5, mon.now_s()),
+        },  # fmt: skip
     )
 
 
@@ -381,8 +402,7 @@ def test_frozen_odom_stamp_is_rejected_and_brakes_within_the_timeout(loop, reque
         'odom_frozen_stamp',
         fault='frozen stamp (messages keep coming)',
         injected='odom header.stamp frozen for 1.5 s',
-        asserted='copies rejected, zero within input_timeout_s + 2 steps, estimates frozen, resumes; '
-        'warning throttled',
+        asserted='copies rejected, zero within input_timeout_s + 2 steps, estimates frozen, resumes; warning throttled',
         request=request,
         figures=_brake_row(mon, figures, recovered, n, t0),
     )
@@ -433,8 +453,13 @@ def test_non_finite_odom_and_reference_fields_are_rejected_per_field_family(loop
         asserted='no poisoned message used (controller_state stamps), a warning per field family and '
         'stream, no brake (gaps < timeout), outputs finite',
         request=request,
-        figures={'poisoned_sent': len(bad_odom) + len(bad_ref), 'poisoned_used': 0, 'zero_commands': 0,
-                 'warnings': n, **mon.safety(t0 - 0.5, mon.now_s())},  # fmt: skip
+        figures={
+            'poisoned_sent': len(bad_odom) + len(bad_ref),
+            'poisoned_used': 0,
+            'zero_commands': 0,
+            'warnings': n,
+            **mon.safety(t0 - 0.5, mon.now_s()),
+        },  # fmt: skip
     )
 
 
@@ -469,8 +494,12 @@ def test_non_unit_quaternion_is_rejected_beyond_the_tolerance_and_used_within_it
         injected='odom quaternion scaled by 2 for 0.3 s, then by 1.005 for 0.3 s',
         asserted='|q| = 2 never used, warned; |q| = 1.005 (within quaternion_tolerance = 0.01) used',
         request=request,
-        figures={'rejected_norm_2': len(far), 'used_norm_1.005': len(near & used), 'warnings': n,
-                 **mon.safety(t0 - 0.5, mon.now_s())},  # fmt: skip
+        figures={
+            'rejected_norm_2': len(far),
+            'used_norm_1.005': len(near & used),
+            'warnings': n,
+            **mon.safety(t0 - 0.5, mon.now_s()),
+        },  # fmt: skip
     )
 
 
@@ -549,7 +578,7 @@ def test_reference_jump_stays_within_limits_warns_and_recovers(loop, request):
         'reference_jump',
         fault='reference jump',
         injected='reference y + 1 m from t0 on, until cleared (two jumps)',
-        asserted="limits; estimates bounded; tracks the jumped reference, then the true one; warning "
+        asserted='limits; estimates bounded; tracks the jumped reference, then the true one; warning '
         "'reference jumped'",
         request=request,
         figures=figures,
@@ -583,7 +612,7 @@ def _saturate(ps: ProcessSet, mon: Monitor, seconds: float, **extra: object) -> 
     t_off = mon.now_s()
     mon.settle(ps.alive())
     states = [s for s in mon.states_between(t_on + 2 * STEP_S, t_off) if s.values['inputs_fresh'] == 1.0]
-    assert states and all(s.values['saturation_scale'] < 1.0 for s in states[len(states) // 10:]), 'not saturated'
+    assert states and all(s.values['saturation_scale'] < 1.0 for s in states[len(states) // 10 :]), 'not saturated'
     assert all(abs(c.v) <= 0.2 + 1e-9 for c in mon.cmds_between(t_on + 2 * STEP_S, t_off)), 'over the tight limit'
     return t_on, t_off, states
 
@@ -732,6 +761,11 @@ def test_no_command_of_the_whole_run_was_non_finite_or_over_its_limits(loop, req
         injected='every input fault of test_reliability_inputs.py in sequence',
         asserted='no non-finite command or wheel speed, none over its limits, ever',
         request=request,
-        figures={'commands_checked': len(mon.cmds), 'wheel_speeds_checked': len(mon.wheels),
-                 'states_with_their_command': complete, 'sim_s': mon.now_s(), **figures},  # fmt: skip
+        figures={
+            'commands_checked': len(mon.cmds),
+            'wheel_speeds_checked': len(mon.wheels),
+            'states_with_their_command': complete,
+            'sim_s': mon.now_s(),
+            **figures,
+        },  # fmt: skip
     )

@@ -18,10 +18,10 @@ from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from reliability_harness import (
     CONTROLLER,
-    acted_in_time,
     TIMEOUT_S,
     Monitor,
     ProcessSet,
+    acted_in_time,
     dotted,
     record,
     ros_args,
@@ -156,9 +156,14 @@ def test_random_invalid_parameter_sets_are_rejected_with_reasons_and_the_node_ke
         asserted='every value rejected with a reason; every parameter unchanged; controller_config not '
         're-published; commands kept coming, non-zero, from fresh inputs',
         request=request,
-        figures={'sets': n_sets, 'values_rejected': rejected,
-                 'distinct_reasons': len(reasons), 'commands_during': len(cmds), 'fuzz_wall_s': t1 - t0,
-                 **mon.safety(t0, t1)},  # fmt: skip
+        figures={
+            'sets': n_sets,
+            'values_rejected': rejected,
+            'distinct_reasons': len(reasons),
+            'commands_during': len(cmds),
+            'fuzz_wall_s': t1 - t0,
+            **mon.safety(t0, t1),
+        },  # fmt: skip
     )
 
 
@@ -255,10 +260,14 @@ def test_killed_plant_brakes_within_the_timeout_and_a_restarted_plant_resumes(lo
         asserted='zero within input_timeout_s + slack of the last odom (at its first step, if Fast DDS held the '
         'controller), zero until odom is back, resumes',
         request=request,
-        figures={'time_to_brake_s': time_to_brake, 'plant_down_s': back - killed,
-                 'controller_held_s': held,
-                 'moving_again_after_kill_wall_s': resumed - killed, 'time_to_recover_s': recovered,
-                 **mon.safety(0.0, mon.now_s())},  # fmt: skip
+        figures={
+            'time_to_brake_s': time_to_brake,
+            'plant_down_s': back - killed,
+            'controller_held_s': held,
+            'moving_again_after_kill_wall_s': resumed - killed,
+            'time_to_recover_s': recovered,
+            **mon.safety(0.0, mon.now_s()),
+        },  # fmt: skip
     )
 
 
@@ -327,12 +336,16 @@ def test_killed_controller_lets_the_plant_timeout_stop_the_robot_and_a_fresh_con
         'first step, if Fast DDS held the plant); the new controller sends only zeros until its inputs are '
         'fresh, then tracks',
         request=request,
-        figures={'time_to_stop_s': time_to_stop, 'robot_stopped_after_kill_wall_s': stop_after_kill,
-                 'plant_held_s': held,
-                 'zeros_from_new_controller': first_moving,
-                 'controller_start_to_moving_s': fresh[first_moving].wall - started,
-                 'controller_down_s': fresh[0].wall - killed if fresh else math.nan,
-                 'time_to_recover_s': recovered, **mon.safety(0.0, mon.now_s())},  # fmt: skip
+        figures={
+            'time_to_stop_s': time_to_stop,
+            'robot_stopped_after_kill_wall_s': stop_after_kill,
+            'plant_held_s': held,
+            'zeros_from_new_controller': first_moving,
+            'controller_start_to_moving_s': fresh[first_moving].wall - started,
+            'controller_down_s': fresh[0].wall - killed if fresh else math.nan,
+            'time_to_recover_s': recovered,
+            **mon.safety(0.0, mon.now_s()),
+        },  # fmt: skip
     )
 
 
@@ -347,6 +360,10 @@ def test_no_command_of_the_whole_process_run_was_non_finite_or_over_its_limits(l
         injected='parameter fuzzing, recorder, plant and controller killed, in sequence',
         asserted='no non-finite command or wheel speed, none over its limits, ever',
         request=request,
-        figures={'commands_checked': len(mon.cmds), 'wheel_speeds_checked': len(mon.wheels),
-                 'states_with_their_command': complete, **figures},  # fmt: skip
+        figures={
+            'commands_checked': len(mon.cmds),
+            'wheel_speeds_checked': len(mon.wheels),
+            'states_with_their_command': complete,
+            **figures,
+        },  # fmt: skip
     )

@@ -377,8 +377,12 @@ def test_delay_beyond_max_prediction_brakes_and_names_it(loops, request):
         f'(input_timeout_s {TIMEOUT_S:g}); compensation on',
         asserted='zero within max_prediction_s + slack of the last timely odom, zero throughout; warning '
         "'odom is delayed ... > max_prediction_s'; drives again once max_prediction_s is raised",
-        figures={'time_to_brake_s': time_to_brake, 'time_to_resume_s': resumed, 'warnings': n,
-                 **mon.safety(t_fault - 1.0, t_end)},  # fmt: skip
+        figures={
+            'time_to_brake_s': time_to_brake,
+            'time_to_resume_s': resumed,
+            'warnings': n,
+            **mon.safety(t_fault - 1.0, t_end),
+        },  # fmt: skip
     )
 
 

@@ -2,18 +2,17 @@
 
 from __future__ import annotations
 
-import statistics
-
 import signal
+import statistics
 import time
 
 import pytest
 from analysis_bags import SyntheticBag
 from nav_msgs.msg import Odometry
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from ros_harness import wait_until
 from rosbags.highlevel import AnyReader
 from rosgraph_msgs.msg import Clock
-from ros_harness import wait_until
 from std_msgs.msg import String
 
 from unicycle_abc_ros.core import ControllerConfig, Pose2D, Twist2D
@@ -51,8 +50,20 @@ def test_player_publishes_selected_topics_with_clock_at_twice_the_speed(ros, spa
     node.create_subscription(String, 'controller_config', config.append, LATCHED, raw=True)
     node.create_subscription(Clock, '/clock', lambda m: clock.append(m.clock.sec * 10**9 + m.clock.nanosec), 1000)
 
-    player = spawn('player', str(bag), '--topics', 'odom', 'controller_config', '--rate', '2', '--delay', '0.5',
-                   '--ros-args', '-p', 'wait_for_subscribers:=1')  # the test node subscribes both
+    player = spawn(
+        'player',
+        str(bag),
+        '--topics',
+        'odom',
+        'controller_config',
+        '--rate',
+        '2',
+        '--delay',
+        '0.5',
+        '--ros-args',
+        '-p',
+        'wait_for_subscribers:=1',
+    )  # the test node subscribes both
     done = wait_until(lambda: not player.alive(), 30.0, spin=lambda: ex.spin_once(timeout_sec=0.02))
     assert done, 'player did not finish'
     end = time.monotonic() + 0.5

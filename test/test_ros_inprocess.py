@@ -25,7 +25,6 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from unicycle_abc_ros.core import Pose2D, TrackingError, Twist2D, robot_pose_from_error
-from unicycle_abc_ros.ros.demo import TrackingObserver
 from unicycle_abc_ros.ros.controller_node import ControllerNode
 from unicycle_abc_ros.ros.conversions import (
     controller_state_from_msg,
@@ -34,6 +33,7 @@ from unicycle_abc_ros.ros.conversions import (
     odometry_sample,
     twist_stamped_msg,
 )
+from unicycle_abc_ros.ros.demo import TrackingObserver
 from unicycle_abc_ros.ros.plant_node import PlantNode
 from unicycle_abc_ros.ros.reference_node import ReferenceNode
 
@@ -584,6 +584,7 @@ class _ManualClock:
 
     def state_at(self, t_ns: int, fresh: bool = True) -> dict[str, float]:
         """The state of the step at ``t_ns``: by default one that tracked (a timer may brake there first)."""
+
         def done() -> bool:
             return t_ns in self.states and (not fresh or self.states[t_ns]['inputs_fresh'] == 1.0)
 

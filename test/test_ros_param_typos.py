@@ -47,7 +47,9 @@ def test_unknown_overrides_are_listed_with_the_nearest_declared_name(context):
         node.destroy_node()
 
 
-def test_a_params_file_typo_stops_the_controller_naming_the_nearest_parameters(tmp_path, domain_id, monkeypatch, capsys):
+def test_a_params_file_typo_stops_the_controller_naming_the_nearest_parameters(
+    tmp_path, domain_id, monkeypatch, capsys
+):
     from unicycle_abc_ros.ros.controller_node import main
 
     typo = tmp_path / 'typo.yaml'
@@ -105,13 +107,13 @@ def test_managed_controller_refuses_to_configure_with_a_typo_and_stays_unconfigu
         node.destroy_node()
 
 
-
 @pytest.mark.parametrize(('executable_name', 'typo', 'nearest'), [
     ('plant', 'command_timeot:=0.3', 'command_timeout'),
     ('reference', 'start.xx:=1.0', 'start.x'),
 ])  # fmt: skip
-def test_every_node_refuses_an_undeclared_override_naming_the_nearest_parameter(domain_id, executable_name, typo,
-                                                                               nearest):
+def test_every_node_refuses_an_undeclared_override_naming_the_nearest_parameter(
+    domain_id, executable_name, typo, nearest
+):
     # spin_node checks every node it starts; the controller checks in configure (managed: that transition).
     proc = subprocess.run(
         [executable(executable_name), '--ros-args', '-p', typo],

@@ -67,7 +67,13 @@ def test_every_parameter_says_what_breaks_and_its_default_is_in_range(specs):
 def test_shell_settings_that_cannot_change_while_running_are_read_only():
     ro = {s.name for s in params.controller_specs() if s.read_only}
     assert ro == {
-        'rate_hz', 'stamped_cmd_vel', 'wheel_joint_names', 'joint_group_topic', 'executor', 'trigger', 'path_rate_hz',
+        'rate_hz',
+        'stamped_cmd_vel',
+        'wheel_joint_names',
+        'joint_group_topic',
+        'executor',
+        'trigger',
+        'path_rate_hz',
     }
     assert all(s.read_only for s in params.plant_specs() + params.reference_specs())
 

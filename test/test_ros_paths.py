@@ -29,7 +29,12 @@ def _poses(msg: Path) -> list[tuple[int, Pose2D]]:
     out = []
     for ps in msg.poses:
         o = ps.pose.orientation
-        out.append((time_msg_to_ns(ps.header.stamp), Pose2D(ps.pose.position.x, ps.pose.position.y, yaw_from_quaternion(o.x, o.y, o.z, o.w))))
+        out.append(
+            (
+                time_msg_to_ns(ps.header.stamp),
+                Pose2D(ps.pose.position.x, ps.pose.position.y, yaw_from_quaternion(o.x, o.y, o.z, o.w)),
+            )
+        )
     return out
 
 
@@ -54,7 +59,10 @@ def test_paths_show_inputs_prediction_and_future_and_the_future_empties_while_br
     assert reference and all(_close(p, REFERENCE_POSE) for _, p in reference)
 
     # The prediction the step used: from the input at its stamp to the step's instant (later or equal).
-    for topic, measured in ((contract.TOPIC_PREDICTED_ROBOT, ROBOT_POSE), (contract.TOPIC_PREDICTED_REFERENCE, REFERENCE_POSE)):
+    for topic, measured in (
+        (contract.TOPIC_PREDICTED_ROBOT, ROBOT_POSE),
+        (contract.TOPIC_PREDICTED_REFERENCE, REFERENCE_POSE),
+    ):
         (t0, p0), (t1, _) = _poses(last[topic])
         assert _close(p0, measured) and t1 >= t0, topic
 

@@ -156,8 +156,13 @@ def paper_run(tmp_path_factory):
         wall0 = time.monotonic()
         assert watcher.spin_until(lambda: obs.elapsed_s >= PAPER_DURATION_S, 120.0, tuple(procs))
         wall = time.monotonic() - wall0
-        yield {'observer': obs, 'wall_s': wall, 'cmds': list(watcher.cmds), 'sim_s': obs.elapsed_s,
-               'cmd_stamps': list(watcher.cmd_stamps)}
+        yield {
+            'observer': obs,
+            'wall_s': wall,
+            'cmds': list(watcher.cmds),
+            'sim_s': obs.elapsed_s,
+            'cmd_stamps': list(watcher.cmd_stamps),
+        }
     finally:
         for proc in procs:
             proc.stop()
@@ -285,7 +290,8 @@ def test_killed_input_process_brakes_within_the_timeout_and_restart_resumes(spaw
 
         assert watcher.spin_until(tracking_again, 30.0, alive()), (
             f'peak {worst(obs.errors[n_resumed:]):.3f} since the restart; worst of each second after it: '
-            + ', '.join(f'{worst(obs.errors[i:i + 100]):.3f}' for i in range(n_resumed, len(obs.errors), 100)))
+            + ', '.join(f'{worst(obs.errors[i : i + 100]):.3f}' for i in range(n_resumed, len(obs.errors), 100))
+        )
         assert obs.states[-1]['adapting'] == 1.0
     finally:
         watcher.close()

@@ -267,12 +267,12 @@ def test_cli_exits_0_with_one_interrupted_line_on_sigint_or_sigterm(spawn, tmp_p
 # --- a harness that dies -----------------------------------------------------------------------------
 
 
-_PARENT = '''
+_PARENT = """
 import subprocess, sys, time
 child = subprocess.Popen(sys.argv[2:], stdout=open(sys.argv[1], 'w'), stderr=subprocess.STDOUT)
 print(child.pid, flush=True)
 time.sleep(600)
-'''
+"""
 
 
 @pytest.mark.ros

@@ -43,7 +43,9 @@ def test_each_robot_of_a_batch_matches_the_scalar_simulator(law):
 
 def test_batch_of_the_paper_scenario_converges_everywhere():
     n = 50
-    spec = BatchSpec(np.full(n, 1.25), np.full(n, 3.5), np.tile([0.5, 0.4, 0.5], (n, 1)), np.full(n, 0.5), np.full(n, 0.6))
+    spec = BatchSpec(
+        np.full(n, 1.25), np.full(n, 3.5), np.tile([0.5, 0.4, 0.5], (n, 1)), np.full(n, 0.5), np.full(n, 0.6)
+    )
     res = simulate_batch(spec)
     assert res.converged.all()
     assert res.final_estimates == pytest.approx(np.tile([0.5, 0.6], (n, 1)), rel=0.01)
@@ -155,8 +157,11 @@ def _effect_plants():
         PlantConfig(
             linear_limiter=SpeedLimits(max_acceleration=2.0, min_acceleration=-2.0),
             angular_limiter=SpeedLimits(max_acceleration=3.0, min_acceleration=-3.0),
-            motor_time_constant=0.03, calibration_error=CalibrationError(left_radius=0.01),
-            noise_position_std=0.002, noise_heading_std=0.002, noise_seed=7,
+            motor_time_constant=0.03,
+            calibration_error=CalibrationError(left_radius=0.01),
+            noise_position_std=0.002,
+            noise_heading_std=0.002,
+            noise_seed=7,
             odometry=OdometryConfig(ticks_per_rev=1024, rate_hz=30.0, latency=0.02),
         ),  # fmt: skip
         # 0.6 s latency: every reading is older than max_prediction_s = 0.5 s, so it brakes throughout.
@@ -190,7 +195,9 @@ def test_each_robot_of_a_batch_runs_the_scalar_timing_model_on_a_real_base(law, 
         first = np.argmax(late)
         assert res.estimates_at_window_start[i] == pytest.approx([s['v_hat'][first], s['omega_hat'][first]], abs=1e-9)
         assert res.braked_steps[i] == np.sum(s['inputs_fresh'] == 0.0)
-        assert res.iae_true_position[i] == pytest.approx(np.sum(np.hypot(true[:, 0], true[:, 1])) / sc.rate_hz, abs=1e-9)
+        assert res.iae_true_position[i] == pytest.approx(
+            np.sum(np.hypot(true[:, 0], true[:, 1])) / sc.rate_hz, abs=1e-9
+        )
         assert res.true_steady_rms_position[i] == pytest.approx(
             np.sqrt(np.mean(true[late, 0] ** 2 + true[late, 1] ** 2)), abs=1e-9
         )

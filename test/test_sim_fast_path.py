@@ -148,7 +148,9 @@ def test_a_batch_with_one_real_base_takes_the_general_path(monkeypatch):
     monkeypatch.setattr(BatchPlant, 'step_exact', spy)
     n = 2
     base = (np.full(n, 1.25), np.full(n, 3.5), np.tile([0.5, 0.4, 0.5], (n, 1)), np.full(n, 0.5), np.full(n, 0.6))
-    simulate_batch(BatchSpec(*base, duration_s=0.5, plant=[PlantConfig(), PlantConfig(odometry=OdometryConfig(latency=0.02))]))
+    simulate_batch(
+        BatchSpec(*base, duration_s=0.5, plant=[PlantConfig(), PlantConfig(odometry=OdometryConfig(latency=0.02))])
+    )
     assert calls == []
     simulate_batch(BatchSpec(*base, duration_s=0.5))
     assert len(calls) == 51  # one per step of the all-ideal batch

@@ -93,7 +93,9 @@ def test_unguarded_law_blows_up_at_the_crossing_and_worse_with_finer_sampling(ra
     # With the exact 1/w_bar the u1 spike scales like 1/w_bar^2 at the sample nearest the
     # crossing; sampling finer lands nearer zero. The guarded form's peak does not move.
     sc = dataclasses.replace(load_scenario('paper_negative_heading'), duration_s=3.0, rate_hz=rate)
-    unguarded = simulate(dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, law='adaptive_unguarded')))
+    unguarded = simulate(
+        dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, law='adaptive_unguarded'))
+    )
     guarded = simulate(sc)
     assert np.max(np.abs(unguarded['v'])) > 50 * np.max(np.abs(guarded['v']))
     assert np.max(np.abs(guarded['v'])) < 3.0

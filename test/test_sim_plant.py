@@ -233,7 +233,9 @@ def test_odometry_noise_is_seeded_and_leaves_the_truth_alone():
     _drive(b, Twist2D(0.2, 0.3), 1.0)
     ra, rb = a.take_odometry(), b.take_odometry()
     assert [r.pose for r in ra] == [r.pose for r in rb]
-    dx = np.array([r.pose.x for r in ra]) - np.array([integrate_unicycle(Pose2D(0, 0, 0), Twist2D(0.2, 0.3), r.stamp_s).x for r in ra])
+    dx = np.array([r.pose.x for r in ra]) - np.array(
+        [integrate_unicycle(Pose2D(0, 0, 0), Twist2D(0.2, 0.3), r.stamp_s).x for r in ra]
+    )
     assert 0.005 < dx.std() < 0.02
     quiet = UnicyclePlant(dataclasses.replace(cfg, noise_position_std=0.0, noise_heading_std=0.0))
     _drive(quiet, Twist2D(0.2, 0.3), 1.0)
@@ -285,7 +287,9 @@ def test_each_robot_of_a_batch_plant_equals_its_scalar_plant():
             assert len(readings) == int(due[i])
             for r in readings:
                 assert (r.stamp_s, r.publish_s) == (stamps[i], publish[i])
-                assert np.allclose(opose[i], r.pose, atol=1e-12, rtol=0) and np.allclose(otwist[i], r.twist, atol=1e-12, rtol=0)
+                assert np.allclose(opose[i], r.pose, atol=1e-12, rtol=0) and np.allclose(
+                    otwist[i], r.twist, atol=1e-12, rtol=0
+                )
 
 
 def test_batch_robot_with_noise_draws_the_scalar_plants_stream():

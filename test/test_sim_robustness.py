@@ -48,7 +48,9 @@ def test_cli_writes_the_documented_csv_table_and_figure_with_a_progress_bar(tmp_
     # latency's grid (0, 0.55 s) brackets the breakdown; one halving tries 0.275 s (fine, compensated).
     assert [float(r['magnitude']) for r in rows if r['stage'] == 'bisect'] == [pytest.approx(0.275)]
     md = (out / 'robustness.md').read_text()
-    assert '## Where the adaptive law breaks down' in md and '| odometry latency (compensated) | 275 ms | 550 ms |' in md
+    assert (
+        '## Where the adaptive law breaks down' in md and '| odometry latency (compensated) | 275 ms | 550 ms |' in md
+    )
     assert fig.stat().st_size > 10_000
 
 

@@ -121,7 +121,9 @@ def test_written_params_file_passes_the_controller_whole_set_validation(limited_
         assert type(val) is type(values[name]), name
     values.update(tuned)
     config = params.controller_config_from_values(values)
-    assert config.gains == Gains(tuned['gains.k1'], tuned['gains.k2'], tuned['gains.gamma_omega'], tuned['gains.gamma_v'])
+    assert config.gains == Gains(
+        tuned['gains.k1'], tuned['gains.k2'], tuned['gains.gamma_omega'], tuned['gains.gamma_v']
+    )
     assert config.limits.max_linear == 0.9
 
 
@@ -158,8 +160,15 @@ def test_written_params_file_loads_into_the_controller_node(limited_run, domain_
         (['--scenario', 'figure_eight'], 'circle or line'),
         (['--scenario', 'paper', '--base', 'no_such_base'], 'no base profile'),
     ],
-    ids=['missing-scenario', 'budget-0', 'negative-limit', 'unsupported-law', 'unknown-scenario', 'figure-eight',
-         'unknown-base'],
+    ids=[
+        'missing-scenario',
+        'budget-0',
+        'negative-limit',
+        'unsupported-law',
+        'unknown-scenario',
+        'figure-eight',
+        'unknown-base',
+    ],
 )
 def test_bad_options_print_one_line_and_exit_1(argv, needle, capsys, tmp_path):
     assert cli.main([*argv, '--out', str(tmp_path / 'o')]) == 1

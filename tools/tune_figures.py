@@ -1,6 +1,6 @@
 """docs/figures/tune_convergence.png and tune_estimates.png from two `tune` output directories.
 
-    .venv/bin/python tools/tune_figures.py docs/tuning/paper_adaptive docs/tuning/paper_kanayama
+.venv/bin/python tools/tune_figures.py docs/tuning/paper_adaptive docs/tuning/paper_kanayama
 """
 
 from __future__ import annotations

@@ -23,7 +23,6 @@ __all__ = ['SIGNALS', 'install_quiet_signals', 'quiet_signals', 'run_console_scr
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
-
 class _State:
     """Signal handlers are process-wide, so is this: the mode and first signal of the active quiet_signals()."""
 

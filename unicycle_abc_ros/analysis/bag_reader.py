@@ -182,7 +182,9 @@ def _bag_dir(path: Path | str) -> Path:
         msg = f'{path}: no such file or directory'
         raise BagError(msg)
     if path.is_file():
-        if path.name == 'metadata.yaml' or (path.suffix in ('.mcap', '.db3') and (path.parent / 'metadata.yaml').exists()):
+        if path.name == 'metadata.yaml' or (
+            path.suffix in ('.mcap', '.db3') and (path.parent / 'metadata.yaml').exists()
+        ):
             return path.parent
         if path.suffix == '.mcap':
             msg = (
@@ -439,7 +441,9 @@ def parse_config(text: str, log_ns: int, path: Path | str = '') -> ConfigRecord:
     return ConfigRecord(log_ns, config, rate_hz, extra)
 
 
-def open_run(path: Path | str, names: TopicNames | None = None, require: Sequence[str] = ('odom', 'reference')) -> RunReader:
+def open_run(
+    path: Path | str, names: TopicNames | None = None, require: Sequence[str] = ('odom', 'reference')
+) -> RunReader:
     """Open ``path`` as a run. Raises BagError if it is missing, empty, truncated or lacks a required role."""
     return RunReader(path, names or TopicNames(), require)
 

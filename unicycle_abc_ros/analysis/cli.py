@@ -41,11 +41,15 @@ def topic_names(args: argparse.Namespace) -> TopicNames:
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog='analyze', description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog='analyze', description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument('bags', nargs='+', type=Path, metavar='BAG', help='rosbag2 directories')
     p.add_argument('--out', type=Path, required=True, metavar='DIR', help='output directory (created if needed)')
     p.add_argument('--label', action='append', default=[], help='name of each bag in tables and legends (repeat)')
-    p.add_argument('--band-position', type=float, default=0.02, metavar='M', help='settling band of the position error [m]')
+    p.add_argument(
+        '--band-position', type=float, default=0.02, metavar='M', help='settling band of the position error [m]'
+    )
     p.add_argument('--band-heading', type=float, default=0.02, metavar='RAD', help='settling band of |theta_e| [rad]')
     p.add_argument('--max-points', type=int, default=4000, help='points kept per plotted series')
     p.add_argument('--no-figures', action='store_true', help='write metrics and report only')

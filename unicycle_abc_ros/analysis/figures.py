@@ -44,7 +44,11 @@ FIGURES = {
 }
 
 _ERROR_LABELS = {'x_e': r'$x_e$ [m]', 'y_e': r'$y_e$ [m]', 'theta_e': r'$\theta_e$ [rad]'}
-_STATE_LABELS = {'x': ('x', 'x_r', r'$x$ [m]'), 'y': ('y', 'y_r', r'$y$ [m]'), 'theta': ('theta', 'theta_r', r'$\theta$ [rad]')}
+_STATE_LABELS = {
+    'x': ('x', 'x_r', r'$x$ [m]'),
+    'y': ('y', 'y_r', r'$y$ [m]'),
+    'theta': ('theta', 'theta_r', r'$\theta$ [rad]'),
+}
 _INPUT_LABELS = {'u1': (1, r'$u_1 = v$ [m/s]'), 'u2': (2, r'$u_2 = \omega$ [rad/s]')}
 _ESTIMATE_LABELS = {
     'omega_hat': (2, 'omega_r', r'$\hat\omega_r$ [rad/s]'),

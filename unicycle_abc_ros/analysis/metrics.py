@@ -620,9 +620,8 @@ class RunAnalyzer:
         while self._pending_state:
             p = self._pending_state[0]
             t_ns = p.rec.stamp_ns  # the step's instant
-            ready = (
-                _reached(self._odom.latest_key, max(t_ns, p.odom_ns or 0))
-                and _reached(self._ref.latest_key, max(t_ns, p.reference_ns or 0))
+            ready = _reached(self._odom.latest_key, max(t_ns, p.odom_ns or 0)) and _reached(
+                self._ref.latest_key, max(t_ns, p.reference_ns or 0)
             )
             if not (ready or final or len(self._pending_state) > _PENDING_CAP):
                 return

@@ -97,9 +97,13 @@ def recover(source: Path | str, out: Path | str, compress: bool | None = None) -
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog='recover', description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog='recover', description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument('source', type=Path, metavar='BAG_OR_MCAP', help='a rosbag2 directory or an .mcap file')
-    p.add_argument('--out', type=Path, required=True, metavar='NEW_DIR', help='bag directory to create (must not exist)')
+    p.add_argument(
+        '--out', type=Path, required=True, metavar='NEW_DIR', help='bag directory to create (must not exist)'
+    )
     c = p.add_mutually_exclusive_group()
     c.add_argument('--compress', dest='compress', action='store_true', default=None, help='zstd-compress the chunks')
     c.add_argument('--no-compress', dest='compress', action='store_false', help='write uncompressed chunks')

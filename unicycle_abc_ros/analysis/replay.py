@@ -145,7 +145,9 @@ class _Replayer:
 
     def feed(self, role: str, rec) -> None:
         if role in ('odom', 'reference'):
-            (self.odom if role == 'odom' else self.ref).add(rec.stamp_ns, InputSample(rec.pose, rec.twist, rec.stamp_ns))
+            (self.odom if role == 'odom' else self.ref).add(
+                rec.stamp_ns, InputSample(rec.pose, rec.twist, rec.stamp_ns)
+            )
         elif role == 'cmd_vel':
             if rec.stamp_ns is not None:
                 self.cmd_by_stamp.add(rec.stamp_ns, rec.command)
@@ -295,9 +297,18 @@ def replay_bag(path: Path | str, names: TopicNames | None = None, stamp_toleranc
 def parser() -> argparse.ArgumentParser:
     from unicycle_abc_ros.analysis.cli import add_topic_arguments
 
-    p = argparse.ArgumentParser(prog='replay', description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('bag', type=Path, metavar='BAG', help='rosbag2 directory with odom, reference, cmd_vel, controller_state, controller_config')
-    p.add_argument('--tolerance', type=float, default=1e-9, help='largest deviation accepted [m/s, rad/s] (default 1e-9)')
+    p = argparse.ArgumentParser(
+        prog='replay', description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument(
+        'bag',
+        type=Path,
+        metavar='BAG',
+        help='rosbag2 directory with odom, reference, cmd_vel, controller_state, controller_config',
+    )
+    p.add_argument(
+        '--tolerance', type=float, default=1e-9, help='largest deviation accepted [m/s, rad/s] (default 1e-9)'
+    )
     p.add_argument('--json', type=Path, metavar='FILE', help='also write the result as JSON')
     add_topic_arguments(p)
     return p

@@ -91,6 +91,7 @@ def summary_table(results: Sequence[RunResult], markdown: bool = False) -> str:
     header = ['metric', *(r.label for r in results)]
     rows = [[title, *(_fmt(_get(r.metrics, path), fmt) for r in results)] for title, path, fmt in KEY_METRICS]
     if markdown:
+
         def cells(row):  # a literal '|' (as in 'peak |u1|') would split a Markdown cell
             return '| ' + ' | '.join(c.replace('|', '\\|') for c in row) + ' |'
 
@@ -181,9 +182,9 @@ def _checks(r: RunResult) -> list[str]:
     if d['time_aligned_max_abs']:
         worst = max(d['time_aligned_max_abs'].values())
         out.append(
-            f'- Against the error rebuilt at each step\'s own instant (robot and reference interpolated to the '
+            f"- Against the error rebuilt at each step's own instant (robot and reference interpolated to the "
             f'step stamp), the diagnostics differ by at most {worst:.2e} over {d["time_aligned_steps"]} steps: '
-            'what the controller could not know of the inputs\' age (0 when it compensates exactly).'
+            "what the controller could not know of the inputs' age (0 when it compensates exactly)."
         )
     out.append(
         f'- Samples: {s["odom"]} odom, {s["reference"]} reference, {s["aligned"]} aligned'
@@ -205,7 +206,7 @@ def _checks(r: RunResult) -> list[str]:
     rate = m['timing']['loop_to_receive_clock_rate']
     if rate is not None and abs(rate - 1.0) >= 0.05:
         out.append(
-            f'- The loop clock ran {rate:.2f}x the recorder\'s clock (a simulated-time loop recorded on the '
+            f"- The loop clock ran {rate:.2f}x the recorder's clock (a simulated-time loop recorded on the "
             f'wall clock): everything is timed on the loop clock except the cmd_vel receive periods.'
         )
     late = m['timing']['late_periods']

@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
 import platform
+import re
 import subprocess
 import sys
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 from unicycle_abc_ros.bench.stats import Figure
@@ -76,7 +76,9 @@ def _fmt(x: float) -> str:
 
 def revision(exclude: Path | None = None) -> str:
     """The short commit of HEAD, with ``+ uncommitted changes`` when tracked files (but ``exclude``) differ."""
-    rev = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], capture_output=True, text=True, check=False).stdout.strip()
+    rev = subprocess.run(
+        ['git', 'rev-parse', '--short', 'HEAD'], capture_output=True, text=True, check=False
+    ).stdout.strip()
     spec = ['.'] + ([f':(exclude){exclude}'] if exclude else [])
     dirty = subprocess.run(['git', 'status', '--porcelain', '--untracked-files=no', '--', *spec],
                            capture_output=True, text=True, check=False).stdout.strip()  # fmt: skip
@@ -99,7 +101,7 @@ def render(
 ) -> str:
     """The Markdown of ``figs``; ``elapsed`` is the whole run [s] or per section."""
     rev = rev if rev is not None else revision()
-    now = datetime.now(timezone.utc)
+    now = datetime.now(UTC)
     out = [
         '# Benchmarks',
         '',
@@ -113,7 +115,10 @@ def render(
     for name, rows in figs.items():
         spent = elapsed.get(name, 0.0) if isinstance(elapsed, dict) else elapsed
         out += [f'## {name}', '', measured_line(cmd, spent, rev, now), '']
-        out += ['| figure | value | baseline | baseline value | ratio | target | met |', '|---|---|---|---|---|---|---|']
+        out += [
+            '| figure | value | baseline | baseline value | ratio | target | met |',
+            '|---|---|---|---|---|---|---|',
+        ]
         for f in rows:
             ratio = '' if f.ratio is None else f'{f.ratio:.3g}'
             met = '' if f.met is None else ('yes' if f.met else '**no**')
@@ -195,7 +200,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.smoke:
         cmd = 'python -m unicycle_abc_ros.bench --smoke'
     else:
-        cmd = 'make bench' + (f' ONLY="{" ".join(args.only)}"' if len(args.only) > 1 else f' ONLY={args.only[0]}') * subset
+        cmd = (
+            'make bench'
+            + (f' ONLY="{" ".join(args.only)}"' if len(args.only) > 1 else f' ONLY={args.only[0]}') * subset
+        )
     text = render(figs, cmd, elapsed, notes, revision(args.out))
     if args.out:
         if subset and args.out.is_file():

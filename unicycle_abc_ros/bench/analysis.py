@@ -153,7 +153,14 @@ def write_run_bag_fast(result, path: Path, block: int = 20_000) -> int:
     cols = _columns(result)
     sc = result.scenario
     writer = RawWriter(path)
-    order = ('odom', 'reference', 'ground_truth', 'cmd_vel', 'wheel_speeds', 'controller_state')  # write_bag's order per row
+    order = (
+        'odom',
+        'reference',
+        'ground_truth',
+        'cmd_vel',
+        'wheel_speeds',
+        'controller_state',
+    )  # write_bag's order per row
     n = len(cols['t_ns']['t_ns'])
     count = 1
     try:
@@ -172,7 +179,7 @@ def write_run_bag_fast(result, path: Path, block: int = 20_000) -> int:
                 for off, dtype, field in fields:
                     vals = np.ascontiguousarray(cols[topic][field][lo:hi], dtype=dtype)
                     size = vals.dtype.itemsize
-                    arr[:, off:off + size] = vals.view(np.uint8).reshape(hi - lo, size)
+                    arr[:, off : off + size] = vals.view(np.uint8).reshape(hi - lo, size)
                 rows[topic] = arr
             t_block = cols['t_ns']['t_ns'][lo:hi].tolist()
             for i, t_ns in enumerate(t_block):
@@ -272,7 +279,7 @@ def _measure(kind: str, bag: Path, out: Path) -> dict:
     if proc.returncode != 0 or not lines:
         msg = f'{kind} on {bag} failed (exit {proc.returncode}): {proc.stderr[-2000:]}'
         raise RuntimeError(msg)
-    return json.loads(lines[-1][len('RESULT '):])
+    return json.loads(lines[-1][len('RESULT ') :])
 
 
 def _segment_rates(marks: list[list[float]], segments: int = 10) -> list[float]:
@@ -356,7 +363,7 @@ def _figures(runs: dict, info: dict) -> list[Figure]:
         f'{info["sim_s"]:.1f} s, written in {info["gen_s"]:.1f} s by the templated writer; whole-process wall time: '
         f'analyze {walls[("analyze", "long")]:.1f} s (figures included), baseline {walls[("baseline", "long")]:.1f} s '
         f'({short} bag: {walls[("analyze", "short")]:.1f} s, {walls[("baseline", "short")]:.1f} s). Rates are per '
-        'tenth of the messages of one pass; peak RSS is each process\'s own VmHWM'
+        "tenth of the messages of one pass; peak RSS is each process's own VmHWM"
     )
     return [
         Figure(f'analyze, {label} 100 Hz bag, throughput', a, 'AnyReader deserialize-only loop', b,

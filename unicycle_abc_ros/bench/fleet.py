@@ -187,7 +187,7 @@ def helper_main(argv: list[str] | None = None) -> int:
     f = sub.add_parser('feeder', help='N PlantNode + N ReferenceNode in one process')
     f.add_argument('--robots', type=int, required=True)
     f.add_argument('--feed-rate', type=float, default=FEED_HZ)
-    pr = sub.add_parser('probe', help='record /robotK/cmd_vel for K = 1..N (N = 0: the pinger\'s ping)')
+    pr = sub.add_parser('probe', help="record /robotK/cmd_vel for K = 1..N (N = 0: the pinger's ping)")
     pr.add_argument('--robots', type=int, required=True)
     pr.add_argument('--out', required=True)
     args = p.parse_args(argv)
@@ -354,10 +354,14 @@ def bench_fleet(smoke: bool = False) -> list[Figure]:
         largest[ex] = max((n for n, w in res[ex].items() if n and w.worst99 <= JITTER_LIMIT_MS), default=0)
     for ex in executors:
         other = 'single_threaded' if ex == 'events' and 'single_threaded' in largest else None
-        figs.append(Figure(
-            f'{RATE_HZ:g} Hz, {_EXEC_NAME[ex]}: largest N with every p99 jitter ≤ {JITTER_LIMIT_MS:g} ms',
-            Sample((float(largest[ex]),), 'robots'), _EXEC_NAME[other] if other else '',
-            Sample((float(largest[other]),), 'robots') if other else None))
+        figs.append(
+            Figure(
+                f'{RATE_HZ:g} Hz, {_EXEC_NAME[ex]}: largest N with every p99 jitter ≤ {JITTER_LIMIT_MS:g} ms',
+                Sample((float(largest[ex]),), 'robots'),
+                _EXEC_NAME[other] if other else '',
+                Sample((float(largest[other]),), 'robots') if other else None,
+            )
+        )
     summary = _summary(res, ended, load_before, load_after, window_s / n_chunks)
     figs[-1] = dataclasses.replace(figs[-1], note=summary)
     return figs
@@ -380,8 +384,9 @@ def _figures(windows: dict[int, FleetWindow]) -> list[Figure]:
             windows[1], '1 robot, same executor')  # fmt: skip
         name = f'{RATE_HZ:g} Hz, {_EXEC_NAME[ex]}, {n} robot{"s" if n > 1 else ""}'
 
-        def row(label: str, key: str, how, unit: str, target: str = '', w=w, base=base, name=name,
-                base_name=base_name) -> Figure:
+        def row(
+            label: str, key: str, how, unit: str, target: str = '', w=w, base=base, name=name, base_name=base_name
+        ) -> Figure:
             value = _sample(w.per_chunk(getattr(w, key), how), unit)
             met = value.median <= JITTER_LIMIT_MS if target else None
             return Figure(f'{name}: {label}', value, base_name,

@@ -639,8 +639,14 @@ def _figures(rate: float, res: dict[str, Window], suffix: str = '') -> list[Figu
     b = {k: _sample(v, 'Hz' if k == 'rate' else 'ms') for k, v in base.chunks.items()}
     b_cpu = _sample(base.cpu['pinger'], '% core')
     at500 = rate == 500.0
-    figs = [Figure(f'{rate:g} Hz{suffix}, bare rclpy timer node: period jitter p99', b['jit99'],
-                   'time.sleep loop on absolute deadlines, no ROS', _sample(base.chunks['sleep_jit99'], 'ms'))]
+    figs = [
+        Figure(
+            f'{rate:g} Hz{suffix}, bare rclpy timer node: period jitter p99',
+            b['jit99'],
+            'time.sleep loop on absolute deadlines, no ROS',
+            _sample(base.chunks['sleep_jit99'], 'ms'),
+        )
+    ]
     for variant, w in res.items():
         if variant == 'base':
             continue

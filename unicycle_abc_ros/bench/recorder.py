@@ -326,7 +326,8 @@ def _best(rows: list[dict], name: str) -> tuple[Sample | None, str]:
     ok = [r for r in here if r['lossless']]
     lines = '; '.join(
         f'{r["rate"]:g} Hz: sent {r["sent"]} (offered {r["offered_hz"]:.0f} Hz), stored {r["stored_min"]}'
-        + ('' if r['lossless'] else ' **loss**') + f', recorder CPU {r["cpu_us_per_msg"]:.0f} µs/msg'
+        + ('' if r['lossless'] else ' **loss**')
+        + f', recorder CPU {r["cpu_us_per_msg"]:.0f} µs/msg'
         for r in here
     )
     if not ok:

@@ -29,13 +29,11 @@ import argparse
 import math
 import os
 import re
-import signal
-import sys
 import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -59,8 +57,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('--sample-s', type=float, default=10.0, help='RSS and CPU sampling period [s]')
     p.add_argument('--intrude-at-s', type=float, default=35.0, help='start a second controller then [s]; < 0: none')
     p.add_argument('--intrude-for-s', type=float, default=5.0, help='how long the second controller runs [s]')
-    p.add_argument('--settle-s', type=float, default=30.0,
-                   help='steady state from this long after the start and after the intrusion [s]')
+    p.add_argument(
+        '--settle-s',
+        type=float,
+        default=30.0,
+        help='steady state from this long after the start and after the intrusion [s]',
+    )
     p.add_argument('--keep-bag', action='store_true', help='keep the bag (it is deleted after the checks otherwise)')
     return p
 
@@ -256,7 +258,9 @@ def check_bag(bag: Path, recorder_log: str, exit_ns: int = 0) -> BagCheck:
         if 'publishers:' in line:
             for part in line.split('publishers: ', 1)[1].split('; '):
                 topic, _, rest = part.partition(': ')
-                streams[topic] = [(f'{n} #{i}', int(r), int(lo), int(nb)) for n, i, _, r, lo, nb in _STREAM.findall(rest)]
+                streams[topic] = [
+                    (f'{n} #{i}', int(r), int(lo), int(nb)) for n, i, _, r, lo, nb in _STREAM.findall(rest)
+                ]
     with (bag / 'bag.mcap').open('rb') as f:
         summary = make_reader(f).get_summary()
     chunks = len(summary.chunk_indexes) if summary else 0
@@ -344,7 +348,7 @@ def figures(run: Run, check: BagCheck | None, args: argparse.Namespace) -> list[
     from unicycle_abc_ros.bench.__main__ import machine
 
     lines = [
-        f'`make soak MINUTES={args.minutes:g}` on {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC: '
+        f'`make soak MINUTES={args.minutes:g}` on {datetime.now(UTC):%Y-%m-%d %H:%M} UTC: '
         f'{run.wall_s / 60:.1f} min of the live loop (paper scenario, wall clock, 100 Hz; plant, reference, '
         'controller and recorder as processes, the recorder with zstd); ' + machine() + '.',
         '',
@@ -394,9 +398,11 @@ def figures(run: Run, check: BagCheck | None, args: argparse.Namespace) -> list[
             '',
         ]
         for topic, rows in check.streams.items():
-            lines.append(f'- `{topic}`: ' + '; '.join(f'{lab} received {r}, lost {lo} of {n}' for lab, r, lo, n in rows))
+            lines.append(
+                f'- `{topic}`: ' + '; '.join(f'{lab} received {r}, lost {lo} of {n}' for lab, r, lo, n in rows)
+            )
         found = ', '.join(f'{k} {v}' for k, v in check.unmatched.items())
-        lines += ['', f'From the bag\'s own contents: {found}.']
+        lines += ['', f"From the bag's own contents: {found}."]
         if check.at_exit:
             lines.append(f'Apart: {check.at_exit} controller_state/wheel_speeds of the second controller\'s last '
                          'step without its pair (it exited before delivering the whole step; no subscriber can '
@@ -444,9 +450,15 @@ def write_section(path: Path, lines: list[str]) -> None:
         head, rest = text.split(BEGIN, 1)
         text = head + body + rest.split(END, 1)[1]
     else:
-        text = text.rstrip('\n') + f'\n\n{_HEADING}\n\n' + (
-            'Written by `make soak` (`unicycle_abc_ros/bench/soak.py`), which replaces the text between the markers.\n\n'
-        ) + body + '\n'
+        text = (
+            text.rstrip('\n')
+            + f'\n\n{_HEADING}\n\n'
+            + (
+                'Written by `make soak` (`unicycle_abc_ros/bench/soak.py`), which replaces the text between the markers.\n\n'
+            )
+            + body
+            + '\n'
+        )
     path.write_text(text)
 
 

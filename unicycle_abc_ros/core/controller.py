@@ -71,9 +71,7 @@ def make_law(config: ControllerConfig) -> AdaptiveBacksteppingLaw | KanayamaLaw:
     if config.law == 'adaptive_unguarded':
         return AdaptiveBacksteppingLaw(config.gains, singularity_threshold=0.0)
     variant = 'paper_printed' if config.law == 'paper_printed' else 'derived'
-    return AdaptiveBacksteppingLaw(
-        config.gains, singularity_threshold=config.singularity_threshold, variant=variant
-    )
+    return AdaptiveBacksteppingLaw(config.gains, singularity_threshold=config.singularity_threshold, variant=variant)
 
 
 class ControlStep(NamedTuple):

@@ -7,7 +7,7 @@ pure: the estimates live in :class:`~unicycle_abc_ros.core.controller.TrackingCo
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple, Protocol
 
 from unicycle_abc_ros.core.types import Gains, KanayamaGains, TrackingError, Twist2D
 from unicycle_abc_ros.errors import ConfigError, SingularityError
@@ -155,7 +155,24 @@ class AdaptiveBacksteppingLaw:
         )  # fmt: skip
 
 
-def adaptive_terms(x_e, y_e, theta_e, v_hat, omega_hat, s, c, psi, dpsi, gains: Gains, *, printed: bool = False):
+class GainsLike(Protocol):
+    """:class:`Gains`, or per-robot arrays of the same names (the batched simulator)."""
+
+    @property
+    def k1(self) -> Any: ...
+    @property
+    def k2(self) -> Any: ...
+    @property
+    def gamma_omega(self) -> Any: ...
+    @property
+    def gamma_v(self) -> Any: ...
+
+
+# Floats or numpy arrays alike: Any, as numpy's arithmetic has no common protocol with float's.
+def adaptive_terms(
+    x_e: Any, y_e: Any, theta_e: Any, v_hat: Any, omega_hat: Any, s: Any, c: Any, psi: Any, dpsi: Any,
+    gains: GainsLike, *, printed: bool = False,
+) -> tuple[Any, ...]:  # fmt: skip
     """The arithmetic of Eqs. 6, 7, 10-12, for floats or numpy arrays alike.
 
     The caller supplies ``s = sin(theta_e)``, ``c = cos(theta_e)`` and ``psi, dpsi`` (the

@@ -316,13 +316,20 @@ class InputTiming:
                 reasons.append(f'{name} is delayed (its stamp is {stamp_age_ns * 1e-9:.2f} s old > {limit})')
         return reasons
 
+    def _held(self, name: str) -> _Held:
+        held = self._inputs[name]
+        if held is None:  # a caller that skipped stale_reasons()
+            msg = f'no {name} received yet: check stale_reasons() before predicting'
+            raise RuntimeError(msg)
+        return held
+
     def predict(self, t_ns: int, reference_twist: Twist2D) -> Prediction:
         """Both inputs at ``t_ns`` (call only when :meth:`stale_reasons` is empty)."""
         self.commands.prune(t_ns - self._max_age_ns - self._step_ns)
         return predict(
             t_ns,
-            self._inputs[ODOM].sample,
-            self._inputs[REFERENCE].sample,
+            self._held(ODOM).sample,
+            self._held(REFERENCE).sample,
             self.commands,
             reference_twist,
             self.config.latency_compensation,
@@ -330,7 +337,7 @@ class InputTiming:
 
     def step_dt(self) -> float:
         """The integration interval of a tracking step now (see :func:`step_dt`)."""
-        return step_dt(self.config, self._previous_odom_ns, self._inputs[ODOM].sample.stamp_ns)
+        return step_dt(self.config, self._previous_odom_ns, self._held(ODOM).sample.stamp_ns)
 
     def sent(self, t_ns: int, twist: Twist2D, tracking: bool) -> None:
         """Note the command published at ``t_ns``; ``tracking`` is false for a brake."""

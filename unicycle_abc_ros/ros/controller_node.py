@@ -598,7 +598,10 @@ class ControllerNode(Node):
             reference = [(ref.stamp_ns, ref.pose), (t_ns, pred.reference)]
             n = int(round(PATH_FUTURE_S / PATH_SPACING_S))
             future = [
-                (t_ns + _seconds_to_ns(k * PATH_SPACING_S), integrate_unicycle(pred.reference, carry, k * PATH_SPACING_S))
+                (
+                    t_ns + _seconds_to_ns(k * PATH_SPACING_S),
+                    integrate_unicycle(pred.reference, carry, k * PATH_SPACING_S),
+                )
                 for k in range(n + 1)
             ]
         paths = {

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
 
-from unicycle_abc_ros.core.geometry import robot_pose_from_error, tracking_error
+from unicycle_abc_ros.core.geometry import tracking_error
 from unicycle_abc_ros.core.kinematics import integrate_unicycle
 from unicycle_abc_ros.core.types import Pose2D, TrackingError
 from unicycle_abc_ros.dds import EXIT_WITH_PARENT, DomainLease, acquire_domain_id
@@ -85,6 +85,7 @@ PAPER = _Paper()
 
 
 # --- environment and processes -------------------------------------------------------------------
+
 
 def dds_profile() -> Path | None:
     """The loopback-only Fast DDS profile (checkout, colcon install or ament index), if it is there."""
@@ -196,7 +197,15 @@ def extra_processes(args: argparse.Namespace) -> list[ProcessSpec]:
             specs.append(
                 ProcessSpec(
                     'recorder',
-                    ['--output-root', str(args.record), '--compression', 'zstd', '--ros-args', '-p', 'use_sim_time:=false'],
+                    [
+                        '--output-root',
+                        str(args.record),
+                        '--compression',
+                        'zstd',
+                        '--ros-args',
+                        '-p',
+                        'use_sim_time:=false',
+                    ],
                     loop_readers=1,
                 )
             )
@@ -239,6 +248,7 @@ def find_free_domain_id(attempts: int = 6, listen_s: float = 0.4) -> tuple[int, 
 
 
 # --- observer ------------------------------------------------------------------------------------
+
 
 class Summary(NamedTuple):
     max_error_after_settle: TrackingError  # max |.| of each component from settle_s on
@@ -368,6 +378,7 @@ class TrackingObserver:
 
 # --- the demo ------------------------------------------------------------------------------------
 
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog='demo',
@@ -376,7 +387,9 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument('--scenario', help="scenario name or YAML path (default: paper; with --base B: B's "
                    "scenario_<B>_circle if there is one)")  # fmt: skip
-    p.add_argument('--base', help='base profile of the simulated plant (config/base_<name>.yaml), e.g. turtlebot3_burger')
+    p.add_argument(
+        '--base', help='base profile of the simulated plant (config/base_<name>.yaml), e.g. turtlebot3_burger'
+    )
     p.add_argument('--duration', type=float, help="reference time to run [s] (default: the scenario's)")
     p.add_argument('--real-time', action='store_true', help='run on the wall clock instead of lockstep sim time')
     p.add_argument('--law', help="controller law (default: the scenario's, adaptive)")
@@ -432,7 +445,9 @@ def _changed(obj: object, default: object, prefix: str = '') -> list[str]:
     return out
 
 
-def loop_processes(args: argparse.Namespace, readers: int, scenario=None) -> tuple[ProcessSpec, ProcessSpec, ProcessSpec]:
+def loop_processes(
+    args: argparse.Namespace, readers: int, scenario=None
+) -> tuple[ProcessSpec, ProcessSpec, ProcessSpec]:
     """plant, reference and controller of ``scenario`` (default: the paper's), for lockstep or real time.
 
     ``readers``: subscribers of odom and of reference (the controller, the observer, recorders)
@@ -634,12 +649,12 @@ def _bag_of(children: list[ChildProcess]) -> Path | None:
 
 def _analyse_bag(bag: Path) -> int:
     """``analyze`` the bag into ``<bag>_report/`` and ``replay`` it; print where everything is."""
-    from unicycle_abc_ros.analysis.cli import main as analyze_main
-    from unicycle_abc_ros.analysis.replay import replay_bag
-
     import contextlib
     import io
     import json
+
+    from unicycle_abc_ros.analysis.cli import main as analyze_main
+    from unicycle_abc_ros.analysis.replay import replay_bag
 
     out = bag.parent / f'{bag.name}_report'
     print(f'\nanalysing {bag} ...', flush=True)

@@ -101,9 +101,7 @@ class FaultInjectorNode(Node):
     def _install(self, faults: dict[str, list], seed: int) -> None:
         self._injectors = {stream: FaultInjector(faults[stream], seed=seed + i) for i, stream in enumerate(STREAMS)}
         self._t0_ns = max(self.get_clock().now().nanoseconds, self._latest_stamp_ns + 1)
-        summary = '; '.join(
-            f'{stream}: {", ".join(f.kind for f in fs)}' for stream, fs in faults.items() if fs
-        )
+        summary = '; '.join(f'{stream}: {", ".join(f.kind for f in fs)}' for stream, fs in faults.items() if fs)
         sec, nsec = divmod(self._t0_ns, 1_000_000_000)
         self.get_logger().info(f'faults from {sec}.{nsec:09d} s: {summary or "none"}')
 

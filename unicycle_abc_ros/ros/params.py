@@ -186,18 +186,22 @@ _CONTROLLER_DOCS: dict[str, _Doc] = {
     **_GEOMETRY_DOCS,
 }
 
+
 def _limiter_docs(prefix: str, what: str, unit: str) -> dict[str, _Doc]:
     """Descriptions of one SpeedLimits block (diff_drive_controller's linear.x / angular.z limits)."""
     kinds = {
         'velocity': (unit, 'the base never exceeds it, so the law sees a smaller twist than it asked'),
         'acceleration': (f'{unit}/s', 'the base answers a step in the command over several steps'),
-        'jerk': (f'{unit}/s^2', 'the acceleration itself ramps (as diff_drive_controller: the per-step bound is 2 dt^2 jerk)'),
+        'jerk': (
+            f'{unit}/s^2',
+            'the acceleration itself ramps (as diff_drive_controller: the per-step bound is 2 dt^2 jerk)',
+        ),
     }
     docs = {}
     for kind, (u, effect) in kinds.items():
         for side, inf, rng in (('max', '.inf', (0.0, _INF)), ('min', '-.inf', (-_INF, 0.0))):
             docs[f'{prefix}.{side}_{kind}'] = _Doc(
-                f'{side.capitalize()} {kind} of {what} [{u}] in the base\'s speed limiter, applied to {what} alone '
+                f"{side.capitalize()} {kind} of {what} [{u}] in the base's speed limiter, applied to {what} alone "
                 f'(the curvature changes when only one axis is limited); {inf} = no limit. Set: {effect}. '
                 f'Wrong: the simulated base is more or less agile than the real one.',
                 rng,
@@ -290,8 +294,7 @@ _REFERENCE_DOCS: dict[str, _Doc] = {
     'start.y': _Doc('Start y of the reference in odom [m].', (-1e6, 1e6)),
     'start.theta': _Doc('Start yaw of the reference [rad].', (-math.pi, math.pi)),
     'start_time': _Doc(
-        'Seconds after the first clock reading during which the reference rests at its start pose '
-        'with zero twist [s].',
+        'Seconds after the first clock reading during which the reference rests at its start pose with zero twist [s].',
         (0.0, 1e6),
     ),
     'amplitude': _Doc('Figure-eight half-width [m] (figure_eight only).', (1e-3, 1e3)),
@@ -311,7 +314,7 @@ def controller_shell_specs() -> list[ParamSpec]:
             'rate_hz',
             100.0,
             'Control rate [Hz]; the law is integrated with dt = 1/rate_hz. In lockstep simulated time it '
-            'must equal the plant rate_hz, or time advances only on the plant\'s wall-clock timeout.',
+            "must equal the plant rate_hz, or time advances only on the plant's wall-clock timeout.",
             (1.0, 1000.0),
             read_only=True,
         ),
@@ -321,7 +324,7 @@ def controller_shell_specs() -> list[ParamSpec]:
             'odom or reference older than this on the node clock [s], by receipt or by header stamp, brakes '
             'to zero and freezes adaptation; also the wall-clock time without a control step (a stalled '
             'clock) after which zeros are published. Too short: braking on normal jitter; too long: '
-            'driving blind after a sensor dies. Stamp ages need the publishers\' clocks in sync.',
+            "driving blind after a sensor dies. Stamp ages need the publishers' clocks in sync.",
             (1e-3, 60.0),
         ),
         ParamSpec(
@@ -330,7 +333,7 @@ def controller_shell_specs() -> list[ParamSpec]:
             'Compare robot and reference at one instant, the step time: the odom pose is carried from its '
             'stamp by the commands this controller sent since, the reference pose by the estimates (v_hat, '
             "omega_hat; the baseline uses the reference's twist). false: both are used as if current, which "
-            'biases tracking by about v_r x age (a 0.2 s old odom: about 0.1 m). Needs the publishers\' '
+            "biases tracking by about v_r x age (a 0.2 s old odom: about 0.1 m). Needs the publishers' "
             'clocks in sync with this node (chrony, PTP); turn it off when they are not.',
         ),
         ParamSpec(
@@ -364,7 +367,7 @@ def controller_shell_specs() -> list[ParamSpec]:
             'expected_frame_id',
             ODOM_FRAME,
             'header.frame_id that odom and reference must carry; other messages are rejected with a '
-            "warning. Wrong: every message is rejected and the robot never moves. Empty: no check, and a "
+            'warning. Wrong: every message is rejected and the robot never moves. Empty: no check, and a '
             'pose in another frame is tracked as if it were in this one.',
         ),
         ParamSpec(
@@ -394,7 +397,7 @@ def controller_shell_specs() -> list[ParamSpec]:
             'stamped_cmd_vel',
             False,
             'Publish cmd_vel as TwistStamped (stamped with the node clock) instead of Twist. Jazzy '
-            "diff_drive_controller needs true; a Twist-only base ignores every command when true.",
+            'diff_drive_controller needs true; a Twist-only base ignores every command when true.',
             read_only=True,
         ),
         ParamSpec(
@@ -478,7 +481,7 @@ def plant_shell_specs() -> list[ParamSpec]:
             'lockstep_timeout_s',
             0.1,
             'Wall-clock seconds the lockstep waits for a command before it steps anyway, so that time '
-            'never stops. Too short: steps without the controller\'s command on a busy machine.',
+            "never stops. Too short: steps without the controller's command on a busy machine.",
             (1e-3, 10.0),
             read_only=True,
         ),
@@ -507,6 +510,7 @@ def reference_shell_specs() -> list[ParamSpec]:
 
 
 # --- generation from the dataclasses ----------------------------------------------------------
+
 
 def _default_of(field: dataclasses.Field) -> Any:
     if field.default is not dataclasses.MISSING:
@@ -575,6 +579,7 @@ def reference_specs() -> list[ParamSpec]:
 
 # --- declaration --------------------------------------------------------------------------------
 
+
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
     desc = ParameterDescriptor(
         name=spec.name,
@@ -623,6 +628,7 @@ def values_of(node: Any, specs: Sequence[ParamSpec]) -> dict[str, Any]:
 
 # --- parameters the node does not know: typos ----------------------------------------------------
 
+
 def unknown_parameters(node: Any) -> list[tuple[str, str | None]]:
     """``(name, nearest declared name or None)`` for every override that names no declared parameter.
 
@@ -653,6 +659,7 @@ def unknown_parameters_message(node_name: str, unknown: Sequence[tuple[str, str 
 
 
 # --- whole-set validation: flat values -> core objects ----------------------------------------
+
 
 def build_config(cls: type, values: Mapping[str, Any], prefix: str = '') -> Any:
     """Build dataclass ``cls`` from flat dotted ``values``; its ``__post_init__`` validates it.

@@ -256,6 +256,7 @@ class PlantNode(Node):
             )
         )
 
+
 def main(args: list[str] | None = None) -> int:
     return spin_node(PlantNode, args)
 

@@ -148,7 +148,9 @@ class PlayerNode(Node):
             if not ready and wall < self._wait_deadline:
                 return
             if not ready:
-                self.get_logger().warning(f'fewer than {self._wait_for} subscribers after {_SUBSCRIBER_WAIT_S:g} s: playing anyway')
+                self.get_logger().warning(
+                    f'fewer than {self._wait_for} subscribers after {_SUBSCRIBER_WAIT_S:g} s: playing anyway'
+                )
             self._wall_start = wall + self._start_delay_ns
         if wall < self._wall_start:
             return
@@ -188,8 +190,9 @@ def _cli_overrides(argv: list[str]) -> list[Parameter]:
     p.add_argument('--no-clock', action='store_true', help='do not publish /clock')
     p.add_argument('--clock-hz', type=float, help='/clock rate [Hz] (default 100)')
     p.add_argument('--delay', type=float, help='wall seconds to wait before playing (default 1)')
-    p.add_argument('--playback-duration', type=float, metavar='S',
-                   help='play only the first S seconds of bag time (default: all)')
+    p.add_argument(
+        '--playback-duration', type=float, metavar='S', help='play only the first S seconds of bag time (default: all)'
+    )
     args = p.parse_args(argv)
     out = []
     if args.bag is not None:

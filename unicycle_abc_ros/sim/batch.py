@@ -52,7 +52,9 @@ _TWO_PI = 2.0 * np.pi
 
 def _per_robot(name: str, value: Any, n: int) -> np.ndarray:
     """A scalar or (N,) gain as an (N,) float array; ConfigError if not > 0 and finite everywhere."""
-    arr = np.broadcast_to(np.asarray(value, dtype=float), (n,)) if np.ndim(value) == 0 else np.asarray(value, dtype=float)
+    arr = (
+        np.broadcast_to(np.asarray(value, dtype=float), (n,)) if np.ndim(value) == 0 else np.asarray(value, dtype=float)
+    )
     if arr.shape != (n,):
         msg = f'{name} must be a scalar or have N = {n} rows, got shape {arr.shape}'
         raise ConfigError(msg)
@@ -320,7 +322,9 @@ def simulate_batch(
             else:
                 w = k1 * eth + omega_hat
                 psi, dpsi = _psi(w, eps, unguarded)
-                u1, u2, vdot, wdot, *_ = adaptive_terms(ex, ey, eth, v_hat, omega_hat, se, ce, psi, dpsi, g, printed=printed)
+                u1, u2, vdot, wdot, *_ = adaptive_terms(
+                    ex, ey, eth, v_hat, omega_hat, se, ce, psi, dpsi, g, printed=printed
+                )
             # Saturation: one factor for v and omega (core.kinematics.saturate, vectorised).
             bad = ~(np.isfinite(u1) & np.isfinite(u2))
             if not exact:

@@ -16,7 +16,7 @@ import dataclasses
 import json
 import sys
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 from unicycle_abc_ros.core.laws import LAW_NAMES
@@ -28,9 +28,11 @@ __all__ = ['main', 'parser', 'run']
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog='simulate', description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog='simulate', description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument('--scenario', default='paper', help=f'scenario name ({", ".join(scenario_names())}) or a YAML path')
-    p.add_argument('--law', choices=LAW_NAMES, help='override the scenario\'s law')
+    p.add_argument('--law', choices=LAW_NAMES, help="override the scenario's law")
     p.add_argument('--duration', type=float, help='override the duration [s]')
     p.add_argument('--rate', type=float, help='override the controller rate [Hz]')
     p.add_argument('--out', type=Path, help='bag directory to create (default: bags/sim_<scenario>_<time>)')
@@ -42,8 +44,14 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument('--batch', type=int, metavar='N', help='simulate N robots at once, vectorised; writes no bag')
     b.add_argument('--k1', type=_range, metavar='LO:HI', help='draw k1 uniformly from [LO, HI] (default: scenario k1)')
     b.add_argument('--k2', type=_range, metavar='LO:HI', help='draw k2 uniformly from [LO, HI] (default: scenario k2)')
-    b.add_argument('--error-spread', type=float, nargs=3, metavar=('DX', 'DY', 'DTH'), default=(0.0, 0.0, 0.0),
-                   help='spread initial errors uniformly by +-DX m, +-DY m, +-DTH rad')
+    b.add_argument(
+        '--error-spread',
+        type=float,
+        nargs=3,
+        metavar=('DX', 'DY', 'DTH'),
+        default=(0.0, 0.0, 0.0),
+        help='spread initial errors uniformly by +-DX m, +-DY m, +-DTH rad',
+    )
     b.add_argument('--seed', type=int, default=0, help='seed of numpy.random.default_rng')
     b.add_argument('--csv', type=Path, help='write one row per robot to this CSV')
     return p
@@ -96,13 +104,19 @@ def run_batch(args: argparse.Namespace, scenario) -> int:
     res = simulate_batch(spec)
     wall = time.perf_counter() - t0
     conv = res.converged
-    print(f'batch of {n} x {scenario.name!r} ({cfg.law}), {res.steps} steps each, in {wall:.2f} s '
-          f'({n * res.steps / wall:,.0f} robot-steps/s)')
-    print(f'  converged (errors < {spec.settle_band} from {spec.settle_from_s:g} s): {conv.sum()} of {n}'
-          f'; non-finite: {(~res.finite).sum()}')
+    print(
+        f'batch of {n} x {scenario.name!r} ({cfg.law}), {res.steps} steps each, in {wall:.2f} s '
+        f'({n * res.steps / wall:,.0f} robot-steps/s)'
+    )
+    print(
+        f'  converged (errors < {spec.settle_band} from {spec.settle_from_s:g} s): {conv.sum()} of {n}'
+        f'; non-finite: {(~res.finite).sum()}'
+    )
     worst = int(np.argmax(np.where(res.finite, res.max_pos_error_after, np.inf)))
-    print(f'  worst robot #{worst}: k1={k1[worst]:.3f} k2={k2[worst]:.3f} '
-          f'max position error after settle {res.max_pos_error_after[worst]:.4f} m')
+    print(
+        f'  worst robot #{worst}: k1={k1[worst]:.3f} k2={k2[worst]:.3f} '
+        f'max position error after settle {res.max_pos_error_after[worst]:.4f} m'
+    )
     if args.csv:
         args.csv.parent.mkdir(parents=True, exist_ok=True)
         np.savetxt(args.csv, res.table(), delimiter=',', header=','.join(BATCH_COLUMNS), comments='', fmt='%.9g')
@@ -129,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
     summary = summarize(result, args.settle_from)
     bag = None
     if not args.no_bag:
-        stamp = datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')
+        stamp = datetime.now(UTC).strftime('%Y%m%dT%H%M%SZ')
         bag = args.out or Path('bags') / f'sim_{scenario.name}_{scenario.controller.law}_{stamp}'
         bag.parent.mkdir(parents=True, exist_ok=True)
         write_bag(result, bag, compress=args.compress)

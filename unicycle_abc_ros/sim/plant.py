@@ -174,7 +174,9 @@ class PlantConfig:
         _integer('noise_seed', self.noise_seed, 0, 2**63 - 1)
 
 
-def plant_config_from_mapping(data: Mapping[str, Any], base: PlantConfig | None = None, where: str = 'plant') -> PlantConfig:
+def plant_config_from_mapping(
+    data: Mapping[str, Any], base: PlantConfig | None = None, where: str = 'plant'
+) -> PlantConfig:
     """A :class:`PlantConfig` from a nested mapping (a YAML ``plant:`` block or ``ros__parameters``).
 
     Keys are the dataclass fields, nested as in the parameter names (``odometry: {rate_hz: 30.0}``
@@ -301,9 +303,11 @@ class BatchPlant:
         self._r_right = self._r * (1.0 + g(lambda c: c.calibration_error.right_radius))
         self._b_true = self._b * (1.0 + g(lambda c: c.calibration_error.separation))
         self._calibrated = np.array([c.calibration_error.zero for c in configs])
-        lims = lambda which: _Limits(*(  # noqa: E731
-            g(lambda c, f=f: getattr(getattr(c, which), f)) for f in _Limits._fields
-        ))
+        lims = lambda which: _Limits(
+            *(  # noqa: E731
+                g(lambda c, f=f: getattr(getattr(c, which), f)) for f in _Limits._fields
+            )
+        )
         self._lin_lim, self._ang_lim = lims('linear_limiter'), lims('angular_limiter')
         self._lin_active = any(c.linear_limiter.active for c in configs)
         self._ang_active = any(c.angular_limiter.active for c in configs)
@@ -565,7 +569,11 @@ class BatchPlant:
         for i in self._noisy:
             if due[i]:
                 nrm = self._rngs[int(i)].standard_normal(3)
-                reading[:3, i] += (self._noise_pos[i] * nrm[0], self._noise_pos[i] * nrm[1], self._noise_head[i] * nrm[2])
+                reading[:3, i] += (
+                    self._noise_pos[i] * nrm[0],
+                    self._noise_pos[i] * nrm[1],
+                    self._noise_head[i] * nrm[2],
+                )
         if not self._all_exact:
             if self._every_step:
                 for acc in (self._acc_lin, self._acc_ang, self._acc_dt):

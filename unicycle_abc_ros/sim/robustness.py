@@ -41,7 +41,7 @@ import numpy as np
 from unicycle_abc_ros.core.limiter import SpeedLimits
 from unicycle_abc_ros.errors import UnicycleAbcError
 from unicycle_abc_ros.sim.batch import BatchSpec, simulate_batch
-from unicycle_abc_ros.sim.plant import CalibrationError, OdometryConfig, PlantConfig
+from unicycle_abc_ros.sim.plant import CalibrationError, PlantConfig
 
 __all__ = [
     'DRIFT_LIMIT',
@@ -370,7 +370,7 @@ def write_figure(path: Path, effects: Sequence[Effect], rows: Sequence[dict], br
     fig, axes = plt.subplots(nrows, cols, figsize=(3.6 * cols, 3.0 * nrows), squeeze=False)
     for ax, e in zip(axes.flat, effects):
         plot_effect(ax, e, rows, breakdowns.get(e.name))
-    for ax in list(axes.flat)[len(effects):]:
+    for ax in list(axes.flat)[len(effects) :]:
         ax.set_visible(False)
     axes.flat[0].legend(fontsize=7)
     fig.suptitle('Paper circle, last 10 s of 40 s; x: broken (adaptive breakdown: red line; dotted: 20 mm band)',
@@ -431,7 +431,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('--out', type=Path, default=Path('docs/robustness'), help='directory for robustness.csv and .md')
     p.add_argument('--figure', type=Path, default=Path('docs/figures/robustness.png'), help='the figure (PNG)')
     p.add_argument('--effects', nargs='+', choices=[e.name for e in EFFECTS], help='only these effects')
-    p.add_argument('--starts', type=int, default=4, help='initial errors per magnitude (the paper\'s, then seeded)')
+    p.add_argument('--starts', type=int, default=4, help="initial errors per magnitude (the paper's, then seeded)")
     p.add_argument('--duration', type=float, default=40.0, help='[s] per run (the steady window is the last 10 s)')
     p.add_argument('--points', type=int, default=None, help='keep this many magnitudes of each grid')
     p.add_argument('--bisect', type=int, default=4, help='halvings of the breakdown bracket (0: the grid only)')
@@ -458,7 +458,11 @@ def run(args: argparse.Namespace) -> int:
     write_figure(args.figure, effects, rows, breakdowns)
     for e in effects:
         b = breakdowns[e.name]
-        where = 'fine over the range' if b['broken'] is None else f'breaks at {b["broken"] * e.scale:.4g} {e.unit} ({b["reason"]})'
+        where = (
+            'fine over the range'
+            if b['broken'] is None
+            else f'breaks at {b["broken"] * e.scale:.4g} {e.unit} ({b["reason"]})'
+        )
         print(f'{e.name}: {where}')
     print(f'wrote {args.out / "robustness.csv"}, {args.out / "robustness.md"}, {args.figure} in {runtime:.0f} s')
     return 0

@@ -153,7 +153,14 @@ def simulate(scenario: Scenario, *, fast_path: bool = True) -> SimResult:
                 timing.accept(name, in_flight[name].popleft()[1], t_ns)
         if timing.stale_reasons(t_ns):  # braking: zero, estimates frozen, as the node does
             err = TrackingError(0.0, 0.0, 0.0)
-            cmd, wheels, law, est, scale, adapted = _ZERO, WheelSpeeds(0.0, 0.0), _ZERO_LAW, controller.estimates, 1.0, 0.0
+            cmd, wheels, law, est, scale, adapted = (
+                _ZERO,
+                WheelSpeeds(0.0, 0.0),
+                _ZERO_LAW,
+                controller.estimates,
+                1.0,
+                0.0,
+            )
             timing_row = (0.0,) * 8
         else:
             used = timing.last(REFERENCE)

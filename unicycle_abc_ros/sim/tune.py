@@ -138,7 +138,9 @@ def effort_limits_of_base(plant: PlantConfig) -> EffortLimits:
     )  # fmt: skip
 
 
-def plant_variations(base: PlantConfig, radius_error: float = 0.01, latency_s: float = 0.02) -> list[tuple[str, PlantConfig]]:
+def plant_variations(
+    base: PlantConfig, radius_error: float = 0.01, latency_s: float = 0.02
+) -> list[tuple[str, PlantConfig]]:
     """The base and perturbed copies: both wheel radii +-``radius_error``, odometry ``latency_s`` later.
 
     A radius error makes odometry drift from the truth by the same amount whatever the gains (the
@@ -150,7 +152,9 @@ def plant_variations(base: PlantConfig, radius_error: float = 0.01, latency_s: f
     if radius_error:
         for sign, label in ((1.0, '+'), (-1.0, '-')):
             c = base.calibration_error
-            err = CalibrationError(c.left_radius + sign * radius_error, c.right_radius + sign * radius_error, c.separation)
+            err = CalibrationError(
+                c.left_radius + sign * radius_error, c.right_radius + sign * radius_error, c.separation
+            )
             out.append((f'radius {label}{radius_error:.0%}', dataclasses.replace(base, calibration_error=err)))
     if latency_s:
         odo = dataclasses.replace(base.odometry, latency=base.odometry.latency + latency_s)
@@ -158,8 +162,9 @@ def plant_variations(base: PlantConfig, radius_error: float = 0.01, latency_s: f
     return out
 
 
-def draw_starts(nominal: Sequence[float], n: int, spread: Sequence[float], rng: np.random.Generator, *,
-                include_nominal: bool = True) -> np.ndarray:
+def draw_starts(
+    nominal: Sequence[float], n: int, spread: Sequence[float], rng: np.random.Generator, *, include_nominal: bool = True
+) -> np.ndarray:
     """``n`` initial errors (x_e [m], y_e [m], theta_e [rad]): the nominal one first (if asked),
     then uniform draws in ``nominal +- spread``."""  # fmt: skip
     nominal = np.asarray(nominal, dtype=float)
@@ -281,7 +286,9 @@ class Search:
     generations: int = 0
     interrupted: bool = False
     stop: str = ''
-    history: list[tuple[int, float, float]] = field(default_factory=list)  # (evaluations, best feasible, generation best penalised)
+    history: list[tuple[int, float, float]] = field(
+        default_factory=list
+    )  # (evaluations, best feasible, generation best penalised)
     wall_s: float = 0.0
 
 
@@ -378,4 +385,3 @@ def start_gains(config: ControllerConfig, names: Sequence[str]) -> np.ndarray:
         'singularity_threshold': config.singularity_threshold,
     }  # fmt: skip
     return np.log10(np.array([values[n] for n in names], dtype=float))
-

@@ -23,7 +23,7 @@ import math
 import shlex
 import sys
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -32,10 +32,10 @@ import numpy as np
 from unicycle_abc_ros.errors import ConfigError, UnicycleAbcError
 from unicycle_abc_ros.sim.scenario import Scenario, base_names, load_base, load_scenario, scenario_names
 from unicycle_abc_ros.sim.tune import (
+    FAIL,
     LAW_GAINS,
     OBJECTIVES,
     PARAMETER_NAMES,
-    FAIL,
     EffortLimits,
     Search,
     TuneProblem,
@@ -96,10 +96,14 @@ _fraction = _option(float, 'a number', lambda v: 0.0 <= v < 0.5, 'in [0, 0.5)')
 def parser() -> argparse.ArgumentParser:
     p = _Parser(prog='tune', description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--scenario', required=True, help=f'scenario ({", ".join(scenario_names())}) or a YAML path')
-    p.add_argument('--base', help=f'base profile ({", ".join(base_names())}) or a YAML path; default: the scenario\'s')
+    p.add_argument('--base', help=f"base profile ({', '.join(base_names())}) or a YAML path; default: the scenario's")
     p.add_argument('--law', choices=tuple(LAW_GAINS), help="law to tune (default: the scenario's, else adaptive)")
-    p.add_argument('--objective', choices=tuple(OBJECTIVES), default='iae_position',
-                   help='per-robot figure, averaged over starts x plants (default iae_position [m s])')
+    p.add_argument(
+        '--objective',
+        choices=tuple(OBJECTIVES),
+        default='iae_position',
+        help='per-robot figure, averaged over starts x plants (default iae_position [m s])',
+    )
     p.add_argument('--budget', type=_count, default=600, help='candidate evaluations (default 600)')
     p.add_argument('--popsize', type=_count, default=12, help='CMA-ES population per generation (default 12)')
     p.add_argument('--sigma0', type=_positive, default=0.3, help='initial step in log10 of the gains (default 0.3)')
@@ -108,14 +112,31 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('--duration', type=_positive, help="override the scenario's duration [s]")
     p.add_argument('--tune-threshold', action='store_true', help='also search singularity_threshold (adaptive)')
     r = p.add_argument_group('robustness')
-    r.add_argument('--starts', type=_count, default=6, help="training starts: the scenario's and draws around it (default 6)")
+    r.add_argument(
+        '--starts', type=_count, default=6, help="training starts: the scenario's and draws around it (default 6)"
+    )
     r.add_argument('--holdout', type=int, default=16, help='held-out starts, scored at the end (default 16; 0: none)')
-    r.add_argument('--start-spread', type=float, nargs=3, metavar=('DX', 'DY', 'DTH'), default=(0.1, 0.1, 0.2),
-                   help='draw starts uniformly in the scenario error +- DX m, DY m, DTH rad (default 0.1 0.1 0.2)')
-    r.add_argument('--radius-error', type=_fraction, default=0.01,
-                   help='plant copies with both wheel radii +- this fraction (default 0.01; 0: none)')
-    r.add_argument('--latency', type=float, default=0.02, help='plant copy with this much more odometry latency [s] (default 0.02; 0: none)')
-    c = p.add_argument_group('effort limits (default: the base profile\'s)')
+    r.add_argument(
+        '--start-spread',
+        type=float,
+        nargs=3,
+        metavar=('DX', 'DY', 'DTH'),
+        default=(0.1, 0.1, 0.2),
+        help='draw starts uniformly in the scenario error +- DX m, DY m, DTH rad (default 0.1 0.1 0.2)',
+    )
+    r.add_argument(
+        '--radius-error',
+        type=_fraction,
+        default=0.01,
+        help='plant copies with both wheel radii +- this fraction (default 0.01; 0: none)',
+    )
+    r.add_argument(
+        '--latency',
+        type=float,
+        default=0.02,
+        help='plant copy with this much more odometry latency [s] (default 0.02; 0: none)',
+    )
+    c = p.add_argument_group("effort limits (default: the base profile's)")
     c.add_argument('--max-linear', type=_positive, help='peak |u1| [m/s]')
     c.add_argument('--max-angular', type=_positive, help='peak |u2| [rad/s]')
     c.add_argument('--max-wheel', type=_positive, help='peak wheel speed [rad/s]')
@@ -212,9 +233,15 @@ def plot_convergence(ax, history: np.ndarray, label: str = '') -> None:
     """Best feasible objective (and each generation's best penalised score) vs evaluations."""
     evals, best, gen = history.T
     ok = np.isfinite(best)
-    line, = ax.plot(evals[ok], best[ok], drawstyle='steps-post', label=f'{label} best feasible'.strip())
-    ax.plot(evals, np.where(gen < FAIL, gen, np.nan), '.', color=line.get_color(), alpha=0.35,
-            label=f'{label} generation best (penalised)'.strip())
+    (line,) = ax.plot(evals[ok], best[ok], drawstyle='steps-post', label=f'{label} best feasible'.strip())
+    ax.plot(
+        evals,
+        np.where(gen < FAIL, gen, np.nan),
+        '.',
+        color=line.get_color(),
+        alpha=0.35,
+        label=f'{label} generation best (penalised)'.strip(),
+    )
     if ok.any():  # penalised scores can be far above: keep the feasible curve readable
         top = float(best[ok].max())
         ax.set_ylim(float(best[ok].min()) - 0.05 * top, 1.5 * top)
@@ -282,8 +309,10 @@ def _margins(peaks: np.ndarray, limits: EffortLimits) -> list[str]:
 def _report(result: TuneResult, summary: dict, command: str) -> str:
     p, s = result.problem, result.search
     lines = [
-        f'# Tuning report: {summary["scenario"]} on base {summary["base"] or "(scenario plant)"}, law {p.law}', '',
-        f'Command: `{command}`', '',
+        f'# Tuning report: {summary["scenario"]} on base {summary["base"] or "(scenario plant)"}, law {p.law}',
+        '',
+        f'Command: `{command}`',
+        '',
         f'- seed {summary["seed"]}, budget {summary["budget"]} evaluations, population {summary["popsize"]}; '
         f'ran {s.evaluations} evaluations in {s.generations} generations; stop: {s.stop}',
         f'- run time: {summary["wall_s"]:.1f} s in total ({s.wall_s:.1f} s searching), on this machine',
@@ -291,7 +320,7 @@ def _report(result: TuneResult, summary: dict, command: str) -> str:
         f'({", ".join(label for label, _ in p.plants)}); constraints: **worst** peak over the same runs',
         '- method: CMA-ES (pycma ask/tell), log10 of the gains within the ros/params.py ranges; constraints by '
         'penalty in the search and by rejection in the result (only feasible candidates are returned)',
-        f'- starts (x_e, y_e, theta_e): the scenario\'s {tuple(round(float(v), 3) for v in p.starts[0])} and '
+        f"- starts (x_e, y_e, theta_e): the scenario's {tuple(round(float(v), 3) for v in p.starts[0])} and "
         f'{len(p.starts) - 1} seeded draws around it; {len(p.holdout)} held-out starts from a separate seeded draw',
         '',
     ]
@@ -304,7 +333,11 @@ def _report(result: TuneResult, summary: dict, command: str) -> str:
     lines += [f'| {PARAMETER_NAMES[n]} | {start[n]:.4g} | **{result.gains[n]:.4g}** |' for n in p.names]
     ho, sho = result.holdout, result.start_holdout
     lines += [
-        '', '## Objective', '', '| set | start gains | tuned gains |', '|---|---|---|',
+        '',
+        '## Objective',
+        '',
+        '| set | start gains | tuned gains |',
+        '|---|---|---|',
         f'| training ({len(p.starts)} starts x {len(p.plants)} plants) | {result.start_scores.objective[0]:.4f} '
         f'{"" if result.start_scores.violation[0] == 0 else "(infeasible)"} | **{s.objective:.4f}** |',
     ]
@@ -315,9 +348,11 @@ def _report(result: TuneResult, summary: dict, command: str) -> str:
     lines.append(f'| nominal start, nominal plant: IAE of true position [m s] | {summary["nominal_start_iae"]:.4f} | '
                  f'**{summary["nominal_iae"]:.4f}** |')  # fmt: skip
     npk = summary['nominal_peaks']
-    lines.append(f'| nominal start, nominal plant: peak \\|u1\\|, \\|u2\\|, wheel | '
-                 f'{summary["nominal_start_peaks"][0]:.3f}, {summary["nominal_start_peaks"][1]:.3f}, '
-                 f'{summary["nominal_start_peaks"][2]:.1f} | {npk[0]:.3f}, {npk[1]:.3f}, {npk[2]:.1f} |')
+    lines.append(
+        f'| nominal start, nominal plant: peak \\|u1\\|, \\|u2\\|, wheel | '
+        f'{summary["nominal_start_peaks"][0]:.3f}, {summary["nominal_start_peaks"][1]:.3f}, '
+        f'{summary["nominal_start_peaks"][2]:.1f} | {npk[0]:.3f}, {npk[1]:.3f}, {npk[2]:.1f} |'
+    )
     lines += ['', '## Constraint margins (limit - peak; worst over the training runs)', '',
               '| peak | tuned | limit | margin |', '|---|---|---|---|', *_margins(s.peaks, p.limits)]  # fmt: skip
     if ho is not None:
@@ -376,7 +411,7 @@ def run(args: argparse.Namespace, command: str = '') -> int:
         'limits': dataclasses.asdict(problem.limits), 'start_gains': problem.gains_of(problem.x0),
         'start_objective': float(result.start_scores.objective[0]), 'gains': result.gains,
         'objective_value': s.objective if result.gains else None,
-        'date': datetime.now(timezone.utc).strftime('%Y-%m-%dT%H:%M:%SZ'),
+        'date': datetime.now(UTC).strftime('%Y-%m-%dT%H:%M:%SZ'),
     }  # fmt: skip
     nominal = dataclasses.replace(problem, plants=problem.plants[:1])
     if result.gains is not None:
