@@ -221,3 +221,43 @@ def test_latency_compensation_removes_the_tracking_error_of_a_late_odometry():
     assert on.true_steady_rms_position[1] == pytest.approx(on.true_steady_rms_position[0], rel=0.2)
     assert on.true_steady_rms_position[1] < 0.002
     assert 0.05 < off.true_steady_rms_position[1] < 0.15
+
+
+def _shipped_scenarios():
+    from unicycle_abc_ros.paths import config_dir
+
+    return sorted(p.stem.removeprefix('scenario_') for p in config_dir().glob('scenario_*.yaml'))
+
+
+@pytest.mark.parametrize('name', _shipped_scenarios())
+def test_a_shipped_scenario_runs_as_a_batch_on_its_own_base_and_timing_equal_to_simulate(name):
+    from unicycle_abc_ros.errors import ConfigError
+    from unicycle_abc_ros.sim.batch import scenario_batch
+
+    sc = load_scenario(name)
+    if dict(sc.reference).get('kind', 'circle') not in ('circle', 'line'):
+        with pytest.raises(ConfigError, match='a batch needs a circle or line reference'):
+            scenario_batch(sc)
+        return
+    res = simulate_batch(scenario_batch(sc, 2))  # two identical robots: each equals the scalar run
+    s = simulate(sc)
+    true = s.true_error()
+    for i in range(2):
+        assert res.final_error[i] == pytest.approx([s['x_e'][-1], s['y_e'][-1], s['theta_e'][-1]], abs=1e-9)
+        assert res.true_final_error[i] == pytest.approx(true[-1], abs=1e-9)  # the base's own odometry
+        assert res.peak_abs_v[i] == pytest.approx(np.max(np.abs(s['v'])), abs=1e-9)
+        assert res.braked_steps[i] == np.sum(s['inputs_fresh'] == 0.0)
+
+
+def test_the_simulate_cli_batch_runs_the_scenarios_base(tmp_path, capsys):
+    # The Burger scenario's base has limits, a motor lag and encoder odometry at its own rate: the
+    # batch's rows must be those of that base, not of the ideal one (its true error differs from odometry's).
+    csv = tmp_path / 'b.csv'
+    args = ['--scenario', 'turtlebot3_burger_circle', '--batch', '2', '--error-spread', '0', '0', '0', '--csv', str(csv)]
+    assert simulate_main(args) == 0
+    capsys.readouterr()
+    rows = np.genfromtxt(csv, delimiter=',', names=True)
+    s = simulate(load_scenario('turtlebot3_burger_circle'))
+    true = s.true_error()
+    assert rows['true_x_e'][0] == pytest.approx(true[-1][0], abs=1e-9)
+    assert rows['true_x_e'][0] != pytest.approx(rows['x_e'][0], abs=1e-6)

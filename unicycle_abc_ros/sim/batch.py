@@ -201,6 +201,46 @@ class BatchResult:
         ])  # fmt: skip
 
 
+def scenario_batch(
+    scenario: Any,
+    n: int = 1,
+    *,
+    k1: np.ndarray | None = None,
+    k2: np.ndarray | None = None,
+    initial_error: np.ndarray | None = None,
+    settle_from_s: float = 8.0,
+) -> BatchSpec:
+    """The batch of ``n`` copies of ``scenario`` (a :class:`~unicycle_abc_ros.sim.scenario.Scenario`):
+    its reference, controller, timing settings and base; ``k1``, ``k2`` and ``initial_error`` (N, 3)
+    per robot where given. Each robot then equals ``simulate(scenario)`` with its own gains and start.
+
+    The batch models a circle or line from an initial error, and no link delay: anything else is
+    refused with the reason (``simulate`` without ``--batch`` runs it).
+    """
+    ref = dict(scenario.reference)
+    kind = ref.get('kind', 'circle')
+    if kind not in ('circle', 'line') or scenario.initial_pose is not None:
+        msg = f'{scenario.name}: a batch needs a circle or line reference and an initial_error (it has {kind!r})'
+        raise ConfigError(msg)
+    t = scenario.timing
+    if t.odom_delay_s or t.reference_delay_s:
+        msg = f'{scenario.name}: a batch does not model link delays (timing.odom_delay_s, timing.reference_delay_s)'
+        raise ConfigError(msg)
+    cfg = scenario.controller
+    e0 = np.tile(np.asarray(scenario.initial_error, dtype=float), (n, 1)) if initial_error is None else initial_error
+    omega_r = 0.0 if kind == 'line' else float(ref.get('omega_r', 0.6))
+    return BatchSpec(
+        np.full(n, cfg.gains.k1) if k1 is None else np.asarray(k1, dtype=float),
+        np.full(n, cfg.gains.k2) if k2 is None else np.asarray(k2, dtype=float),
+        np.asarray(e0, dtype=float), np.full(n, float(ref.get('v_r', 0.5))), np.full(n, omega_r),
+        law=cfg.law, singularity_threshold=cfg.singularity_threshold, rate_hz=scenario.rate_hz,
+        duration_s=scenario.duration_s, settle_from_s=settle_from_s, gamma_omega=cfg.gains.gamma_omega,
+        gamma_v=cfg.gains.gamma_v, estimator=cfg.estimator, kanayama=cfg.kanayama, limits=cfg.limits,
+        geometry=cfg.geometry, plant=scenario.plant, latency_compensation=t.latency_compensation,
+        max_prediction_s=t.max_prediction_s, input_timeout_s=t.input_timeout_s,
+    )  # fmt: skip
+
+
 def _psi(w: np.ndarray, eps: float | np.ndarray, unguarded: bool = False) -> tuple[np.ndarray, np.ndarray]:
     # Vector form of core.laws.safe_inverse (same cubic inside |w| < eps), eps per robot; the
     # caller ignores floating-point errors (simulate_batch runs under np.errstate(all='ignore')).

@@ -72,15 +72,11 @@ def _range(text: str) -> tuple[float, float]:
 def run_batch(args: argparse.Namespace, scenario) -> int:
     import numpy as np
 
-    from unicycle_abc_ros.sim.batch import BATCH_COLUMNS, BatchSpec, simulate_batch
+    from unicycle_abc_ros.sim.batch import BATCH_COLUMNS, scenario_batch, simulate_batch
 
     n = args.batch
     if n < 1:
         msg = f'--batch must be >= 1, got {n}'
-        raise ConfigError(msg)
-    ref = dict(scenario.reference)
-    if ref.get('kind', 'circle') not in ('circle', 'line') or scenario.initial_pose is not None:
-        msg = 'batched mode needs a circle or line reference and an initial_error scenario'
         raise ConfigError(msg)
     rng = np.random.default_rng(args.seed)
     cfg = scenario.controller
@@ -91,15 +87,12 @@ def run_batch(args: argparse.Namespace, scenario) -> int:
     k1 = draw(args.k1, cfg.gains.k1)
     k2 = draw(args.k2, cfg.gains.k2)
     spread = np.asarray(args.error_spread)
+    if scenario.initial_error is None or scenario.initial_pose is not None:
+        msg = 'batched mode needs a circle or line reference and an initial_error scenario'
+        raise ConfigError(msg)
     e0 = np.asarray(scenario.initial_error) + rng.uniform(-1, 1, (n, 3)) * spread
-    omega_r = 0.0 if ref.get('kind') == 'line' else ref.get('omega_r', 0.6)
-    spec = BatchSpec(
-        k1, k2, e0, np.full(n, float(ref.get('v_r', 0.5))), np.full(n, float(omega_r)),
-        law=cfg.law, singularity_threshold=cfg.singularity_threshold, rate_hz=scenario.rate_hz,
-        duration_s=scenario.duration_s, settle_from_s=args.settle_from, gamma_omega=cfg.gains.gamma_omega,
-        gamma_v=cfg.gains.gamma_v, estimator=cfg.estimator, kanayama=cfg.kanayama, limits=cfg.limits,
-        geometry=cfg.geometry,
-    )  # fmt: skip
+    # The scenario's base and timing settings too: one function builds every scenario's batch.
+    spec = scenario_batch(scenario, n, k1=k1, k2=k2, initial_error=e0, settle_from_s=args.settle_from)
     t0 = time.perf_counter()
     res = simulate_batch(spec)
     wall = time.perf_counter() - t0
