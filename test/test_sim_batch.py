@@ -253,7 +253,18 @@ def test_the_simulate_cli_batch_runs_the_scenarios_base(tmp_path, capsys):
     # The Burger scenario's base has limits, a motor lag and encoder odometry at its own rate: the
     # batch's rows must be those of that base, not of the ideal one (its true error differs from odometry's).
     csv = tmp_path / 'b.csv'
-    args = ['--scenario', 'turtlebot3_burger_circle', '--batch', '2', '--error-spread', '0', '0', '0', '--csv', str(csv)]
+    args = [
+        '--scenario',
+        'turtlebot3_burger_circle',
+        '--batch',
+        '2',
+        '--error-spread',
+        '0',
+        '0',
+        '0',
+        '--csv',
+        str(csv),
+    ]
     assert simulate_main(args) == 0
     capsys.readouterr()
     rows = np.genfromtxt(csv, delimiter=',', names=True)
