@@ -7,9 +7,6 @@ the project's Fast DDS profile (loopback UDPv4 + SHM only), so no packet leaves 
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -17,6 +14,7 @@ from pathlib import Path
 
 from unicycle_abc_ros import dds
 from unicycle_abc_ros.dds import DomainLease, acquire_domain_id
+from unicycle_abc_ros.processes import ChildProcess
 
 REPO = Path(__file__).resolve().parents[1]
 DDS_PROFILE = dds.profile_path()
@@ -53,47 +51,11 @@ def executable(name: str) -> str:
     return str(path)
 
 
-class NodeProcess:
-    """A node started as its own process. ``stop()`` ends it by PID: SIGINT, then SIGKILL."""
+class NodeProcess(ChildProcess):
+    """An installed executable of this package started as its own process, ended by PID (SIGINT, then SIGKILL)."""
 
     def __init__(self, name: str, args: list[str], env: dict[str, str], log_dir: Path) -> None:
-        self.name = name
-        self.log_path = log_dir / f'{name}-{time.monotonic_ns()}.log'
-        self._log = self.log_path.open('wb')
-        self.proc = subprocess.Popen(
-            [executable(name), *args],
-            env=env,
-            stdout=self._log,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
-        )
-
-    @property
-    def pid(self) -> int:
-        return self.proc.pid
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def send_signal(self, sig: int) -> None:
-        if self.alive():
-            os.kill(self.proc.pid, sig)
-
-    def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
-        """End the process and return its exit code; escalates to SIGKILL after ``timeout``."""
-        if self.alive():
-            os.kill(self.proc.pid, sig)
-            try:
-                self.proc.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                os.kill(self.proc.pid, signal.SIGKILL)
-                self.proc.wait(timeout=10.0)
-        self._log.close()
-        return self.proc.returncode
-
-    def output(self) -> str:
-        self._log.flush()
-        return self.log_path.read_text(errors='replace')
+        super().__init__(name, [executable(name), *args], env, log_dir / f'{name}-{time.monotonic_ns()}.log')
 
 
 def wait_until(

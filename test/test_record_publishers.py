@@ -10,7 +10,6 @@ from __future__ import annotations
 import os
 import re
 import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -18,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from unicycle_abc_ros.processes import ChildProcess
 from unicycle_abc_ros.ros.recorder_node import PublisherStreams
 
 GID_A, GID_B, GID_C = b'A' * 16, b'B' * 16, b'C' * 16
@@ -288,32 +288,16 @@ _SENT = re.compile(r'^sent (\w+) (\d+)$', re.M)
 _STREAM = re.compile(r'(\S+) \[#\d+, gid [0-9a-f]+\] received (\d+), lost (\d+) of (\d+)')
 
 
-class _Publisher:
+class _Publisher(ChildProcess):
     """A publisher process of this file, ended by PID (SIGINT, SIGKILL after a bound)."""
 
     def __init__(self, domain_id: int, log_dir: Path, tag: str, *args: str) -> None:
         from ros_harness import ros_env
 
-        self.log_path = log_dir / f'publisher-{tag}-{time.monotonic_ns()}.log'
-        self._log = self.log_path.open('wb')
-        self.proc = subprocess.Popen(
-            [sys.executable, __file__, 'publish', tag, *args],
-            env=ros_env(domain_id),
-            stdout=self._log,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
+        log_path = log_dir / f'publisher-{tag}-{time.monotonic_ns()}.log'
+        super().__init__(
+            f'publisher-{tag}', [sys.executable, __file__, 'publish', tag, *args], ros_env(domain_id), log_path
         )
-
-    def stop(self, timeout: float = 10.0) -> int:
-        if self.proc.poll() is None:
-            os.kill(self.proc.pid, signal.SIGINT)
-            try:
-                self.proc.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                os.kill(self.proc.pid, signal.SIGKILL)
-                self.proc.wait(timeout=10.0)
-        self._log.close()
-        return self.proc.returncode
 
     def wait_subscribers(self, n: int, timeout: float = 30.0) -> None:
         """Until its writer has matched ``n`` readers (the recorder's among them): discovery takes up to seconds."""

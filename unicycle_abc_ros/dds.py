@@ -28,17 +28,30 @@ def profile_path() -> Path:
     return config_file('fastdds_localhost.xml')
 
 
-def ros_env(domain_id: int, base: dict[str, str] | None = None, **extra: str) -> dict[str, str]:
-    """An environment for a node process on ``domain_id`` whose DDS traffic stays on this machine."""
+def ros_env(
+    domain_id: int, base: dict[str, str] | None = None, *, keep_user_choices: bool = False, **extra: str
+) -> dict[str, str]:
+    """An environment for a node process on ``domain_id`` whose DDS traffic stays on this machine.
+
+    ``keep_user_choices`` (the demo and the soak, which a user starts): a discovery range, a Fast DDS
+    profile or an RMW that ``base`` (default: this process's environment) already names is kept.
+    """
     env = dict(os.environ if base is None else base)
-    profile = str(profile_path())
+    profile = profile_path()
+    chosen = {
+        'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+        'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp',
+    }
+    if profile.is_file():  # an install without config/ has no profile to point to
+        # Jazzy ships Fast DDS 2.14, which reads only the FASTRTPS_ name of this variable.
+        chosen.update(FASTDDS_DEFAULT_PROFILES_FILE=str(profile), FASTRTPS_DEFAULT_PROFILES_FILE=str(profile))
+    for key, value in chosen.items():
+        if keep_user_choices:
+            env.setdefault(key, value)
+        else:
+            env[key] = value
     env.update(
         ROS_DOMAIN_ID=str(domain_id),
-        ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-        FASTDDS_DEFAULT_PROFILES_FILE=profile,
-        # Jazzy ships Fast DDS 2.14, which reads only the FASTRTPS_ name of this variable.
-        FASTRTPS_DEFAULT_PROFILES_FILE=profile,
-        RMW_IMPLEMENTATION='rmw_fastrtps_cpp',
         PYTHONUNBUFFERED='1',
         # A node started by one of our harnesses ends when that parent dies (see ros.spin_node):
         # an orphan would keep the domain busy, unseen, after the lease on it was released.

@@ -26,6 +26,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from unicycle_abc_ros import contract
 from unicycle_abc_ros.core.controller import ControllerConfig, config_from_dict
+from unicycle_abc_ros.core.geometry import yaw_from_quaternion
 from unicycle_abc_ros.core.types import Pose2D, Twist2D, WheelSpeeds
 from unicycle_abc_ros.errors import BagError, UnicycleAbcError
 
@@ -165,11 +166,6 @@ class BagSummary(NamedTuple):
     @property
     def duration_s(self) -> float:
         return max(0, self.end_ns - self.start_ns) * 1e-9
-
-
-def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
-    """Yaw [rad] about +z of a quaternion, not necessarily normalised (REP 103)."""
-    return math.atan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
 
 
 def _stamp_ns(header) -> int:

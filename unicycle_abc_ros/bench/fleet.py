@@ -270,7 +270,7 @@ def run_fleet(executor: str, robots: int, window_s: float, n_chunks: int, log_ro
         for p in procs.values():
             if p.alive():
                 os.kill(p.pid, signal.SIGINT)
-        codes = {name: p.stop(timeout_s=30.0 if name == 'probe' else 5.0) for name, p in procs.items()}
+        codes = {name: p.stop(timeout=30.0 if name == 'probe' else 5.0) for name, p in procs.items()}
         lease.release()
     if not out.is_file():
         msg = f'fleet bench {executor} N={robots}: the probe saved nothing (exit code {codes["probe"]})'

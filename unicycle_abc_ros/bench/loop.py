@@ -32,11 +32,9 @@ This module doubles as the launcher of those helper processes:
 from __future__ import annotations
 
 import argparse
-import contextlib
 import dataclasses
 import itertools
 import os
-import select
 import signal
 import subprocess
 import sys
@@ -50,6 +48,7 @@ import numpy as np
 from unicycle_abc_ros.bench.stats import Figure, Sample
 from unicycle_abc_ros.dds import acquire_domain_id, ros_env
 from unicycle_abc_ros.paths import config_file
+from unicycle_abc_ros.processes import ChildProcess
 
 __all__ = ['NodeProc', 'bench_loop', 'cpu_seconds', 'executable']
 
@@ -65,12 +64,11 @@ _STOP_TIMEOUT_S = 5.0
 BEAT_HZ = 0.5
 
 
-class NodeProc:
-    """A process started by a benchmark, ended by its PID: SIGINT, then SIGKILL after a bound.
+class NodeProc(ChildProcess):
+    """A process started by a benchmark (:class:`~unicycle_abc_ros.processes.ChildProcess`), logging to
+    ``<log_dir>/<name>.log``; with ``pipe`` its stdout is read here, with ``stdin`` it takes lines."""
 
-    With ``pipe`` its stdout is read here (``wait_line``, ``next_line``); with ``stdin`` it takes
-    lines from ``send``. Everything else it writes goes to ``<log_dir>/<name>.log``.
-    """
+    stop_timeout_s = _STOP_TIMEOUT_S
 
     def __init__(
         self,
@@ -81,84 +79,10 @@ class NodeProc:
         pipe: bool = False,
         stdin: bool = False,
     ) -> None:
-        self.name = name
-        self.log_path = log_dir / f'{name}.log'
-        self._log = self.log_path.open('wb')
-        self.proc = subprocess.Popen(
-            list(argv),
-            env=env,
-            stdin=subprocess.PIPE if stdin else subprocess.DEVNULL,
-            stdout=subprocess.PIPE if pipe else self._log,
-            stderr=self._log,
-            start_new_session=True,
-        )
-        self._buf = b''
-        self._eof = False
-
-    @property
-    def pid(self) -> int:
-        return self.proc.pid
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def _fill(self, deadline: float) -> bool:
-        """Read what stdout has, waiting until ``deadline`` at most; False at end of file."""
-        if self._eof:
-            return False
-        fd = self.proc.stdout.fileno()
-        ready, _, _ = select.select([fd], [], [], max(0.0, min(0.2, deadline - time.monotonic())))
-        if ready:
-            chunk = os.read(fd, 65536)
-            if not chunk:
-                self._eof = True
-                return False
-            self._buf += chunk
-        return True
-
-    def wait_line(self, text: str, timeout_s: float) -> bool:
-        """Wait (bounded) until the process has printed ``text`` on its piped stdout."""
-        deadline = time.monotonic() + timeout_s
-        while text.encode() not in self._buf and time.monotonic() < deadline:
-            if not self._fill(deadline):
-                break
-        return text.encode() in self._buf
-
-    def next_line(self, timeout_s: float) -> str | None:
-        """The next whole line not yet taken from stdout, waiting (bounded) for it; None on timeout or exit."""
-        deadline = time.monotonic() + timeout_s
-        while b'\n' not in self._buf and time.monotonic() < deadline:
-            if not self._fill(deadline):
-                break
-        if b'\n' not in self._buf:
-            return None
-        line, self._buf = self._buf.split(b'\n', 1)
-        return line.decode(errors='replace')
-
-    def send(self, line: str) -> None:
-        self.proc.stdin.write(line.encode() + b'\n')
-        self.proc.stdin.flush()
-
-    def stop(self, timeout_s: float = _STOP_TIMEOUT_S) -> int | None:
-        if self.alive():
-            os.kill(self.proc.pid, signal.SIGINT)
-            try:
-                self.proc.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                os.kill(self.proc.pid, signal.SIGKILL)
-                self.proc.wait(timeout=timeout_s)
-        for stream in (self.proc.stdin, self.proc.stdout):
-            if stream is not None:
-                with contextlib.suppress(OSError):  # a pipe the process already broke
-                    stream.close()
-        self._log.close()
-        return self.proc.returncode
+        super().__init__(name, argv, env, log_dir / f'{name}.log', pipe=pipe, stdin=stdin)
 
     def log_tail(self, n: int = 1500) -> str:
-        try:
-            return self.log_path.read_text(errors='replace')[-n:]
-        except OSError:
-            return ''
+        return self.output()[-n:]
 
 
 def cpu_seconds(pid: int) -> float:
@@ -544,7 +468,7 @@ def run_config(
                 time.sleep(window_s / n_chunks)
             marks.append((time.time_ns(), time.monotonic(), {n: cpu_seconds(p.pid) for n, p in procs.items()},
                           machine_ticks()))  # fmt: skip
-        probe.stop(timeout_s=30.0)  # it decodes and saves on SIGINT
+        probe.stop(timeout=30.0)  # it decodes and saves on SIGINT
     finally:
         for p in procs.values():
             p.stop()

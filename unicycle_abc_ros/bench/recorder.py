@@ -248,7 +248,7 @@ def _record(
                     pub.proc.stop()
             _wait_idle(rec.pid, 30.0)
         finally:
-            rec.stop(timeout_s=30.0)
+            rec.stop(timeout=30.0)
     counts, out.bag_total, out.bag_bytes = _bag_counts(out.bag)
     for (name, step), row in sent.items():
         topics_here = DEFAULT_SET if name == 'default' else (FLOOD,)

@@ -6,7 +6,10 @@ import math
 
 from unicycle_abc_ros.core.types import Pose2D, TrackingError, Twist2D
 
-__all__ = ['error_dynamics', 'robot_pose_from_error', 'tracking_error', 'wrap_angle']
+__all__ = [
+    'error_dynamics', 'quaternion_from_yaw', 'robot_pose_from_error', 'tracking_error', 'wrap_angle',
+    'yaw_from_quaternion',
+]  # fmt: skip
 
 _TWO_PI = 2.0 * math.pi
 
@@ -15,6 +18,17 @@ def wrap_angle(angle: float) -> float:
     """Wrap an angle [rad] to (-pi, pi]."""
     wrapped = math.remainder(angle, _TWO_PI)
     return math.pi if wrapped == -math.pi else wrapped
+
+
+def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
+    """Yaw [rad] about +z of a quaternion, not necessarily normalised (REP 103)."""
+    # Homogeneous form of atan2(2(wz + xy), 1 - 2(y^2 + z^2)): the common scale of q cancels.
+    return math.atan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
+
+
+def quaternion_from_yaw(theta: float) -> tuple[float, float, float, float]:
+    """``(x, y, z, w)`` of a rotation by ``theta`` [rad] about +z."""
+    return 0.0, 0.0, math.sin(0.5 * theta), math.cos(0.5 * theta)
 
 
 def tracking_error(robot: Pose2D, reference: Pose2D) -> TrackingError:

@@ -23,6 +23,7 @@ from std_msgs.msg import Float64MultiArray, String
 
 from unicycle_abc_ros.contract import CONTROLLER_STATE_FIELDS
 from unicycle_abc_ros.core.controller import ControllerConfig, config_to_dict
+from unicycle_abc_ros.core.geometry import quaternion_from_yaw, yaw_from_quaternion
 from unicycle_abc_ros.core.types import Pose2D, Twist2D, WheelSpeeds
 from unicycle_abc_ros.faults import OdomRecord
 
@@ -80,17 +81,6 @@ def time_msg_to_sec(stamp: TimeMsg) -> float:
 def ns_to_time_msg(t_ns: int) -> TimeMsg:
     sec, nanosec = divmod(int(t_ns), _NS)
     return TimeMsg(sec=sec, nanosec=nanosec)
-
-
-def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
-    """Yaw [rad] of a quaternion (not necessarily normalised)."""
-    # Homogeneous form of atan2(2(wz + xy), 1 - 2(y^2 + z^2)): the common scale of q cancels.
-    return math.atan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
-
-
-def quaternion_from_yaw(theta: float) -> tuple[float, float, float, float]:
-    """``(x, y, z, w)`` of a rotation by ``theta`` [rad] about +z."""
-    return 0.0, 0.0, math.sin(0.5 * theta), math.cos(0.5 * theta)
 
 
 def odometry_sample(msg: Odometry) -> OdometrySample | None:

@@ -26,8 +26,6 @@ import argparse
 import math
 import os
 import re
-import signal
-import subprocess
 import sys
 import tempfile
 import time
@@ -35,10 +33,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
 
+from unicycle_abc_ros import processes
 from unicycle_abc_ros.core.geometry import tracking_error
 from unicycle_abc_ros.core.kinematics import integrate_unicycle
 from unicycle_abc_ros.core.types import Pose2D, TrackingError
-from unicycle_abc_ros.dds import EXIT_WITH_PARENT, DomainLease, acquire_domain_id
+from unicycle_abc_ros.dds import DomainLease, acquire_domain_id, ros_env
 from unicycle_abc_ros.errors import UnicycleAbcError
 from unicycle_abc_ros.shutdown import quiet_signals, stop_requested
 
@@ -96,21 +95,9 @@ def dds_profile() -> Path | None:
 
 
 def child_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:
-    """The environment for node processes: this domain, localhost discovery, the loopback profile.
-
-    Discovery range and profile are set only where the caller has not chosen their own.
-    """
-    env = dict(os.environ if base is None else base)
-    env['ROS_DOMAIN_ID'] = str(domain_id)
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    profile = dds_profile()
-    if profile is not None:
-        # Fast DDS 3.x reads FASTDDS_*, Jazzy's Fast DDS 2.14 only FASTRTPS_*: set both.
-        for key in _PROFILE_VARIABLES:
-            env.setdefault(key, str(profile))
-    env['PYTHONUNBUFFERED'] = '1'
-    env[EXIT_WITH_PARENT] = '1'  # a killed demo (or soak) leaves no node running
-    return env
+    """The environment for node processes (:func:`unicycle_abc_ros.dds.ros_env`): this domain,
+    localhost discovery, the loopback profile, each unless the user has chosen their own."""
+    return ros_env(domain_id, base, keep_user_choices=True)
 
 
 def find_executable(name: str) -> list[str]:
@@ -147,38 +134,13 @@ class ProcessSpec:
     loop_readers: int = 0
 
 
-class ChildProcess:
-    """A started node process, ended by PID: SIGINT first, SIGKILL after ``timeout``."""
+class ChildProcess(processes.ChildProcess):
+    """The node process of ``spec``, logging to ``<log_dir>/<name>.log``, ended by PID (SIGINT, then SIGKILL)."""
+
+    stop_timeout_s = 5.0
 
     def __init__(self, spec: ProcessSpec, env: dict[str, str], log_dir: Path) -> None:
-        self.name = spec.name
-        self.log_path = log_dir / f'{spec.name}.log'
-        self._log = self.log_path.open('wb')
-        self.proc = subprocess.Popen(
-            [*find_executable(spec.name), *spec.args],
-            env=env,
-            stdout=self._log,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,  # a Ctrl-C in the terminal reaches only the demo, which ends us
-        )
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def stop(self, timeout: float = 5.0) -> int:
-        if self.alive():
-            os.kill(self.proc.pid, signal.SIGINT)
-            try:
-                self.proc.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                os.kill(self.proc.pid, signal.SIGKILL)
-                self.proc.wait(timeout=timeout)
-        self._log.close()
-        return self.proc.returncode
-
-    def tail(self, lines: int = 15) -> str:
-        self._log.flush()
-        return '\n'.join(self.log_path.read_text(errors='replace').splitlines()[-lines:])
+        super().__init__(spec.name, [*find_executable(spec.name), *spec.args], env, log_dir / f'{spec.name}.log')
 
 
 def extra_processes(args: argparse.Namespace) -> list[ProcessSpec]:
