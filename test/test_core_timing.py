@@ -153,9 +153,11 @@ def test_the_odom_trigger_remembers_the_last_tracking_step_and_forgets_it_on_a_b
     tm = _fed(TimingConfig(trigger='odom'), T0, T0, T0)
     tm.sent(T0, Twist2D(0.5, 0.0), tracking=True)
     tm.accept('odom', InputSample(Pose2D(0, 0, 0), Twist2D(0.5, 0.0), T0 + 40 * MS), T0 + 41 * MS)
-    assert tm.step_dt() == pytest.approx(0.040)
+    assert tm.previous_odom_ns == T0
+    assert step_dt(tm.config, tm.previous_odom_ns, tm.last('odom').stamp_ns) == pytest.approx(0.040)
     tm.sent(T0 + 41 * MS, Twist2D(0.0, 0.0), tracking=False)
-    assert tm.step_dt() == 0.01
+    assert tm.previous_odom_ns is None
+    assert step_dt(tm.config, tm.previous_odom_ns, tm.last('odom').stamp_ns) == 0.01
 
 
 def test_the_odom_trigger_steps_at_the_later_of_the_clock_and_the_odometry_stamp():

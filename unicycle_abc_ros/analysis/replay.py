@@ -38,17 +38,15 @@ from typing import NamedTuple
 from unicycle_abc_ros.analysis.align import StampIndex, seconds_to_ns
 from unicycle_abc_ros.analysis.bag_reader import ConfigRecord, StateRecord, TopicNames, open_run, read_configs
 from unicycle_abc_ros.core.controller import TrackingController
-from unicycle_abc_ros.core.geometry import tracking_error
+from unicycle_abc_ros.core.loop import track
 from unicycle_abc_ros.core.timing import (
     CommandHistory,
     InputSample,
     TimingConfig,
-    predict,
-    step_dt,
     timing_from_record,
 )
 from unicycle_abc_ros.core.types import Twist2D
-from unicycle_abc_ros.errors import BagError, SingularityError, UnicycleAbcError
+from unicycle_abc_ros.errors import BagError, UnicycleAbcError
 
 __all__ = ['ReplayResult', 'main', 'parser', 'replay_bag', 'run']
 
@@ -218,16 +216,12 @@ class _Replayer:
             if self._resync:
                 self._restart_from(s.v_hat, s.omega_hat)
             ctl = self.controller
-            carry = ref.twist if ctl.needs_reference_twist else Twist2D(*ctl.estimates)
-            pred = predict(rec.stamp_ns, odom, ref, self.history, carry, self.timing.latency_compensation)
-            error = tracking_error(pred.robot, pred.reference)
-            dt = step_dt(self.timing, self._previous_odom_ns, odom.stamp_ns)
+            # The node's own step (core.loop.track) on the inputs this step used.
+            tracked = track(ctl, self.timing, self.history, rec.stamp_ns, odom, ref, self._previous_odom_ns)
+            dt, step = tracked.dt, tracked.step
             if math.isfinite(s.step_dt) and not warm_up:
                 self.dev_dt = abs(dt - s.step_dt) if math.isnan(self.dev_dt) else max(self.dev_dt, abs(dt - s.step_dt))
-            try:
-                step = ctl.step(error, dt, ref.twist if ctl.needs_reference_twist else None)
-            except SingularityError:
-                step = None  # the node brakes here, and then reports inputs_fresh = 0
+            if step is None:  # singular: the node brakes here, and then reports inputs_fresh = 0
                 self._deviate(self.dev_raw, (math.inf, math.inf))
             if step is not None:
                 expected = step.command
@@ -244,8 +238,7 @@ class _Replayer:
             self.braking += 1
             est = self.controller.estimates
             warm_up = False
-        self.history.add(rec.stamp_ns, expected)
-        self.history.prune(rec.stamp_ns - round(2 * self.timing.input_timeout_s * 1e9))
+        self.history.add(rec.stamp_ns, expected)  # pruned by track(), to the timing model's horizon
         self._previous_odom_ns = odom.stamp_ns if tracked else None
         if warm_up:
             return

@@ -28,6 +28,7 @@ from unicycle_abc_ros.core.laws import (
     LawOutput,
     safe_inverse,
 )
+from unicycle_abc_ros.core.loop import ControlLoop, StepOutcome, Tracked, track
 from unicycle_abc_ros.core.reference import (
     REFERENCE_KINDS,
     CircleReference,
@@ -52,6 +53,7 @@ __all__ = [
     'REFERENCE_KINDS',
     'AdaptiveBacksteppingLaw',
     'CircleReference',
+    'ControlLoop',
     'ControlStep',
     'ControllerConfig',
     'Estimates',
@@ -65,6 +67,8 @@ __all__ = [
     'Pose2D',
     'ReferenceSample',
     'SaturatedTwist',
+    'StepOutcome',
+    'Tracked',
     'TrackingController',
     'TrackingError',
     'Twist2D',
@@ -80,6 +84,7 @@ __all__ = [
     'robot_pose_from_error',
     'safe_inverse',
     'saturate',
+    'track',
     'tracking_error',
     'twist_from_wheels',
     'wheel_speeds',

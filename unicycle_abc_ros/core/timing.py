@@ -231,8 +231,9 @@ class InputTiming:
     """The timing decisions of a controller, fed with stamps and clock readings.
 
     The shell converts messages to :class:`InputSample` and calls, in order: :meth:`observe_clock`
-    on every clock reading, :meth:`accept` per message, and per step :meth:`step_time`,
-    :meth:`stale_reasons`, then :meth:`predict` (when fresh) and :meth:`sent`.
+    on every clock reading, :meth:`accept` per message, and per step (through
+    :class:`~unicycle_abc_ros.core.loop.ControlLoop`) :meth:`step_time`, :meth:`stale_reasons`, then
+    the step itself when fresh, and :meth:`sent`.
     """
 
     def __init__(self, config: TimingConfig) -> None:
@@ -316,28 +317,10 @@ class InputTiming:
                 reasons.append(f'{name} is delayed (its stamp is {stamp_age_ns * 1e-9:.2f} s old > {limit})')
         return reasons
 
-    def _held(self, name: str) -> _Held:
-        held = self._inputs[name]
-        if held is None:  # a caller that skipped stale_reasons()
-            msg = f'no {name} received yet: check stale_reasons() before predicting'
-            raise RuntimeError(msg)
-        return held
-
-    def predict(self, t_ns: int, reference_twist: Twist2D) -> Prediction:
-        """Both inputs at ``t_ns`` (call only when :meth:`stale_reasons` is empty)."""
-        self.commands.prune(t_ns - self._max_age_ns - self._step_ns)
-        return predict(
-            t_ns,
-            self._held(ODOM).sample,
-            self._held(REFERENCE).sample,
-            self.commands,
-            reference_twist,
-            self.config.latency_compensation,
-        )
-
-    def step_dt(self) -> float:
-        """The integration interval of a tracking step now (see :func:`step_dt`)."""
-        return step_dt(self.config, self._previous_odom_ns, self._held(ODOM).sample.stamp_ns)
+    @property
+    def previous_odom_ns(self) -> int | None:
+        """The odometry stamp of the last tracking step; None after a brake (see :func:`step_dt`)."""
+        return self._previous_odom_ns
 
     def sent(self, t_ns: int, twist: Twist2D, tracking: bool) -> None:
         """Note the command published at ``t_ns``; ``tracking`` is false for a brake."""

@@ -76,9 +76,10 @@ from unicycle_abc_ros.contract import (
 from unicycle_abc_ros.core.controller import ControllerConfig, ControlStep, TrackingController
 from unicycle_abc_ros.core.geometry import tracking_error
 from unicycle_abc_ros.core.kinematics import integrate_unicycle, motion_residual
+from unicycle_abc_ros.core.loop import ControlLoop
 from unicycle_abc_ros.core.timing import InputSample, InputTiming, Prediction, timing_record
 from unicycle_abc_ros.core.types import Pose2D, TrackingError, Twist2D, WheelSpeeds
-from unicycle_abc_ros.errors import ConfigError, SingularityError
+from unicycle_abc_ros.errors import ConfigError
 from unicycle_abc_ros.ros import params, spin_node
 from unicycle_abc_ros.ros.conversions import (
     config_msg,
@@ -238,6 +239,7 @@ class ControllerNode(Node):
         self._path_rate_hz = float(values['path_rate_hz'])
         self._warnings = _FaultWarnings(self.get_logger(), float(values['warning_period_s']))
         self._timing = InputTiming(params.timing_config_from_values(values))
+        self._loop = ControlLoop(self._controller, self._timing)  # the control step (core.loop)
         self._trigger = self._timing.config.trigger
         self._read_input_checks(values)
         self._stamped = bool(values['stamped_cmd_vel'])
@@ -416,24 +418,16 @@ class ControllerNode(Node):
 
     def _step(self, now_ns: int) -> None:
         """One control step at the instant the timing model picks (the clock, or a later odom stamp)."""
-        t_ns = self._timing.step_time(now_ns)
+        out = self._loop.step(now_ns)
         self._last_step_wall_ns = self._wall.now().nanoseconds
-        reasons = self._timing.stale_reasons(t_ns)
-        if reasons:
-            self._brake(t_ns, reasons)
+        t_ns = out.t_ns
+        if out.tracked is None:
+            self._brake(t_ns, list(out.reasons))
             return
-        ctl = self._controller
-        reference = self._timing.last(TOPIC_REFERENCE)
-        # The adaptive law carries the reference with its own estimates: v_r, omega_r stay unknown to it.
-        carry = reference.twist if ctl.needs_reference_twist else Twist2D(*ctl.estimates)
-        pred = self._timing.predict(t_ns, carry)
-        error = tracking_error(pred.robot, pred.reference)
-        dt = self._timing.step_dt()
-        try:
-            step = ctl.step(error, dt, reference.twist if ctl.needs_reference_twist else None)
-        except SingularityError as err:
+        error, pred, dt, step, singular = out.tracked
+        if step is None:
             self._counters.singular += 1
-            self._brake(t_ns, [str(err)], error, pred)
+            self._brake(t_ns, [singular], error, pred)
             return
         if not all(math.isfinite(v) for v in (*step.command, *step.wheels)):
             # core.saturate already zeroes a non-finite law output; this guard is the last word.
@@ -449,6 +443,8 @@ class ControllerNode(Node):
         c.ages[TOPIC_ODOM].append(pred.odom_age_s)
         c.ages[TOPIC_REFERENCE].append(pred.reference_age_s)
         # Kept for the path timer: a reference to what the step computed anyway, nothing more.
+        reference = self._timing.last(TOPIC_REFERENCE)
+        carry = reference.twist if self._controller.needs_reference_twist else Twist2D(*step.estimates)
         self._last_prediction = (t_ns, self._timing.last(TOPIC_ODOM), pred, reference, carry)
         self._publish(t_ns, step.command, step.wheels, self._state_values(error, step, pred, dt), tracking=True)
 

@@ -29,6 +29,7 @@ from unicycle_abc_ros import contract
 from unicycle_abc_ros.core.controller import TrackingController, config_to_dict
 from unicycle_abc_ros.core.geometry import tracking_error
 from unicycle_abc_ros.core.kinematics import integrate_unicycle, saturate
+from unicycle_abc_ros.core.loop import ControlLoop
 from unicycle_abc_ros.core.timing import INPUTS, ODOM, REFERENCE, InputSample, InputTiming, timing_record
 from unicycle_abc_ros.core.types import TrackingError, Twist2D, WheelSpeeds
 from unicycle_abc_ros.errors import SingularityError
@@ -127,8 +128,8 @@ def simulate(scenario: Scenario, *, fast_path: bool = True) -> SimResult:
     steps = _steps(scenario)
     reference = scenario.make_reference()
     controller = TrackingController(scenario.controller)
-    give_twist = controller.needs_reference_twist
     timing = InputTiming(scenario.timing.config(dt))
+    loop = ControlLoop(controller, timing)
     delay_ns = {ODOM: _ns(scenario.timing.odom_delay_s), REFERENCE: _ns(scenario.timing.reference_delay_s)}
     in_flight: dict[str, deque] = {ODOM: deque(), REFERENCE: deque()}  # (arrival [ns], InputSample)
     messages: dict[str, list] = {ODOM: [], REFERENCE: []}
@@ -151,7 +152,8 @@ def simulate(scenario: Scenario, *, fast_path: bool = True) -> SimResult:
         for name in INPUTS:
             while in_flight[name] and in_flight[name][0][0] <= t_ns:
                 timing.accept(name, in_flight[name].popleft()[1], t_ns)
-        if timing.stale_reasons(t_ns):  # braking: zero, estimates frozen, as the node does
+        out = loop.step(t_ns)
+        if out.tracked is None:  # braking: zero, estimates frozen, as the node does
             err = TrackingError(0.0, 0.0, 0.0)
             cmd, wheels, law, est, scale, adapted = (
                 _ZERO,
@@ -163,23 +165,18 @@ def simulate(scenario: Scenario, *, fast_path: bool = True) -> SimResult:
             )
             timing_row = (0.0,) * 8
         else:
-            used = timing.last(REFERENCE)
-            carry = used.twist if give_twist else Twist2D(*controller.estimates)
-            pred = timing.predict(t_ns, carry)
-            err = tracking_error(pred.robot, pred.reference)
-            step_dt = timing.step_dt()
-            try:
-                st = controller.step(err, step_dt, used.twist if give_twist else None)
-            except SingularityError as exc:
-                stopped = f't = {t:.2f} s: {exc}'
+            err, pred, step_dt, st, singular = out.tracked
+            if st is None:
+                stopped = f't = {t:.2f} s: {singular}'
                 break
+            used = timing.last(REFERENCE)
             out = st.law
             cmd, wheels, est, scale, adapted = st.command, st.wheels, st.estimates, st.scale, float(st.adapted)
             law = (out.v, out.omega, out.z, out.w_bar, out.phi, *est, out.lyapunov)
             odom_used = timing.last(ODOM)
             timing_row = (1.0, odom_used.stamp_ns * 1e-9, used.stamp_ns * 1e-9, pred.odom_age_s, pred.reference_age_s,
                           pred.odom_shift_m, pred.reference_shift_m, step_dt)  # fmt: skip
-        timing.sent(t_ns, cmd, timing_row[0] == 1.0)
+        loop.sent(t_ns, cmd, timing_row[0] == 1.0)
         if timing_row[0] == 0.0:
             law = (*_ZERO_LAW[:5], *est, 0.0)
         rows.append((t, *plant.pose, *ref.pose, *ref.twist, *err, *cmd, *wheels, *law, scale, adapted, *timing_row))
