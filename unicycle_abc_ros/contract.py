@@ -5,6 +5,8 @@ Names are relative, so that one namespace moves them all.
 
 from __future__ import annotations
 
+from unicycle_abc_ros.core.loop import ControllerState
+
 __all__ = [
     'CHILD_FRAME',
     'CONTROLLER_STATE_FIELDS',
@@ -62,33 +64,9 @@ CHILD_FRAME = 'base_link'
 REFERENCE_CHILD_FRAME = 'reference_link'
 WHEEL_JOINTS = ('wheel_left_joint', 'wheel_right_joint')  # TurtleBot3 names
 
-#: Controller diagnostics, published as a stamped sensor_msgs/JointState whose ``name[i]``
-#: labels ``position[i]``. The order is fixed, so Foxglove plots ``/controller_state.position[2]``
-#: (theta_e), and any reader can look a value up by name. Units: m, rad, m/s, rad/s, 1.
-#: New fields are only ever appended, so that indices stay valid across versions.
-CONTROLLER_STATE_FIELDS = (
-    'x_e',  # [m]
-    'y_e',  # [m]
-    'theta_e',  # [rad]
-    'z',  # [m], x_e - phi
-    'w_bar',  # [rad/s], k1 theta_e + omega_hat
-    'phi',  # [m], virtual control, Eq. 12
-    'v_hat',  # [m/s], estimate used for this command
-    'omega_hat',  # [rad/s], estimate used for this command
-    'lyapunov',  # [1], (theta_e^2 + y_e^2 + z^2) / 2, the part of V the controller can compute
-    'u1_raw',  # [m/s], law output before limits
-    'u2_raw',  # [rad/s], law output before limits
-    'saturation_scale',  # [1], 1 = unsaturated
-    'adapting',  # [1], 1 when the estimates were integrated this step
-    'inputs_fresh',  # [1], 0 while braking on stale or missing input
-    'odom_stamp',  # [s], header stamp of the odom message this step used (0 if none)
-    'reference_stamp',  # [s], header stamp of the reference message this step used (0 if none)
-    'odom_age',  # [s], step instant (the message stamp) minus odom_stamp
-    'reference_age',  # [s], step instant minus reference_stamp
-    'odom_prediction',  # [m], how far latency compensation moved the odom pose to the step instant
-    'reference_prediction',  # [m], the same for the reference pose
-    'step_dt',  # [s], interval the estimates were integrated over (0 while braking)
-)
+#: Controller diagnostics, the field names of :class:`unicycle_abc_ros.core.loop.ControllerState`
+#: (order, units and meaning are declared there, once), published as a stamped sensor_msgs/JointState.
+CONTROLLER_STATE_FIELDS = ControllerState._fields
 
 TOPIC_TYPES = {
     TOPIC_ODOM: 'nav_msgs/msg/Odometry',

@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import math
 import struct
-from collections import namedtuple
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -27,6 +26,7 @@ from rosbags.typesys import Stores, get_typestore
 from unicycle_abc_ros import contract
 from unicycle_abc_ros.core.controller import ControllerConfig, config_from_dict
 from unicycle_abc_ros.core.geometry import yaw_from_quaternion
+from unicycle_abc_ros.core.loop import ControllerState
 from unicycle_abc_ros.core.types import Pose2D, Twist2D, WheelSpeeds
 from unicycle_abc_ros.errors import BagError, UnicycleAbcError
 
@@ -73,7 +73,6 @@ ROLES = {
 
 #: One controller_state sample, by field name (see :data:`contract.CONTROLLER_STATE_FIELDS`
 #: for units). A field missing from a message reads as NaN.
-ControllerState = namedtuple('ControllerState', contract.CONTROLLER_STATE_FIELDS)
 _NAN_STATE = ControllerState(*([math.nan] * len(contract.CONTROLLER_STATE_FIELDS)))
 
 

@@ -14,10 +14,12 @@ recorded inputs of each step and keeps its own command history.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 from unicycle_abc_ros.core.controller import ControlStep, TrackingController
 from unicycle_abc_ros.core.geometry import tracking_error
+from unicycle_abc_ros.core.laws import Estimates
 from unicycle_abc_ros.core.timing import (
     ODOM,
     REFERENCE,
@@ -32,7 +34,80 @@ from unicycle_abc_ros.core.timing import (
 from unicycle_abc_ros.core.types import TrackingError, Twist2D
 from unicycle_abc_ros.errors import SingularityError
 
-__all__ = ['ControlLoop', 'StepOutcome', 'Tracked', 'history_horizon_ns', 'track']
+__all__ = [
+    'ControlLoop',
+    'ControllerState',
+    'StepOutcome',
+    'Tracked',
+    'controller_state',
+    'history_horizon_ns',
+    'track',
+]
+
+
+class ControllerState(NamedTuple):
+    """What one step computed: the ``controller_state`` vector, in the order it is published.
+
+    Published as a stamped ``sensor_msgs/JointState`` whose ``name[i]`` labels ``position[i]``
+    (:data:`unicycle_abc_ros.contract.CONTROLLER_STATE_FIELDS` is this tuple's field names), so
+    Foxglove plots ``/controller_state.position[2]`` (theta_e) and a reader can look a value up by
+    name. New fields are only ever appended, so that indices stay valid across versions.
+    """
+
+    x_e: float = 0.0  # [m]
+    y_e: float = 0.0  # [m]
+    theta_e: float = 0.0  # [rad]
+    z: float = 0.0  # [m], x_e - phi
+    w_bar: float = 0.0  # [rad/s], k1 theta_e + omega_hat
+    phi: float = 0.0  # [m], virtual control, Eq. 12
+    v_hat: float = 0.0  # [m/s], estimate used for this command
+    omega_hat: float = 0.0  # [rad/s], estimate used for this command
+    lyapunov: float = 0.0  # [1], (theta_e^2 + y_e^2 + z^2) / 2, the part of V the controller can compute
+    u1_raw: float = 0.0  # [m/s], law output before limits
+    u2_raw: float = 0.0  # [rad/s], law output before limits
+    saturation_scale: float = 0.0  # [1], 1 = unsaturated
+    adapting: float = 0.0  # [1], 1 when the estimates were integrated this step
+    inputs_fresh: float = 0.0  # [1], 0 while braking on stale or missing input
+    odom_stamp: float = 0.0  # [s], header stamp of the odom message this step used (0 if none)
+    reference_stamp: float = 0.0  # [s], header stamp of the reference message this step used (0 if none)
+    odom_age: float = 0.0  # [s], step instant (the message stamp) minus odom_stamp
+    reference_age: float = 0.0  # [s], step instant minus reference_stamp
+    odom_prediction: float = 0.0  # [m], how far latency compensation moved the odom pose to the step instant
+    reference_prediction: float = 0.0  # [m], the same for the reference pose
+    step_dt: float = 0.0  # [s], interval the estimates were integrated over (0 while braking)
+
+
+def controller_state(
+    estimates: Estimates,
+    error: TrackingError | None = None,
+    step: ControlStep | None = None,
+    prediction: Prediction | None = None,
+    dt: float = 0.0,
+    odom: InputSample | None = None,
+    reference: InputSample | None = None,
+) -> ControllerState:
+    """The state of a step: its error, the law's terms and the timing (each where there is one);
+    ``estimates`` those it used; ``odom``, ``reference`` the newest inputs held. Every value is
+    finite (the raw law output can be inf, and diagnostics are plotted and recorded)."""
+    values: dict[str, float] = {'v_hat': estimates.v_hat, 'omega_hat': estimates.omega_hat, 'step_dt': dt}
+    if error is not None:
+        values.update(x_e=error.x_e, y_e=error.y_e, theta_e=error.theta_e)
+    if step is not None:
+        law = step.law
+        values.update(
+            z=law.z, w_bar=law.w_bar, phi=law.phi, lyapunov=law.lyapunov, u1_raw=law.v, u2_raw=law.omega,
+            saturation_scale=step.scale, adapting=float(step.adapted), inputs_fresh=1.0,
+        )  # fmt: skip
+    if prediction is not None:
+        values.update(
+            odom_age=prediction.odom_age_s, reference_age=prediction.reference_age_s,
+            odom_prediction=prediction.odom_shift_m, reference_prediction=prediction.reference_shift_m,
+        )  # fmt: skip
+    if odom is not None:
+        values['odom_stamp'] = odom.stamp_ns * 1e-9
+    if reference is not None:
+        values['reference_stamp'] = reference.stamp_ns * 1e-9
+    return ControllerState(**{k: (v if math.isfinite(v) else 0.0) for k, v in values.items()})
 
 
 class Tracked(NamedTuple):

@@ -55,7 +55,6 @@ from std_srvs.srv import Trigger
 
 from unicycle_abc_ros.contract import (
     CHILD_FRAME,
-    CONTROLLER_STATE_FIELDS,
     ODOM_FRAME,
     PATH_FUTURE_S,
     PATH_HISTORY_S,
@@ -76,7 +75,7 @@ from unicycle_abc_ros.contract import (
 from unicycle_abc_ros.core.controller import ControllerConfig, ControlStep, TrackingController
 from unicycle_abc_ros.core.geometry import tracking_error
 from unicycle_abc_ros.core.kinematics import integrate_unicycle, motion_residual
-from unicycle_abc_ros.core.loop import ControlLoop
+from unicycle_abc_ros.core.loop import ControllerState, ControlLoop, controller_state
 from unicycle_abc_ros.core.timing import InputSample, InputTiming, Prediction, timing_record
 from unicycle_abc_ros.core.types import Pose2D, TrackingError, Twist2D, WheelSpeeds
 from unicycle_abc_ros.errors import ConfigError
@@ -466,10 +465,10 @@ class ControllerNode(Node):
         self._last_prediction = None
         state = self._state_values(error, None, pred)
         if error is not None:
-            state['inputs_fresh'] = 1.0
+            state = state._replace(inputs_fresh=1.0)
         elif not never:  # stale: show the last error the inputs describe, as they are
             e = tracking_error(odom.pose, reference.pose)
-            state.update(x_e=e.x_e, y_e=e.y_e, theta_e=e.theta_e)
+            state = state._replace(x_e=e.x_e, y_e=e.y_e, theta_e=e.theta_e)
         self._publish(t_ns, _ZERO, _ZERO_WHEELS, state, tracking=False)
 
     def _on_watchdog(self) -> None:
@@ -497,42 +496,12 @@ class ControllerNode(Node):
         step: ControlStep | None,
         pred: Prediction | None = None,
         dt: float = 0.0,
-    ) -> dict[str, float]:
+    ) -> ControllerState:
         est = step.estimates if step is not None else self._controller.estimates
-        values = dict.fromkeys(CONTROLLER_STATE_FIELDS, 0.0)
-        if error is not None:
-            values.update(x_e=error.x_e, y_e=error.y_e, theta_e=error.theta_e)
-        values.update(v_hat=est.v_hat, omega_hat=est.omega_hat)
-        if step is not None:
-            law = step.law
-            values.update(
-                z=law.z,
-                w_bar=law.w_bar,
-                phi=law.phi,
-                lyapunov=law.lyapunov,
-                u1_raw=law.v,
-                u2_raw=law.omega,
-                saturation_scale=step.scale,
-                adapting=float(step.adapted),
-                inputs_fresh=1.0,
-            )
-        if pred is not None:
-            values.update(
-                odom_age=pred.odom_age_s,
-                reference_age=pred.reference_age_s,
-                odom_prediction=pred.odom_shift_m,
-                reference_prediction=pred.reference_shift_m,
-            )
-        values['step_dt'] = dt
         odom, reference = self._timing.last(TOPIC_ODOM), self._timing.last(TOPIC_REFERENCE)
-        if odom is not None:
-            values['odom_stamp'] = odom.stamp_ns * 1e-9
-        if reference is not None:
-            values['reference_stamp'] = reference.stamp_ns * 1e-9
-        # Diagnostics are plotted and recorded; keep them finite too (the raw law output can be inf).
-        return {k: (v if math.isfinite(v) else 0.0) for k, v in values.items()}
+        return controller_state(est, error, step, pred, dt, odom, reference)
 
-    def _publish(self, t_ns: int, cmd: Twist2D, wheels: WheelSpeeds, state: dict[str, float], tracking: bool) -> None:
+    def _publish(self, t_ns: int, cmd: Twist2D, wheels: WheelSpeeds, state: ControllerState, tracking: bool) -> None:
         """Publish one step, stamped ``t_ns``, and note the command for the odometry prediction."""
         self._timing.sent(t_ns, cmd, tracking)
         stamp = ns_to_time_msg(t_ns)

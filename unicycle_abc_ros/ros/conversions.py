@@ -24,6 +24,7 @@ from std_msgs.msg import Float64MultiArray, String
 from unicycle_abc_ros.contract import CONTROLLER_STATE_FIELDS
 from unicycle_abc_ros.core.controller import ControllerConfig, config_to_dict
 from unicycle_abc_ros.core.geometry import quaternion_from_yaw, yaw_from_quaternion
+from unicycle_abc_ros.core.loop import ControllerState
 from unicycle_abc_ros.core.types import Pose2D, Twist2D, WheelSpeeds
 from unicycle_abc_ros.faults import OdomRecord
 
@@ -261,12 +262,16 @@ def float64_array_msg(wheels: WheelSpeeds) -> Float64MultiArray:
     return Float64MultiArray(data=[float(wheels.left), float(wheels.right)])
 
 
-def controller_state_msg(values: Mapping[str, float], stamp: TimeMsg) -> JointState:
-    """The controller's diagnostics: ``name`` = :data:`CONTROLLER_STATE_FIELDS`, ``position`` = values."""
+def controller_state_msg(values: ControllerState | Mapping[str, float], stamp: TimeMsg) -> JointState:
+    """The controller's diagnostics: ``name`` = :data:`CONTROLLER_STATE_FIELDS`, ``position`` = values
+    (a :class:`~unicycle_abc_ros.core.loop.ControllerState`, or a mapping with every field)."""
     msg = JointState()
     msg.header.stamp = stamp
     msg.name = list(CONTROLLER_STATE_FIELDS)
-    msg.position = [float(values[name]) for name in CONTROLLER_STATE_FIELDS]
+    if isinstance(values, ControllerState):
+        msg.position = [float(v) for v in values]
+    else:
+        msg.position = [float(values[name]) for name in CONTROLLER_STATE_FIELDS]
     return msg
 
 
