@@ -23,7 +23,7 @@ from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 PKG_DIR = REPO / 'unicycle_abc_ros'
 BIN = Path(sys.executable).parent
 

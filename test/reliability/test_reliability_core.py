@@ -210,7 +210,7 @@ def _renderer():
     import importlib.util
     from pathlib import Path
 
-    path = Path(__file__).resolve().parents[1] / 'tools' / 'render_reliability.py'
+    path = Path(__file__).resolve().parents[2] / 'tools' / 'render_reliability.py'
     spec = importlib.util.spec_from_file_location('render_reliability', path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

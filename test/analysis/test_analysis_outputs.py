@@ -19,7 +19,7 @@ from unicycle_abc_ros.analysis.figures import FIGURES, plot_error, plot_estimate
 from unicycle_abc_ros.analysis.metrics import RunResult, RunSeries
 from unicycle_abc_ros.core import Pose2D
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SHIPPED = {name: REPO / 'bags' / name for name in ('reference_sim', 'reference_live')}
 
 

@@ -16,7 +16,7 @@ from unicycle_abc_ros import dds
 from unicycle_abc_ros.dds import DomainLease, acquire_domain_id
 from unicycle_abc_ros.processes import ChildProcess
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 DDS_PROFILE = dds.profile_path()
 BIN = Path(sys.executable).parent
 

@@ -17,7 +17,7 @@ from unicycle_abc_ros.errors import ConfigError
 from unicycle_abc_ros.ros import params
 from unicycle_abc_ros.sim.plant import PlantConfig
 
-CONFIG = Path(__file__).resolve().parents[1] / 'config'
+CONFIG = Path(__file__).resolve().parents[2] / 'config'
 
 
 def _flat(obj, prefix=''):

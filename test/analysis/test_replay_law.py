@@ -12,7 +12,7 @@ from unicycle_abc_ros.analysis import replay
 from unicycle_abc_ros.core import ControllerConfig, Limits
 from unicycle_abc_ros.core.types import Pose2D, Twist2D
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 LIVE = REPO / 'bags' / 'reference_live'
 
 

@@ -109,7 +109,7 @@ def test_controller_runs_against_a_played_bag_and_reproduces_its_commands(ros, s
     from unicycle_abc_ros.ros.conversions import controller_state_from_msg
 
     node, ex = ros
-    live = Path(__file__).resolve().parents[1] / 'bags' / 'reference_sim'
+    live = Path(__file__).resolve().parents[2] / 'bags' / 'reference_sim'
     # The first 15 s of the 30 s bag (played at twice the speed): the estimates are within 1 % of
     # the truth by then, and u1 within 0.004 of v_hat (the recorded run).
     played_s = 15.0

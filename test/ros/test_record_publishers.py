@@ -477,7 +477,7 @@ def test_soak_driver_runs_the_loop_checks_the_bag_and_writes_its_section(tmp_pat
 def test_render_reliability_leaves_the_soak_section_alone():
     import importlib.util
 
-    tool = Path(__file__).parents[1] / 'tools/render_reliability.py'
+    tool = Path(__file__).resolve().parents[2] / 'tools/render_reliability.py'
     spec = importlib.util.spec_from_file_location('render_reliability', tool)
     render = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(render)
