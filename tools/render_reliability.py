@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Write the measured table of RELIABILITY.md from the figures a run of the reliability suite wrote.
 
-    RELIABILITY_RESULTS=/tmp/reliability.json .venv/bin/python -m pytest test/test_reliability_*.py
+    RELIABILITY_RESULTS=/tmp/reliability.json .venv/bin/python -m pytest test/reliability/
     .venv/bin/python tools/render_reliability.py /tmp/reliability.json            # rewrites RELIABILITY.md
 
 Each test of the suite records one row (``reliability_harness.record``): the fault, what was
