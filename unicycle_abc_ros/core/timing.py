@@ -200,12 +200,13 @@ def timing_record(config: TimingConfig) -> dict:
 def timing_from_record(record: dict, step_s: float) -> TimingConfig:
     """Inverse of :func:`timing_record`. A record from before these settings existed describes a
     controller that ran uncompensated on a timer."""
+    d = TimingConfig  # the defaults, except compensation (which old controllers did not have)
     return TimingConfig(
         step_s=step_s,
-        input_timeout_s=float(record.get('input_timeout_s', 0.5)),
+        input_timeout_s=float(record.get('input_timeout_s', d.input_timeout_s)),
         latency_compensation=bool(record.get('latency_compensation', False)),
-        max_prediction_s=float(record.get('max_prediction_s', 0.5)),
-        trigger=str(record.get('trigger', 'timer')),
+        max_prediction_s=float(record.get('max_prediction_s', d.max_prediction_s)),
+        trigger=str(record.get('trigger', d.trigger)),
     )
 
 

@@ -38,6 +38,8 @@ from unicycle_abc_ros.core.timing import TimingConfig
 from unicycle_abc_ros.errors import ConfigError
 from unicycle_abc_ros.sim.plant import PlantConfig
 
+_TIMING = TimingConfig()  # the timing defaults, declared once in core.timing
+
 __all__ = [
     'EXECUTORS',
     'ParamSpec',
@@ -320,7 +322,7 @@ def controller_shell_specs() -> list[ParamSpec]:
         ),
         ParamSpec(
             'input_timeout_s',
-            0.5,
+            _TIMING.input_timeout_s,
             'odom or reference older than this on the node clock [s], by receipt or by header stamp, brakes '
             'to zero and freezes adaptation; also the wall-clock time without a control step (a stalled '
             'clock) after which zeros are published. Too short: braking on normal jitter; too long: '
@@ -329,7 +331,7 @@ def controller_shell_specs() -> list[ParamSpec]:
         ),
         ParamSpec(
             'latency_compensation',
-            True,
+            _TIMING.latency_compensation,
             'Compare robot and reference at one instant, the step time: the odom pose is carried from its '
             'stamp by the commands this controller sent since, the reference pose by the estimates (v_hat, '
             "omega_hat; the baseline uses the reference's twist). false: both are used as if current, which "
@@ -338,7 +340,7 @@ def controller_shell_specs() -> list[ParamSpec]:
         ),
         ParamSpec(
             'max_prediction_s',
-            0.5,
+            _TIMING.max_prediction_s,
             'With latency_compensation, an odom or reference stamped longer ago than this [s] is not '
             'predicted but stale: the controller brakes to zero. Capped at input_timeout_s. Too short: '
             'braking on a slow odometry or a late reference; too long: driving on a long dead-reckoning.',
@@ -346,7 +348,7 @@ def controller_shell_specs() -> list[ParamSpec]:
         ),
         ParamSpec(
             'trigger',
-            'timer',
+            _TIMING.trigger,
             'What runs a control step. timer: a timer at rate_hz, dt = 1/rate_hz. odom: each accepted odom '
             'message, publishing at once (no wait for the next tick: lowest latency) and integrating the '
             'estimates over the interval between odometry stamps; the rate_hz timer then only brakes when '

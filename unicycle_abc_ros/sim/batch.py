@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from unicycle_abc_ros.core.laws import adaptive_terms
+from unicycle_abc_ros.core.laws import LAW_NAMES, adaptive_terms
 from unicycle_abc_ros.core.timing import TimingConfig
 from unicycle_abc_ros.core.types import EstimatorConfig, KanayamaGains, Limits, WheelGeometry
 from unicycle_abc_ros.errors import ConfigError
@@ -97,9 +97,10 @@ class BatchSpec:
     ky: float | np.ndarray | None = None  # [1/m^2]
     ktheta: float | np.ndarray | None = None  # [1/m]
     plant: PlantConfig | Sequence[PlantConfig] = field(default_factory=PlantConfig)
-    latency_compensation: bool = True  # carry odometry from its stamp to the step time
-    max_prediction_s: float = 0.5  # [s], with compensation, odometry stamped longer ago is stale
-    input_timeout_s: float = 0.5  # [s], odometry stamped (or received) longer ago is stale
+    # The controller's timing settings, defaults from core.timing.TimingConfig.
+    latency_compensation: bool = TimingConfig.latency_compensation  # carry odometry from its stamp to the step time
+    max_prediction_s: float = TimingConfig.max_prediction_s  # [s], with compensation, older odometry is stale
+    input_timeout_s: float = TimingConfig.input_timeout_s  # [s], odometry stamped (or received) longer ago is stale
     steady_window_s: float = 10.0  # [s], the last window of the steady-state figures
 
     def __post_init__(self) -> None:
@@ -108,7 +109,7 @@ class BatchSpec:
         if any(s != (n,) for s in shapes.values()) or np.shape(self.initial_error) != (n, 3):
             msg = f'batch arrays must all have N = {n} rows, got {shapes} and initial_error {np.shape(self.initial_error)}'
             raise ConfigError(msg)
-        if self.law not in ('adaptive', 'adaptive_unguarded', 'paper_printed', 'kanayama'):
+        if self.law not in LAW_NAMES:
             msg = f'unknown law {self.law!r}'
             raise ConfigError(msg)
         self.gains()  # validates every gain

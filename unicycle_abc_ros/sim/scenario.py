@@ -40,9 +40,10 @@ class ScenarioTiming:
     at ``t + delay``. The controller runs the node's timing model (:mod:`unicycle_abc_ros.core.timing`).
     """
 
-    latency_compensation: bool = True
-    max_prediction_s: float = 0.5  # [s]
-    input_timeout_s: float = 0.5  # [s]
+    # The controller's defaults (core.timing.TimingConfig), not restated.
+    latency_compensation: bool = TimingConfig.latency_compensation
+    max_prediction_s: float = TimingConfig.max_prediction_s  # [s]
+    input_timeout_s: float = TimingConfig.input_timeout_s  # [s]
     odom_delay_s: float = 0.0  # [s], odometry arrives this long after its stamp
     reference_delay_s: float = 0.0  # [s]
 
