@@ -482,6 +482,10 @@ _ROS_FREE = [
     ('unicycle_abc_ros.analysis', True),
     ('unicycle_abc_ros.contract', False),
     ('unicycle_abc_ros.errors', False),
+    ('unicycle_abc_ros.parameters', False),  # the parameter schema: the tuner reads its gain ranges
+    ('unicycle_abc_ros.tuning', False),
+    ('unicycle_abc_ros.processes', False),
+    ('unicycle_abc_ros.dds', False),
 ]
 
 

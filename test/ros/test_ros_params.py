@@ -12,6 +12,7 @@ import yaml
 from rclpy.context import Context
 from rclpy.node import Node
 
+from unicycle_abc_ros import parameters
 from unicycle_abc_ros.core import ControllerConfig, Gains, Limits
 from unicycle_abc_ros.errors import ConfigError
 from unicycle_abc_ros.ros import params
@@ -172,7 +173,7 @@ def test_declaring_a_field_without_description_is_an_error():
         mystery: float = 1.0
 
     with pytest.raises(ConfigError, match="'mystery' has no description"):
-        params._specs_from(params.flatten_defaults(Undocumented), {}, False)
+        parameters._specs_from(parameters.flatten_defaults(Undocumented), {}, False)
 
 
 def test_a_node_declares_exactly_the_generated_parameters(context):

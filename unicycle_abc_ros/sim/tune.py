@@ -2,7 +2,7 @@
 
 The problem (:class:`TuneProblem`): the gains of one law (adaptive: ``k1, k2, gamma_omega,
 gamma_v`` and, on request, ``singularity_threshold``; Kanayama: ``kx, ky, ktheta``), searched as
-``log10`` of the gain inside the ranges that :mod:`unicycle_abc_ros.ros.params` declares, so a
+``log10`` of the gain inside the ranges that :mod:`unicycle_abc_ros.parameters` declares, so a
 tuned value is always one the controller node accepts. A candidate is scored over every training
 start (seeded initial errors: the scenario's own and draws around it) on every plant variation
 (the base profile and perturbed copies of it), all in one :func:`~unicycle_abc_ros.sim.batch.
@@ -80,7 +80,7 @@ __all__ = [
 
 #: Gains searched per law (``singularity_threshold`` is added for the adaptive law on request).
 LAW_GAINS = {'adaptive': ('k1', 'k2', 'gamma_omega', 'gamma_v'), 'kanayama': ('kx', 'ky', 'ktheta')}
-#: Gain -> the controller parameter that carries it (ros/params.py, config/controller.yaml).
+#: Gain -> the controller parameter that carries it (parameters.py, config/controller.yaml).
 PARAMETER_NAMES = {
     'k1': 'gains.k1', 'k2': 'gains.k2', 'gamma_omega': 'gains.gamma_omega', 'gamma_v': 'gains.gamma_v',
     'singularity_threshold': 'singularity_threshold',
@@ -180,7 +180,7 @@ class TuneProblem:
     law: str  # adaptive | kanayama
     names: tuple[str, ...]  # the searched gains, in the order of a candidate vector
     x0: np.ndarray  # log10 of the start gains
-    lower: np.ndarray  # log10 bounds, from ros/params.py ranges
+    lower: np.ndarray  # log10 bounds, from parameters.py ranges
     upper: np.ndarray
     controller: ControllerConfig  # everything not searched (estimator, fixed gains, geometry)
     v_r: float  # [m/s]

@@ -1,7 +1,7 @@
 """The ``tune`` command: gains for a base and a trajectory (CMA-ES over the batched simulator).
 
 The search itself is :mod:`unicycle_abc_ros.sim.tune` (numpy + cma, no ROS). This package is the
-CLI: it reads the gain ranges from :mod:`unicycle_abc_ros.ros.params` (descriptor data only,
+CLI: it reads the gain ranges from :mod:`unicycle_abc_ros.parameters` (descriptor data only,
 no rclpy), and writes the controller parameter file, figures and a report.
 """
 

@@ -146,8 +146,8 @@ def parser() -> argparse.ArgumentParser:
 
 
 def bounds_of(names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """log10 bounds of the gains: the ranges the controller node declares (ros/params.py)."""
-    from unicycle_abc_ros.ros import params
+    """log10 bounds of the gains: the ranges the controller node declares (parameters.py)."""
+    from unicycle_abc_ros import parameters as params
 
     ranges = {s.name: s.range for s in params.controller_specs()}
     lo = np.array([math.log10(ranges[PARAMETER_NAMES[n]][0]) for n in names])
@@ -318,7 +318,7 @@ def _report(result: TuneResult, summary: dict, command: str) -> str:
         f'- run time: {summary["wall_s"]:.1f} s in total ({s.wall_s:.1f} s searching), on this machine',
         f'- objective: {p.objective}, **mean** over {len(p.starts)} training starts x {len(p.plants)} plants '
         f'({", ".join(label for label, _ in p.plants)}); constraints: **worst** peak over the same runs',
-        '- method: CMA-ES (pycma ask/tell), log10 of the gains within the ros/params.py ranges; constraints by '
+        '- method: CMA-ES (pycma ask/tell), log10 of the gains within the parameters.py ranges; constraints by '
         'penalty in the search and by rejection in the result (only feasible candidates are returned)',
         f"- starts (x_e, y_e, theta_e): the scenario's {tuple(round(float(v), 3) for v in p.starts[0])} and "
         f'{len(p.starts) - 1} seeded draws around it; {len(p.holdout)} held-out starts from a separate seeded draw',
