@@ -485,6 +485,7 @@ _ROS_FREE = [
     ('unicycle_abc_ros.parameters', False),  # the parameter schema: the tuner reads its gain ranges
     ('unicycle_abc_ros.tuning', False),
     ('unicycle_abc_ros.processes', False),
+    ('unicycle_abc_ros.recording', False),
     ('unicycle_abc_ros.dds', False),
 ]
 

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from unicycle_abc_ros.processes import ChildProcess
-from unicycle_abc_ros.ros.recorder_node import PublisherStreams
+from unicycle_abc_ros.recording import PublisherStreams
 
 GID_A, GID_B, GID_C = b'A' * 16, b'B' * 16, b'C' * 16
 
