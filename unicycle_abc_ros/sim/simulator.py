@@ -25,11 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-from unicycle_abc_ros import contract
 from unicycle_abc_ros.core.controller import TrackingController, config_to_dict
 from unicycle_abc_ros.core.geometry import tracking_error
 from unicycle_abc_ros.core.kinematics import integrate_unicycle, saturate
-from unicycle_abc_ros.core.loop import ControlLoop
+from unicycle_abc_ros.core.loop import ControllerState, ControlLoop
 from unicycle_abc_ros.core.timing import INPUTS, ODOM, REFERENCE, InputSample, InputTiming, timing_record
 from unicycle_abc_ros.core.types import TrackingError, Twist2D, WheelSpeeds
 from unicycle_abc_ros.errors import SingularityError
@@ -58,7 +57,7 @@ SIGNALS = (
     'odom_prediction', 'reference_prediction', 'step_dt',
 )  # fmt: skip
 _COL = {name: i for i, name in enumerate(SIGNALS)}
-# controller_state field -> SIGNALS column, for the fields the simulator has as signals.
+# ControllerState field -> SIGNALS column, for the fields the simulator has as signals.
 _STATE_COLUMNS = {
     'x_e': 'x_e', 'y_e': 'y_e', 'theta_e': 'theta_e', 'z': 'z', 'w_bar': 'w_bar', 'phi': 'phi',
     'v_hat': 'v_hat', 'omega_hat': 'omega_hat', 'lyapunov': 'lyapunov', 'u1_raw': 'u1_raw',
@@ -366,8 +365,9 @@ def write_bag(result: SimResult, path: Path | str, *, compress: bool = False) ->
                 writer.ground_truth(_ns(g[0]), Pose2D(g[2], g[3], g[4]), Twist2D(g[5], g[6]), log_ns=_ns(g[1]))
             writer.cmd_vel(t_ns, Twist2D(row[c['v']], row[c['omega']]))
             writer.wheel_speeds(t_ns, WheelSpeeds(row[c['wheel_left']], row[c['wheel_right']]))
-            state = {name: row[c[col]] for name, col in _STATE_COLUMNS.items()}
-            writer.controller_state(t_ns, [state[name] for name in contract.CONTROLLER_STATE_FIELDS])
+            # A state field the simulator has no column for is written as its default.
+            state = ControllerState(**{name: float(row[c[col]]) for name, col in _STATE_COLUMNS.items()})
+            writer.controller_state(t_ns, list(state))
         messages_until(2**62)
     finally:
         writer.close()
