@@ -486,6 +486,7 @@ _ROS_FREE = [
     ('unicycle_abc_ros.tuning', False),
     ('unicycle_abc_ros.processes', False),
     ('unicycle_abc_ros.recording', False),
+    ('unicycle_abc_ros.sim.plant_config', False),
     ('unicycle_abc_ros.dds', False),
 ]
 
