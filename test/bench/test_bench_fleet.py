@@ -23,17 +23,15 @@ def test_fleet_section_measures_jitter_and_cpu_of_every_controller_while_each_on
     for n, robots in ((1, '1 robot'), (2, '2 robots')):
         prefix = f'100 Hz, EventsExecutor, {robots}'
         for part in ('period jitter p99, worst controller', 'period jitter p50, median controller',
-                     'CPU per controller (median)', 'machine CPU, all processes'):  # fmt: skip
+                     'CPU per controller (median)', 'CPU of all its processes'):  # fmt: skip
             f = by_name.get(f'{prefix}: {part}')
             assert f is not None, f'no figure {prefix}: {part}'
             # A NaN is a controller that published fewer than 3 commands in the window; 0 % CPU one
             # that never ran: both would mean the measurement measured nothing.
             assert math.isfinite(f.value.median) and f.value.median > 0, f'{f.name}: {f.value}'
             assert f.baseline is not None and math.isfinite(f.baseline.median), f'{f.name}: {f.baseline}'
-            # A 0.6-s window of /proc/stat (10 ms ticks) can hold no busy tick of the bare timer's machine:
-            # a baseline of 0 has no ratio (seen once); any other must give one.
-            if f.baseline.median > 0:
-                assert f.ratio is not None and math.isfinite(f.ratio), f'{f.name}: ratio {f.ratio}'
+            # Every baseline ran a process that used CPU (scheduler time, not ticks): there is a ratio.
+            assert f.baseline.median > 0 and f.ratio is not None and math.isfinite(f.ratio), f'{f.name}: {f.ratio}'
         # Tracking, not braking: the controller brakes to exactly zero while an input is stale or
         # missing, so a non-zero share means it had fresh odom and reference from its own namespace.
         tracking = by_name[f'{prefix}: commands non-zero (tracking), least controller']

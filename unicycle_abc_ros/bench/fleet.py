@@ -19,8 +19,9 @@ nodes publish odom and reference at ``FEED_HZ`` (50 Hz, diff_drive_controller's 
   one. The series of an executor stops at the first N whose **worst** controller's p99 (median over
   chunks) passes 2 ms: each robot needs its own loop on time, so the fleet is as good as its worst.
 * **CPU**: ``utime + stime`` of each controller from ``/proc/<pid>/stat``, in % of one core (median
-  over controllers); the machine's from ``/proc/stat``, in % of all its cores, which includes other
-  people's work on a shared machine (their share is in the summary: "others").
+  over controllers); the fleet's, all its processes in % of all cores. Both from each process's
+  scheduler time (``/proc/<pid>/stat``). ``/proc/stat``'s busy ticks, which miss a 100 Hz load
+  waking between them, give only the others' load on a shared machine (the summary's "others").
 * **Tracking**: the share of commands in the window that are non-zero (the controller brakes to
   exactly zero when an input is stale), for the least of the N controllers.
 
@@ -208,7 +209,7 @@ class FleetWindow:
     recv_jit99: list[list[float]]  # the same p99 from the probe's receive timestamps [ms]
     rate: list[list[float]]  # [controller][chunk] cmd_vel rate [Hz]
     cpu: list[list[float]]  # [controller][chunk] % of one core
-    machine: list[float]  # [chunk] % of all cores, every process on the machine
+    machine: list[float]  # [chunk] % of all cores: the fleet's processes (controllers, feeder, probe)
     helpers_cpu: dict[str, float]  # feeder, probe: % of one core over the window
     foreign_cpu: float  # others' load over the window [% of one core]
     moving: list[float]  # [controller] share of non-zero commands in the window
@@ -280,10 +281,11 @@ def run_fleet(executor: str, robots: int, window_s: float, n_chunks: int, log_ro
     t0, t1 = int(edges[0]), int(edges[-1])
     chunk_cpu = {n: [100.0 * (b[2][n] - a[2][n]) / (b[1] - a[1]) for a, b in itertools.pairwise(marks)]
                  for n in procs}  # fmt: skip
-    machine = []
-    for a, b in itertools.pairwise(marks):
-        (busy0, total0), (busy1, total1) = a[3], b[3]
-        machine.append(100.0 * (busy1 - busy0) / max(1, total1 - total0))
+    # The fleet's own processes in % of the machine, from each one's scheduler time (/proc/<pid>/stat),
+    # not from /proc/stat's busy ticks: a 100 Hz load that wakes between the kernel's ticks is
+    # sampled idle there (0 busy ticks in a 0.6 s window of one robot's fleet, seen in the suite).
+    cores = os.cpu_count() or 1
+    machine = [sum(chunk_cpu[n][k] for n in procs) / cores for k in range(len(marks) - 1)]
     stamp_stats = [_chunk_stats(d[f'r{i}_stamp'], edges, RATE_HZ) for i in range(len(subjects))]
     recv_stats = [_chunk_stats(d[f'r{i}_recv'], edges, RATE_HZ) for i in range(len(subjects))]
     moving = []
@@ -397,7 +399,7 @@ def _figures(windows: dict[int, FleetWindow]) -> list[Figure]:
             row('period jitter p99, median controller', 'jit99', np.median, 'ms'),
             row('period jitter p50, median controller', 'jit50', np.median, 'ms'),
             row('CPU per controller (median)', 'cpu', np.median, '% core'),
-            Figure(f'{name}: machine CPU, all processes', _sample(w.machine, '% machine'), base_name,
+            Figure(f'{name}: CPU of all its processes', _sample(w.machine, '% machine'), base_name,
                    _sample(base.machine, '% machine')),
             Figure(f'{name}: commands non-zero (tracking), least controller',
                    _sample([100.0 * min(w.moving)], '%'), '', None),
@@ -415,11 +417,12 @@ def _summary(
         '',
         f'Load average (1, 5, 15 min) before the section {", ".join(f"{v:.2f}" for v in load_before)}, after '
         f'{", ".join(f"{v:.2f}" for v in load_after)} ({ncpu} cores). This run, medians over the {chunk_s:g}-s chunks '
-        '(N = 0: the bare timer; jitter from header stamps unless said; CPU in % of one core, machine in % of '
-        'all cores; "others": the machine\'s CPU beyond our processes):',
+        '(N = 0: the bare timer; jitter from header stamps unless said; CPU in % of one core, from each '
+        'process\'s scheduler time; "fleet CPU": all its processes in % of all cores; "others": the machine\'s '
+        "CPU beyond our processes, from /proc/stat's ticks, which miss a 100 Hz load that wakes between them):",
         '',
         '| executor | N | p99 jitter, worst [ms] | p99, median controller [ms] | p99 worst, receive stamps [ms] '
-        '| p50, median [ms] | slowest rate [Hz] | CPU per controller | feeder CPU | probe CPU | machine CPU '
+        '| p50, median [ms] | slowest rate [Hz] | CPU per controller | feeder CPU | probe CPU | fleet CPU '
         '| others | least tracking | ≤ 2 ms |',
         '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|',
     ]
