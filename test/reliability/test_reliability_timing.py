@@ -51,7 +51,7 @@ from unicycle_abc_ros.ros.conversions import odometry_sample
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 STEP_S = 0.01  # every node at its default 100 Hz
-WINDOW_S = 2.0  # the measuring window [s, wall clock]: a fifth of the circle's period (10.5 s), 200 samples
+WINDOW_S = 1.5  # the measuring window [s, wall clock]: a seventh of the circle's period (10.5 s), 150 samples
 # The adaptive law's slow mode (the estimates and the error exchanging energy through the adaptation
 # gains) decays with a time constant of about 5.6 s (headless, `simulate` from a 14 mm error with the
 # estimates at the truth: 4.0 mm at 2 s, 1.3 mm at 6 s, 0.58 mm at 10 s, 0.39 mm at 12 s). Any

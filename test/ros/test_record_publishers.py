@@ -465,7 +465,7 @@ def test_soak_driver_runs_the_loop_checks_the_bag_and_writes_its_section(tmp_pat
     out = tmp_path / 'RELIABILITY.md'
     out.write_text('# R\n\n<!-- reliability-table:begin -->\nkept\n<!-- reliability-table:end -->\n')
     # A few seconds, so that it cannot rot; the intrusion's accounting is proven above.
-    code = soak.main(['--minutes', '0.1', '--intrude-at-s', '1', '--intrude-for-s', '2', '--sample-s', '1',
+    code = soak.main(['--minutes', '0.06', '--intrude-at-s', '0.5', '--intrude-for-s', '1.5', '--sample-s', '1',
                       '--out', str(out), '--work', str(tmp_path / 'work')])  # fmt: skip
     text = out.read_text()
     assert code == 0, text

@@ -238,8 +238,9 @@ def test_killed_input_process_brakes_within_the_timeout_and_restart_resumes(spaw
         procs['reference'] = spawn('reference', *_p(min_subscribers=2))
         fresh = lambda: bool(obs.states) and obs.states[-1]['inputs_fresh'] == 1.0  # noqa: E731
         assert watcher.spin_until(fresh, 30.0, alive()), procs['controller'].output()[-2000:]
-        watcher.spin_for(1.5)
-        assert all(c != Twist2D(0.0, 0.0) for _, c in watcher.cmds[-50:])
+        # Tracking before the kill: the last 50 commands (half a second) all non-zero.
+        moving = lambda: len(watcher.cmds) >= 50 and all(c != Twist2D(0.0, 0.0) for _, c in watcher.cmds[-50:])  # noqa: E731
+        assert watcher.spin_until(moving, 10.0, alive()), watcher.cmds[-50:]
 
         procs[victim].send_signal(signal.SIGKILL)
         killed = time.time()  # the controller's stamps read the system clock
@@ -250,9 +251,12 @@ def test_killed_input_process_brakes_within_the_timeout_and_restart_resumes(spaw
         # 0.35 s for the two Python processes and DDS on a busy machine, or, if Fast DDS held the
         # controller's thread around the SIGKILL (RELIABILITY.md), at its first command once free.
         acted_in_time([t for t, _ in stamped], killed, first_zero, timeout_s + 0.35, 'braked')
-        watcher.spin_for(1.0)
-        assert all(c == Twist2D(0.0, 0.0) for ns, (_, c) in zip(watcher.cmd_stamps, watcher.cmds, strict=True)
-                   if ns * 1e-9 > first_zero)  # fmt: skip
+        # And it stays braked: half a second of commands after the first zero, every one zero.
+        after = lambda: [
+            c for ns, (_, c) in zip(watcher.cmd_stamps, watcher.cmds, strict=True) if ns * 1e-9 > first_zero
+        ]  # noqa: E731
+        assert watcher.spin_until(lambda: len(after()) >= 50, 5.0), len(after())
+        assert all(c == Twist2D(0.0, 0.0) for c in after())
         # Reports stale inputs (the watcher's states may lag: Fast DDS can hold a reader around a SIGKILL).
         assert watcher.spin_until(lambda: obs.states[-1]['inputs_fresh'] == 0.0, 5.0)
         frozen = obs.states[-1]['v_hat']

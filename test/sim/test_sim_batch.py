@@ -234,7 +234,7 @@ def test_a_shipped_scenario_runs_as_a_batch_on_its_own_base_and_timing_equal_to_
     from unicycle_abc_ros.errors import ConfigError
     from unicycle_abc_ros.sim.batch import scenario_batch
 
-    sc = load_scenario(name)
+    sc = dataclasses.replace(load_scenario(name), duration_s=10.0)  # long enough for every base effect
     if dict(sc.reference).get('kind', 'circle') not in ('circle', 'line'):
         with pytest.raises(ConfigError, match='a batch needs a circle or line reference'):
             scenario_batch(sc)

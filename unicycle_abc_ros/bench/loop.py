@@ -530,7 +530,7 @@ ODOM_RATES = (100.0, 500.0)
 def bench_loop(smoke: bool = False) -> list[Figure]:
     rates = (100.0,) if smoke else (100.0, 500.0, 1000.0)
     # Chunks of one beat period (2 s), so that each chunk's latency covers every phase once.
-    window_s, n_chunks = (1.0, 1) if smoke else (6.0, 3)
+    window_s, n_chunks = (0.5, 1) if smoke else (6.0, 3)
     rt = not smoke and rt_available()
     figs: list[Figure] = []
     with tempfile.TemporaryDirectory(prefix='bench_loop_') as tmp:

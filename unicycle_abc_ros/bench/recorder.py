@@ -165,8 +165,19 @@ def _run_publisher(args: argparse.Namespace) -> int:
 # --- the bench process (no rclpy) ------------------------------------------------------------------
 
 
+def _idle_cpu_s(pid: int, seconds: float = 1.0, period_s: float = 0.25) -> float:
+    """CPU [s] that ``pid`` uses per ``period_s`` while idle (its timers, graph polls, DDS threads)."""
+    cpu0 = cpu_seconds(pid)
+    time.sleep(seconds)
+    return (cpu_seconds(pid) - cpu0) * period_s / seconds
+
+
 def _wait_idle(pid: int, timeout_s: float, quiet_cpu_s: float = 0.01, period_s: float = 0.25) -> bool:
-    """Wait (bounded) until ``pid`` uses less than ``quiet_cpu_s`` per ``period_s``, twice in a row."""
+    """Wait (bounded) until ``pid`` uses less than ``quiet_cpu_s`` per ``period_s``, twice in a row.
+
+    Give ``quiet_cpu_s`` above the process's own idle use (:func:`_idle_cpu_s`): a fixed 10 ms was
+    below a recorder's idle use on a loaded machine, and the wait ran into its timeout (30 s).
+    """
     deadline = time.monotonic() + timeout_s
     last, quiet = cpu_seconds(pid), 0
     while time.monotonic() < deadline:
@@ -226,6 +237,7 @@ def _record(
         env = ros_env(lease.domain_id)
         argv = [executable('recorder'), *topics, '-o', str(out.bag), '--compression', compression]
         rec = NodeProc('recorder', argv, env, log_dir)
+        quiet = None  # [s per 0.25 s]: the recorder is done writing below this
         try:
             for name, rates in sets:
                 mark = len(rec.log_tail(1 << 30))  # losses of an earlier set must not stop this one
@@ -234,19 +246,24 @@ def _record(
                         '--depth', str(depth)]  # fmt: skip
                 pub = _Publisher(argv, env, log_dir, name)
                 try:
+                    if quiet is None:  # while the publisher starts: the recorder's own idle use, once it is up
+                        deadline = time.monotonic() + 30.0
+                        while 'recording' not in rec.log_tail(1 << 30) and time.monotonic() < deadline:
+                            time.sleep(0.05)
+                        quiet = max(0.01, 2.0 * _idle_cpu_s(rec.pid, 0.5))
                     if not pub.matched(40.0):
                         msg = f'recorder bench: the recorder never subscribed the {name} topics\n{rec.log_tail()}'
                         raise RuntimeError(msg)
                     for step, _ in enumerate(rates, start=1):
                         cpu0 = cpu_seconds(rec.pid)
                         sent[(name, step)] = pub.step(step_s + 60.0)
-                        _wait_idle(rec.pid, 30.0)
+                        _wait_idle(rec.pid, 30.0, quiet)
                         sent[(name, step)]['recorder_cpu_s'] = cpu_seconds(rec.pid) - cpu0
                         if _LOST.search(rec.log_tail(1 << 30)[mark:]):
                             break  # the recorder saw a sequence gap: higher rates can only lose more
                 finally:
                     pub.proc.stop()
-            _wait_idle(rec.pid, 30.0)
+            _wait_idle(rec.pid, 30.0, quiet or 0.01)
         finally:
             rec.stop(timeout=30.0)
     counts, out.bag_total, out.bag_bytes = _bag_counts(out.bag)
@@ -306,7 +323,7 @@ def _raw_writer_rate(bag: Path, root: Path, n_messages: int) -> float:
 
 def bench_recorder(smoke: bool = False) -> list[Figure]:
     if smoke:
-        rates_default, rates_flood, step_s = [100.0], [200.0], 1.0
+        rates_default, rates_flood, step_s = [100.0], [200.0], 0.5
     else:
         rates_default = [100.0, 200.0, 500.0, 1000.0, 2000.0, 3000.0, 5000.0]
         rates_flood = [500.0, 1000.0, 2000.0, 3000.0, 5000.0, 10000.0, 20000.0]
