@@ -30,6 +30,26 @@ def test_replay_of_a_core_closed_loop_deviates_by_zero(tmp_path, capsys):
     assert 'OK: max deviation' in capsys.readouterr().out
 
 
+def test_an_unstamped_command_logged_after_the_next_steps_state_is_still_paired_with_its_own_step(tmp_path):
+    # The recorder can log one step's cmd_vel (a Twist, no stamp) after the next step's
+    # controller_state (seen in a lockstep demo: 8 steps unpaired, 1.4e-2 m/s "deviation"). Each
+    # step takes the command nearest to what replay computed among those logged around its state.
+    bag = write_closed_loop(tmp_path / 'late', steps=300, late_cmd=frozenset({100, 150, 151, 200}))
+    res = replay.replay_bag(bag)
+    assert (res.inputs_missing, res.commands_unpaired) == (0, 0)
+    assert max(*res.max_cmd_deviation, *res.max_estimate_deviation) < 1e-12
+    # After a stall the recorder took nine steps' commands, then their nine states (as seen).
+    bag = write_closed_loop(tmp_path / 'burst', steps=300, burst=range(120, 129))
+    res = replay.replay_bag(bag)
+    assert (res.inputs_missing, res.commands_unpaired) == (0, 0)
+    assert max(*res.max_cmd_deviation, *res.max_estimate_deviation) < 1e-12
+    # A late command that was changed is still found changed (its own is the nearest, 1e-4 off;
+    # a neighbour's differs by a step's change of u1, about 1e-3 here).
+    bag = write_closed_loop(tmp_path / 'late_tampered', steps=300, late_cmd=frozenset({150}), tamper={150: 1e-4})
+    res = replay.replay_bag(bag)
+    assert res.max_cmd_deviation[0] == pytest.approx(1e-4, rel=1e-6) and res.commands_unpaired == 0
+
+
 def test_replay_with_the_newest_reference_instead_of_the_used_one_would_deviate(tmp_path):
     # The same loop, but its controller_state claims the reference of the odom's own instant:
     # replay then feeds a different reference than the one behind the recorded command, and the

@@ -189,7 +189,8 @@ def write_known_run(path: Path, log_clock=None) -> Path:
 def write_closed_loop(path: Path, steps: int = 300, config: ControllerConfig | None = None, *,
                       reference_lag: int = 1, braking_steps: int = 3, tamper: dict | None = None,
                       stamped_cmd: bool = False, claim_lag: int | None = None,
-                      omit_odom: frozenset[int] = frozenset()) -> Path:  # fmt: skip
+                      omit_odom: frozenset[int] = frozenset(),
+                      late_cmd: frozenset[int] = frozenset(), burst: range = range(0)) -> Path:  # fmt: skip
     """A closed loop run through the core controller exactly as the node runs it.
 
     At step k the controller uses the newest odom (stamp t_k) and a reference that is
@@ -197,8 +198,11 @@ def write_closed_loop(path: Path, steps: int = 300, config: ControllerConfig | N
     the first ``braking_steps`` steps have no fresh input and send zero. ``tamper`` maps a step
     to a change of its recorded cmd_vel (to prove that replay notices). ``claim_lag`` (default
     ``reference_lag``) is the lag written into ``reference_stamp``: a different value records a lie.
-    ``omit_odom`` lists steps whose odom message the recorder did not get.
+    ``omit_odom`` lists steps whose odom message the recorder did not get; ``late_cmd`` steps
+    whose (unstamped) cmd_vel the recorder logged after the next step's controller_state; ``burst``
+    steps whose messages the recorder got at once after a stall: every cmd_vel, then every state.
     """
+    held: list[tuple] = []  # the burst's (cmd, state) writes
     claim_lag = reference_lag if claim_lag is None else claim_lag
     config = config or ControllerConfig()
     rate_hz = 100.0
@@ -236,7 +240,16 @@ def write_closed_loop(path: Path, steps: int = 300, config: ControllerConfig | N
         sent = cmd
         if tamper and k in tamper:
             sent = Twist2D(cmd.v + tamper[k], cmd.omega)
-        bag.cmd(step_ns + 50_000, sent, stamp_ns=step_ns)
-        bag.state(step_ns + 60_000, step_ns, **values)
+        if k in burst:
+            held.append(((sent, step_ns), (step_ns, values)))
+            if k == burst[-1]:  # logged at once with the last one's, in the order the stalled recorder took them
+                late_ns = step_ns + 50_000
+                for i, ((c, c_stamp), _) in enumerate(held):
+                    bag.cmd(late_ns + 1_000 * i, c, stamp_ns=c_stamp)
+                for i, (_, (st_stamp, st_values)) in enumerate(held):
+                    bag.state(late_ns + 100_000 + 1_000 * i, st_stamp, **st_values)
+        else:
+            bag.cmd(step_ns + (10_070_000 if k in late_cmd else 50_000), sent, stamp_ns=step_ns)
+            bag.state(step_ns + 60_000, step_ns, **values)
         pose = integrate_unicycle(pose, cmd, dt)
     return bag.close()

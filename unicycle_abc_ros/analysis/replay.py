@@ -48,6 +48,10 @@ from unicycle_abc_ros.core.timing import (
 from unicycle_abc_ros.core.types import Twist2D
 from unicycle_abc_ros.errors import BagError, UnicycleAbcError
 
+#: [ns] of log time around a step's controller_state in which its unstamped cmd_vel is looked for.
+_PAIR_WINDOW_NS = 50_000_000
+_PAIR_EXACT = 1e-9  # [m/s, rad/s], a command this close to the replayed one is taken at once
+
 __all__ = ['ReplayResult', 'main', 'parser', 'replay_bag', 'run']
 
 _ZERO = Twist2D(0.0, 0.0)
@@ -133,7 +137,9 @@ class _Replayer:
         self.odom = StampIndex()
         self.ref = StampIndex()
         self.cmd_by_stamp = StampIndex()
-        self._cmd_since_state: Twist2D | None = None
+        # Unstamped cmd_vel (Twist), in log order: [log_ns, command, taken]; see _pair_unstamped.
+        self._unstamped: deque[list] = deque()
+        self._unstamped_until: int | None = None  # log time of the newest one fed
         self.pending: deque[tuple[StateRecord, Twist2D | None]] = deque()
         self.steps = self.tracking = self.braking = self.missing = self.unpaired = self.changes = 0
         self.cut_off = 0
@@ -150,13 +156,40 @@ class _Replayer:
             if rec.stamp_ns is not None:
                 self.cmd_by_stamp.add(rec.stamp_ns, rec.command)
             else:
-                self._cmd_since_state = rec.command
+                self._unstamped.append([rec.log_ns, rec.command, False])
+                self._unstamped_until = rec.log_ns
         elif role == 'controller_state':
-            # The node publishes cmd_vel, then controller_state, in one callback. A Twist has no
-            # stamp, so a step's command is the last one received since the previous step's state.
-            self.pending.append((rec, self._cmd_since_state))
-            self._cmd_since_state = None
+            self.pending.append((rec, None))
         self._drain(final=False)
+
+    def _pair_unstamped(self, log_ns: int, expected: Twist2D) -> Twist2D | None:
+        """The recorded Twist to compare with the command replay computed for the step whose
+        controller_state was logged at ``log_ns``; None if no command was logged near it.
+
+        The node publishes cmd_vel, then controller_state, in one callback, but a Twist has no stamp,
+        and the recorder can log the two topics of several steps out of order (seen in a lockstep
+        demo: the cmd_vel of nine steps, then their nine states, after a 50 ms stall). So a step
+        takes, of the commands logged within _PAIR_WINDOW_NS of its state and not taken yet, the
+        first equal to the replayed one (within _PAIR_EXACT): its own when replay is right. With
+        none equal, replay is wrong or the command was lost: the nearest is compared, which reports
+        the difference, and is left for the step it belongs to.
+        """
+        q = self._unstamped
+        while q and q[0][0] < log_ns - _PAIR_WINDOW_NS:
+            q.popleft()
+        nearest = None
+        for entry in q:
+            if entry[0] > log_ns + _PAIR_WINDOW_NS:
+                break
+            if entry[2]:
+                continue
+            dev = max(abs(entry[1].v - expected.v), abs(entry[1].omega - expected.omega))
+            if dev <= _PAIR_EXACT:
+                entry[2] = True
+                return entry[1]
+            if nearest is None or dev < nearest[0]:
+                nearest = (dev, entry[1])
+        return None if nearest is None else nearest[1]
 
     def _keys(self, rec: StateRecord) -> tuple[int, int]:
         # simulate stamps its first step at t = 0, which the contract writes as "no stamp": use the step's own.
@@ -167,7 +200,10 @@ class _Replayer:
         odom_ns, ref_ns = self._keys(rec)
         lo, lr, lc = self.odom.latest_key, self.ref.latest_key, self.cmd_by_stamp.latest_key
         stamped_ok = not len(self.cmd_by_stamp) or (lc is not None and lc >= rec.stamp_ns)
-        return lo is not None and lo >= odom_ns and lr is not None and lr >= ref_ns and stamped_ok
+        # Unstamped: every command that may be this step's has been read (see _pair_unstamped).
+        lu = self._unstamped_until
+        unstamped_ok = lu is None or lu >= rec.log_ns + _PAIR_WINDOW_NS
+        return lo is not None and lo >= odom_ns and lr is not None and lr >= ref_ns and stamped_ok and unstamped_ok
 
     def _drain(self, final: bool) -> None:
         while self.pending and (final or self._ready(self.pending[0][0]) or len(self.pending) > 20_000):
@@ -245,6 +281,8 @@ class _Replayer:
         self._deviate(self.dev_est, (est.v_hat - s.v_hat, est.omega_hat - s.omega_hat))
         if len(self.cmd_by_stamp):  # TwistStamped: the node stamps cmd_vel and controller_state alike
             cmd = self.cmd_by_stamp.nearest(rec.stamp_ns, 0)
+        else:
+            cmd = self._pair_unstamped(rec.log_ns, expected)
         if cmd is None:
             self.unpaired += 1
             return
