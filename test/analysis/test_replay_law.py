@@ -43,6 +43,11 @@ def test_an_unstamped_command_logged_after_the_next_steps_state_is_still_paired_
     res = replay.replay_bag(bag)
     assert (res.inputs_missing, res.commands_unpaired) == (0, 0)
     assert max(*res.max_cmd_deviation, *res.max_estimate_deviation) < 1e-12
+    # The recorder stalled 80 ms between one step's command and its state (as seen).
+    bag = write_closed_loop(tmp_path / 'stall', steps=300, stall_at=150)
+    res = replay.replay_bag(bag)
+    assert (res.inputs_missing, res.commands_unpaired) == (0, 0)
+    assert max(*res.max_cmd_deviation, *res.max_estimate_deviation) < 1e-12
     # A late command that was changed is still found changed (its own is the nearest, 1e-4 off;
     # a neighbour's differs by a step's change of u1, about 1e-3 here).
     bag = write_closed_loop(tmp_path / 'late_tampered', steps=300, late_cmd=frozenset({150}), tamper={150: 1e-4})

@@ -190,7 +190,8 @@ def write_closed_loop(path: Path, steps: int = 300, config: ControllerConfig | N
                       reference_lag: int = 1, braking_steps: int = 3, tamper: dict | None = None,
                       stamped_cmd: bool = False, claim_lag: int | None = None,
                       omit_odom: frozenset[int] = frozenset(),
-                      late_cmd: frozenset[int] = frozenset(), burst: range = range(0)) -> Path:  # fmt: skip
+                      late_cmd: frozenset[int] = frozenset(), burst: range = range(0),
+                      stall_at: int | None = None) -> Path:  # fmt: skip
     """A closed loop run through the core controller exactly as the node runs it.
 
     At step k the controller uses the newest odom (stamp t_k) and a reference that is
@@ -201,8 +202,11 @@ def write_closed_loop(path: Path, steps: int = 300, config: ControllerConfig | N
     ``omit_odom`` lists steps whose odom message the recorder did not get; ``late_cmd`` steps
     whose (unstamped) cmd_vel the recorder logged after the next step's controller_state; ``burst``
     steps whose messages the recorder got at once after a stall: every cmd_vel, then every state.
+    ``stall_at``: the recorder stalled for 80 ms between that step's cmd_vel and its state, so the
+    state and everything after it is logged 80 ms late.
     """
     held: list[tuple] = []  # the burst's (cmd, state) writes
+    shift = 0  # [ns], added to every log time from the stall on
     claim_lag = reference_lag if claim_lag is None else claim_lag
     config = config or ControllerConfig()
     rate_hz = 100.0
@@ -218,9 +222,9 @@ def write_closed_loop(path: Path, steps: int = 300, config: ControllerConfig | N
         t_ns = start_ns + 10_000_000 * k
         ref = circle_pose(k * dt)
         refs.append((t_ns, ref))
-        bag.reference(t_ns + 300_000, t_ns, ref, Twist2D(0.5, 0.6))
+        bag.reference(t_ns + 300_000 + shift, t_ns, ref, Twist2D(0.5, 0.6))
         if k not in omit_odom:
-            bag.odom(t_ns + 400_000, t_ns, pose)
+            bag.odom(t_ns + 400_000 + shift, t_ns, pose)
         step_ns = t_ns + 2_000_000
         if k < braking_steps or k < reference_lag:
             cmd = Twist2D(0.0, 0.0)
@@ -249,7 +253,9 @@ def write_closed_loop(path: Path, steps: int = 300, config: ControllerConfig | N
                 for i, (_, (st_stamp, st_values)) in enumerate(held):
                     bag.state(late_ns + 100_000 + 1_000 * i, st_stamp, **st_values)
         else:
-            bag.cmd(step_ns + (10_070_000 if k in late_cmd else 50_000), sent, stamp_ns=step_ns)
-            bag.state(step_ns + 60_000, step_ns, **values)
+            bag.cmd(step_ns + (10_070_000 if k in late_cmd else 50_000) + shift, sent, stamp_ns=step_ns)
+            if k == stall_at:
+                shift = 80_000_000
+            bag.state(step_ns + 60_000 + shift, step_ns, **values)
         pose = integrate_unicycle(pose, cmd, dt)
     return bag.close()

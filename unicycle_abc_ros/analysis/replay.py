@@ -48,8 +48,8 @@ from unicycle_abc_ros.core.timing import (
 from unicycle_abc_ros.core.types import Twist2D
 from unicycle_abc_ros.errors import BagError, UnicycleAbcError
 
-#: [ns] of log time around a step's controller_state in which its unstamped cmd_vel is looked for.
-_PAIR_WINDOW_NS = 50_000_000
+#: Unstamped cmd_vel read before and after a step's controller_state among which its own is looked for.
+_PAIR_SPAN = 16
 _PAIR_EXACT = 1e-9  # [m/s, rad/s], a command this close to the replayed one is taken at once
 
 __all__ = ['ReplayResult', 'main', 'parser', 'replay_bag', 'run']
@@ -137,9 +137,9 @@ class _Replayer:
         self.odom = StampIndex()
         self.ref = StampIndex()
         self.cmd_by_stamp = StampIndex()
-        # Unstamped cmd_vel (Twist), in log order: [log_ns, command, taken]; see _pair_unstamped.
+        # Unstamped cmd_vel (Twist), in reading order: [index, command, taken]; see _pair_unstamped.
         self._unstamped: deque[list] = deque()
-        self._unstamped_until: int | None = None  # log time of the newest one fed
+        self._n_unstamped = 0
         self.pending: deque[tuple[StateRecord, Twist2D | None]] = deque()
         self.steps = self.tracking = self.braking = self.missing = self.unpaired = self.changes = 0
         self.cut_off = 0
@@ -156,40 +156,38 @@ class _Replayer:
             if rec.stamp_ns is not None:
                 self.cmd_by_stamp.add(rec.stamp_ns, rec.command)
             else:
-                self._unstamped.append([rec.log_ns, rec.command, False])
-                self._unstamped_until = rec.log_ns
+                self._unstamped.append([self._n_unstamped, rec.command, False])
+                self._n_unstamped += 1
         elif role == 'controller_state':
-            self.pending.append((rec, None))
+            self.pending.append((rec, self._n_unstamped))  # how many unstamped commands came before it
         self._drain(final=False)
 
-    def _pair_unstamped(self, log_ns: int, expected: Twist2D) -> Twist2D | None:
+    def _pair_unstamped(self, index: int, expected: Twist2D) -> Twist2D | None:
         """The recorded Twist to compare with the command replay computed for the step whose
-        controller_state was logged at ``log_ns``; None if no command was logged near it.
+        controller_state came after the ``index``-th unstamped cmd_vel; None if there is none near.
 
         The node publishes cmd_vel, then controller_state, in one callback, but a Twist has no stamp,
-        and the recorder can log the two topics of several steps out of order (seen in a lockstep
-        demo: the cmd_vel of nine steps, then their nine states, after a 50 ms stall). So a step
-        takes, of the commands logged within _PAIR_WINDOW_NS of its state and not taken yet, the
-        first equal to the replayed one (within _PAIR_EXACT): its own when replay is right. With
-        none equal, replay is wrong or the command was lost: the nearest is compared, which reports
-        the difference, and is left for the step it belongs to.
+        and the recorder can take the two topics of a step far apart (80 ms seen) or those of several
+        steps out of order (nine steps' commands, then their nine states). Each step publishes one of
+        each, so its command is among the _PAIR_SPAN commands read before and after its state: it
+        takes the nearest of those (in reading order) not taken yet that equals the replayed one
+        (within _PAIR_EXACT), its own when replay is right. With none equal, replay is wrong or the
+        command was lost: the nearest in value is compared, which reports the difference, and is left
+        for the step it belongs to.
         """
         q = self._unstamped
-        while q and q[0][0] < log_ns - _PAIR_WINDOW_NS:
+        while q and q[0][0] < index - _PAIR_SPAN:
             q.popleft()
-        nearest = None
-        for entry in q:
-            if entry[0] > log_ns + _PAIR_WINDOW_NS:
-                break
-            if entry[2]:
-                continue
-            dev = max(abs(entry[1].v - expected.v), abs(entry[1].omega - expected.omega))
+        near = [e for e in q if e[0] < index + _PAIR_SPAN and not e[2]]
+        if not near:
+            return None
+        near.sort(key=lambda e: abs(e[0] + 0.5 - index))  # the one just before the state first
+        devs = [max(abs(e[1].v - expected.v), abs(e[1].omega - expected.omega)) for e in near]
+        for e, dev in zip(near, devs, strict=True):
             if dev <= _PAIR_EXACT:
-                entry[2] = True
-                return entry[1]
-            if nearest is None or dev < nearest[0]:
-                nearest = (dev, entry[1])
-        return None if nearest is None else nearest[1]
+                e[2] = True
+                return e[1]
+        return near[min(range(len(near)), key=devs.__getitem__)][1]
 
     def _keys(self, rec: StateRecord) -> tuple[int, int]:
         # simulate stamps its first step at t = 0, which the contract writes as "no stamp": use the step's own.
@@ -200,13 +198,15 @@ class _Replayer:
         odom_ns, ref_ns = self._keys(rec)
         lo, lr, lc = self.odom.latest_key, self.ref.latest_key, self.cmd_by_stamp.latest_key
         stamped_ok = not len(self.cmd_by_stamp) or (lc is not None and lc >= rec.stamp_ns)
-        # Unstamped: every command that may be this step's has been read (see _pair_unstamped).
-        lu = self._unstamped_until
-        unstamped_ok = lu is None or lu >= rec.log_ns + _PAIR_WINDOW_NS
-        return lo is not None and lo >= odom_ns and lr is not None and lr >= ref_ns and stamped_ok and unstamped_ok
+        return lo is not None and lo >= odom_ns and lr is not None and lr >= ref_ns and stamped_ok
 
     def _drain(self, final: bool) -> None:
-        while self.pending and (final or self._ready(self.pending[0][0]) or len(self.pending) > 20_000):
+        def ready(rec: StateRecord, index: int) -> bool:
+            # Unstamped: every command that may be this step's has been read (see _pair_unstamped).
+            unstamped_ok = not self._n_unstamped or self._n_unstamped >= index + _PAIR_SPAN
+            return self._ready(rec) and unstamped_ok
+
+        while self.pending and (final or ready(*self.pending[0]) or len(self.pending) > 20_000):
             self._replay(*self.pending.popleft())
 
     def finish(self) -> None:
@@ -228,7 +228,7 @@ class _Replayer:
         self.controller = TrackingController(dataclasses.replace(self.config, estimator=est))
         self._resync = False
 
-    def _replay(self, rec: StateRecord, cmd: Twist2D | None) -> None:
+    def _replay(self, rec: StateRecord, index: int) -> None:
         self._apply_configs(rec.log_ns)
         self.steps += 1
         if self._first_step_ns is None:
@@ -282,7 +282,7 @@ class _Replayer:
         if len(self.cmd_by_stamp):  # TwistStamped: the node stamps cmd_vel and controller_state alike
             cmd = self.cmd_by_stamp.nearest(rec.stamp_ns, 0)
         else:
-            cmd = self._pair_unstamped(rec.log_ns, expected)
+            cmd = self._pair_unstamped(index, expected)
         if cmd is None:
             self.unpaired += 1
             return
