@@ -261,6 +261,11 @@ def test_long_odom_dropout_brakes_within_the_timeout_and_resumes(loop, request):
 # --- delay and jitter --------------------------------------------------------------------------------
 
 
+#: The controller compares ages in integer ns (stale only beyond input_timeout_s), so an odom exactly
+#: 0.5 s old is used; the ages below are float differences of ~10 s stamps (0.5000000000000018 seen).
+AGE_ROUNDING_S = 1e-9
+
+
 def _stamp_ages_used(mon: Monitor, t0: float, t1: float) -> list[float]:
     """For every tracking step in ``[t0, t1]``: its time minus the stamp of the odom it used [s]."""
     return [s.t - s.values['odom_stamp'] for s in mon.states_between(t0, t1) if s.values['inputs_fresh'] == 1.0]
@@ -279,7 +284,7 @@ def test_odom_delay_and_jitter_below_the_timeout_keep_tracking_within_a_bias(loo
     # Every step in the window used odom at least delay_s old (the fault acted), none older than the
     # timeout, and it never braked.
     ages = _stamp_ages_used(mon, t0 + 0.3, t1 - 0.05)
-    assert delay_s - 1e-6 <= min(ages) and max(ages) <= TIMEOUT_S, (min(ages), max(ages))
+    assert delay_s - 1e-6 <= min(ages) and max(ages) <= TIMEOUT_S + AGE_ROUNDING_S, (min(ages), max(ages))
     assert not [c for c in mon.cmds_between(t0, t1 + 0.3) if zero(c)]
     # Jitter reorders messages; the older ones are rejected, so the stamps used never go back.
     _stamps_used_never_go_back(mon, t0)
@@ -317,7 +322,7 @@ def test_odom_delay_beyond_the_timeout_brakes_and_names_it(loop, request):
         return not t0 <= m.record.stamp_ns * 1e-9 < t0 + duration_s
 
     figures = _brake_figures(mon, [m for m in mon.odom_in if on_time(m)], t0, t0 + duration_s, 'delay')
-    assert max(_stamp_ages_used(mon, t0, mon.now_s())) <= TIMEOUT_S
+    assert max(_stamp_ages_used(mon, t0, mon.now_s())) <= TIMEOUT_S + AGE_ROUNDING_S
     recovered = mon.recover(figures['_after'], ps.alive())
     n = _warned(ps, 'odom is stale', wall0) + _warned(ps, 'odom is delayed', wall0)
     record(
