@@ -213,10 +213,11 @@ class PublisherStreams:
             here = {id(s) for s in present}
             # The orphan's publisher must have been in the graph from its last message until this stream
             # stopped being fed: one that left before cannot have sent it, nor one still sending after.
+            # A leave seen at this stream's last tick was seen after that message: it was still there.
             orphans = [
                 s for s in confirmed
                 if s.born_tick < stream.born_tick and s.fed_tick < stream.born_tick and s.last < stream.first
-                and (id(s) in here or stream.fed_tick < self._left.get(s.gid, -1))
+                and (id(s) in here or stream.fed_tick <= self._left.get(s.gid, -1))
                 and not any(s.fed_tick <= tick < stream.born_tick for tick in self._left.values())
             ]  # fmt: skip
             orphan = max(orphans, key=lambda s: (s.last, s.fed_tick), default=None)

@@ -258,6 +258,26 @@ def test_a_publisher_the_graph_never_showed_then_a_new_one_above_it_is_no_loss()
     assert c.lost == 0
 
 
+def test_a_gap_whose_publishers_left_before_the_graph_was_polled_again_is_still_counted():
+    # CI, stop 22: B lost 2 during A's burst; the recorder polled the graph next only after both had
+    # stopped, in the same tick as B's last message. B was still there when that message came.
+    c = PublisherStreams()
+    c.graph({GID_A: 'a', GID_B: 'b'}, 0.0)
+    t = 0.0
+    for k in range(20):
+        c.observe(1000 + k, t)
+        c.observe(1 + k, t + 0.005)
+        t += 0.02
+    c.graph({GID_A: 'a', GID_B: 'b'}, t)
+    for k in range(30):  # B's 21 and 22 lost; no poll in between
+        c.observe(1020 + k, t)
+        c.observe(23 + k, t + 0.005)
+        t += 0.02
+    c.graph({}, t)
+    c.close(t)
+    assert [(s.gid, s.received, s.lost) for s in c.streams] == [(GID_A, 50, 0), (GID_B, 50, 2)]
+
+
 def test_a_stream_retired_too_early_is_revived_without_a_loss():
     # A slow publisher (every 3 s) and one that leaves: the slow one looks stale and is retired,
     # but its next number still continues it.
