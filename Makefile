@@ -31,8 +31,13 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check .
 	$(PY) -m mypy unicycle_abc_ros/core
 
+# The ROS-free tests on both cores (pytest-xdist), then the ones that start nodes over DDS one at a
+# time, so that no timing figure of theirs is measured beside another test's load. Plain `pytest` runs all.
+PURE_TESTS := test/core test/sim test/analysis
+DDS_TESTS := test/ros test/reliability test/bench
 test: lint
-	$(PY) -m pytest
+	$(PY) -m pytest -n 2 $(PURE_TESTS)
+	$(PY) -m pytest $(DDS_TESTS)
 
 # make bench ONLY=loop (or ONLY="loop recorder"): re-measure those sections, keep the others in BENCHMARKS.md.
 ONLY ?=

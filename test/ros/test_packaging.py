@@ -528,3 +528,18 @@ def test_import_guard_reports_rclpy_added_to_core(tmp_path: Path) -> None:
 
     result = _ros_modules_imported_by_ros_free_layers(tmp_path)
     assert result['report'] == {'unicycle_abc_ros.core': ['rclpy']}
+
+
+def test_make_test_runs_every_test_directory_in_exactly_one_of_its_two_groups():
+    # make test runs the ROS-free directories in parallel, the DDS ones serially: a new test
+    # directory in neither would silently not run.
+    make = (REPO / 'Makefile').read_text()
+    groups = [re.search(rf'^{name} := (.*)$', make, re.M).group(1).split() for name in ('PURE_TESTS', 'DDS_TESTS')]
+    dirs = sorted(f'test/{d.name}' for d in (REPO / 'test').iterdir() if d.is_dir() and any(d.glob('test_*.py')))
+    assert sorted(groups[0] + groups[1]) == dirs
+    assert '-m pytest -n 2 $(PURE_TESTS)' in make and '-m pytest $(DDS_TESTS)' in make
+    # The parallel group starts no node process (the `spawn` fixture), so it cannot load a live loop's timing.
+    for d in groups[0]:
+        for f in (REPO / d).glob('test_*.py'):
+            signatures = re.findall(r'def test_\w+\(([^)]*)\)', f.read_text())
+            assert not any(re.search(r'\bspawn\b', sig) for sig in signatures), f
