@@ -31,13 +31,12 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check .
 	$(PY) -m mypy unicycle_abc_ros/core
 
-# The ROS-free tests on both cores (pytest-xdist), then the ones that start nodes over DDS one at a
-# time, so that no timing figure of theirs is measured beside another test's load. Plain `pytest` runs all.
-PURE_TESTS := test/core test/sim test/analysis
-DDS_TESTS := test/ros test/reliability test/bench
+# The tests that touch no DDS on both cores (pytest-xdist), then those that do (marker `ros`, set on
+# every test with a domain_id: test/harness/dds_guard.py) one at a time, so that no live loop's timing
+# is measured beside another test's load. Plain `pytest` runs all of them serially.
 test: lint
-	$(PY) -m pytest -n 2 $(PURE_TESTS)
-	$(PY) -m pytest $(DDS_TESTS)
+	UNICYCLE_ABC_NO_DDS=1 $(PY) -m pytest -n 2 -m 'not ros'
+	$(PY) -m pytest -m ros
 
 # make bench ONLY=loop (or ONLY="loop recorder"): re-measure those sections, keep the others in BENCHMARKS.md.
 ONLY ?=

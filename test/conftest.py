@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 
 import pytest
+from dds_guard import pytest_collection_modifyitems, pytest_configure  # noqa: F401 - the hooks of make test's split
 from ros_harness import DDS_PROFILE, NodeProcess, next_domain_id, release_domain_id, ros_env
 
 # Set before any test calls rclpy.init(), so in-process participants are loopback/SHM only too.

@@ -6,6 +6,8 @@ import subprocess
 import sys
 import xml.etree.ElementTree as ET
 
+import pytest
+
 from unicycle_abc_ros import dds
 
 NS = {'f': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
@@ -33,6 +35,7 @@ def test_profile_disables_builtin_transports_and_whitelists_only_loopback():
             assert [a.text for a in kinds[t].findall('f:interfaceWhiteList/f:address', NS)] == ['127.0.0.1']
 
 
+@pytest.mark.ros
 def test_a_domain_held_by_another_process_is_not_handed_out():
     with dds.acquire_domain_id() as mine:
         # Another process takes every other id it can; we must then get none of its ids.
@@ -65,6 +68,7 @@ def _fast_dds_errors(profile) -> str:
     return '\n'.join(line for line in (run.stdout + run.stderr).splitlines() if 'XMLPARSER' in line)
 
 
+@pytest.mark.ros
 def test_fast_dds_parses_the_shipped_profile_without_an_error(tmp_path):
     # A profile that Fast DDS rejects is ignored with only a log line, and the node then runs on the
     # builtin transports (every interface): so a parse error is a leak, not a cosmetic problem.

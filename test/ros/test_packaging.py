@@ -530,16 +530,46 @@ def test_import_guard_reports_rclpy_added_to_core(tmp_path: Path) -> None:
     assert result['report'] == {'unicycle_abc_ros.core': ['rclpy']}
 
 
-def test_make_test_runs_every_test_directory_in_exactly_one_of_its_two_groups():
-    # make test runs the ROS-free directories in parallel, the DDS ones serially: a new test
-    # directory in neither would silently not run.
+def test_make_test_runs_the_dds_tests_serially_and_a_dds_test_left_unmarked_fails_in_the_parallel_group(tmp_path):
     make = (REPO / 'Makefile').read_text()
-    groups = [re.search(rf'^{name} := (.*)$', make, re.M).group(1).split() for name in ('PURE_TESTS', 'DDS_TESTS')]
-    dirs = sorted(f'test/{d.name}' for d in (REPO / 'test').iterdir() if d.is_dir() and any(d.glob('test_*.py')))
-    assert sorted(groups[0] + groups[1]) == dirs
-    assert '-m pytest -n 2 $(PURE_TESTS)' in make and '-m pytest $(DDS_TESTS)' in make
-    # The parallel group starts no node process (the `spawn` fixture), so it cannot load a live loop's timing.
-    for d in groups[0]:
-        for f in (REPO / d).glob('test_*.py'):
-            signatures = re.findall(r'def test_\w+\(([^)]*)\)', f.read_text())
-            assert not any(re.search(r'\bspawn\b', sig) for sig in signatures), f
+    assert "UNICYCLE_ABC_NO_DDS=1 $(PY) -m pytest -n 2 -m 'not ros'" in make and '$(PY) -m pytest -m ros' in make
+    (tmp_path / 'test_probe.py').write_text(
+        textwrap.dedent("""
+            import pytest
+            import rclpy
+
+            @pytest.fixture
+            def domain_id():
+                return 1
+
+            def test_asks_for_a_domain(domain_id):  # marked ros at collection: not in this group
+                pass
+
+            def test_starts_rclpy_unmarked():
+                rclpy.init()
+
+            def test_takes_a_domain_unmarked():
+                from unicycle_abc_ros import dds
+                dds.acquire_domain_id()
+
+            def test_pure():
+                assert 1 + 1 == 2
+        """)
+    )
+    env = {**os.environ, 'UNICYCLE_ABC_NO_DDS': '1', 'PYTHONPATH': str(REPO / 'test/harness')}
+    cmd = [
+        sys.executable,
+        '-m',
+        'pytest',
+        '-q',
+        '-p',
+        'no:cacheprovider',
+        '-p',
+        'dds_guard',
+        '-m',
+        'not ros',
+        'test_probe.py',
+    ]
+    out = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120).stdout
+    assert '2 failed, 1 passed, 1 deselected' in out, out
+    assert out.count('is not marked `ros`') >= 2, out
