@@ -82,6 +82,12 @@ MAX_GAP_S = 0.05
 MIN_SAMPLES = 0.5
 #: Two Python processes and DDS on a busy 2-core machine: the slack on top of a wall-clock bound.
 SLACK_S = 0.35
+#: The no-delay rows claim the steady state of an undisturbed loop, 0.5 mm. A stall of the machine
+#: (a brake, a step with stale inputs, a controller step or plant tick later than this) excites the
+#: slow mode as the start does (a fresh-clone run: 6.3 mm RMS), so those rows measure a window with
+#: none in it nor in the START_SETTLE_S before it [s]; each one waited out is reported in the row.
+DISTURBED_GAP_S = 0.05
+UNDISTURBED_TIMEOUT_S = 45.0  # then the machine cannot hold the loop steady, and the row fails [s]
 
 
 class _Raw:
@@ -236,8 +242,11 @@ def _configure(s: _Set, *, odom_delay_s: float, reference_delay_s: float, compen
         s.compensation = compensation
 
 
-def _measure(s: _Set, settle_s: float) -> dict[str, object]:
-    """Wait ``settle_s`` (and until START_SETTLE_S after the set started tracking), then measure over WINDOW_S."""
+def _measure(s: _Set, settle_s: float, brake_ok: bool = False) -> dict[str, object]:
+    """Wait ``settle_s`` (and until START_SETTLE_S after the set started tracking), then measure over WINDOW_S.
+
+    ``brake_ok``: a brake in the window is left to the caller (:func:`_measure_undisturbed`).
+    """
     mon, procs = s.mon, s.ps.alive()
     mon.spin_for(max(settle_s, s.tracking_since + START_SETTLE_S[s.trigger] - mon.now_s()), procs)
     t0 = mon.now_s()
@@ -249,7 +258,7 @@ def _measure(s: _Set, settle_s: float) -> dict[str, object]:
     iae = sum(0.5 * (ea + eb) * (tb - ta) for (ta, ea), (tb, eb) in zip(errors, errors[1:], strict=False))
     states = [st for st in mon.states_between(t0, t1) if st.values['inputs_fresh'] == 1.0]
     assert len(states) >= MIN_SAMPLES * (t1 - t0) / STEP_S, 'the controller did not track throughout the window'
-    assert not [c for c in mon.cmds_between(t0, t1) if zero(c)], 'braked in the window'
+    assert brake_ok or not [c for c in mon.cmds_between(t0, t1) if zero(c)], 'braked in the window'
     odom_age = sorted(st.values['odom_age'] for st in states)
     ref_age = sorted(st.values['reference_age'] for st in states)
     safety = mon.safety(t0, t1)
@@ -266,6 +275,39 @@ def _measure(s: _Set, settle_s: float) -> dict[str, object]:
         'reference_age_max_ms': ref_age[-1] * 1e3,
         'window_s': t1 - t0,
     }
+
+
+def _disturbances(s: _Set, t0: float, t1: float) -> list[float]:
+    """Stamps [s] in ``[t0, t1]`` of what disturbs the loop beyond the timing model (see DISTURBED_GAP_S)."""
+    events = [c.t for c in s.mon.cmds_between(t0, t1) if zero(c)]
+    states = s.mon.states_between(t0, t1)
+    events += [st.t for st in states if st.values['inputs_fresh'] != 1.0]
+    events += [b.t for a, b in zip(states, states[1:], strict=False) if b.t - a.t > DISTURBED_GAP_S]
+    ticks = [o.stamp_ns * 1e-9 for o in list(s.raw.odom) if t0 <= o.stamp_ns * 1e-9 <= t1]
+    events += [b for a, b in zip(ticks, ticks[1:], strict=False) if b - a > DISTURBED_GAP_S]
+    return sorted(events)
+
+
+def _measure_undisturbed(s: _Set, settle_s: float) -> dict[str, object]:
+    """:func:`_measure` over a window with no disturbance in it nor in the START_SETTLE_S before it."""
+    mon, quiet_s = s.mon, START_SETTLE_S[s.trigger]
+    deadline = mon.now_s() + UNDISTURBED_TIMEOUT_S
+    waited: list[float] = []
+    while True:
+        fig = _measure(s, settle_s, brake_ok=True)
+        t1 = mon.now_s()  # the window ended a little before: the quiet time asked for is a little longer
+        events = _disturbances(s, s.tracking_since, t1)
+        last = events[-1] if events else -math.inf
+        if last < t1 - fig['window_s'] - quiet_s:
+            fig['disturbances_waited_out'] = len(waited)
+            return fig
+        waited.append(last)
+        assert last + quiet_s < deadline, (
+            f'disturbed at {[round(t - s.tracking_since, 2) for t in events[-10:]]} s after tracking started '
+            f'(brakes, stale steps or gaps > {DISTURBED_GAP_S:g} s): no undisturbed window within '
+            f'{UNDISTURBED_TIMEOUT_S:g} s'
+        )
+        mon.spin_for(max(0.0, last + quiet_s - settle_s - mon.now_s()), s.ps.alive())
 
 
 def _reported_error_offsets(s: _Set, t0: float, t1: float) -> list[float]:
@@ -392,7 +434,7 @@ def test_no_delay_odom_trigger_tracks_within_half_a_millimetre_and_reports_the_t
 
 def _undelayed(s: _Set, trigger: str, request) -> None:
     _configure(s, odom_delay_s=0.0, reference_delay_s=0.0, compensation=True)
-    fig = _measure(s, SETTLE_ON_S)
+    fig = _measure_undisturbed(s, SETTLE_ON_S)
     t1 = s.mon.now_s() - 2 * STEP_S
     offsets = sorted(_reported_error_offsets(s, t1 - fig['window_s'], t1))
     assert len(offsets) >= MIN_SAMPLES * fig['window_s'] / STEP_S, f'{len(offsets)} steps compared'
