@@ -51,7 +51,7 @@ soak: $(STAMP)
 
 # The robustness study (README, "What will my base do to this controller?"): about a minute.
 robustness: $(STAMP)
-	$(PY) -m unicycle_abc_ros.sim.robustness --out docs/robustness --figure docs/figures/robustness.png
+	$(PY) -m unicycle_abc_ros.cli.robustness --out docs/robustness --figure docs/figures/robustness.png
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache .mypy_cache .ruff_cache

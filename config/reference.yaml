@@ -2,17 +2,18 @@
 #   reference --ros-args --params-file config/reference.yaml
 # t = 0 is the node clock at the first timer tick (with use_sim_time: the first /clock reading;
 # with min_subscribers: the first tick with that many subscribers).
+# Generated from the declarations: python -m unicycle_abc_ros.parameters --write (do not edit).
 /**:
   ros__parameters:
     kind: circle  # circle | line | figure_eight
-    rate_hz: 100.0  # [Hz]
-    min_subscribers: 0  # publish nothing and hold t = 0 until reference has this many subscribers
-    v_r: 0.5  # [m/s], circle and line
-    omega_r: 0.6  # [rad/s], circle (line forces 0)
-    amplitude: 2.0  # [m], figure_eight
-    period: 40.0  # [s], figure_eight
+    rate_hz: 100.0  # [Hz], [0.1, 1000]
+    min_subscribers: 0  # [0, 1000]; publish nothing and hold t = 0 until reference has this many subscribers
+    v_r: 0.5  # [m/s], [-10, 10]; circle and line
+    omega_r: 0.6  # [rad/s], [-10, 10]; circle (line forces 0)
     start:  # start pose in odom
-      x: 0.0  # [m]
-      y: 0.0  # [m]
-      theta: 0.0  # [rad]
-    start_time: 0.0  # [s] after t = 0 during which the reference rests at its start pose
+      x: 0.0  # [m], [-1e6, 1e6]
+      y: 0.0  # [m], [-1e6, 1e6]
+      theta: 0.0  # [rad], [-pi, pi]
+    start_time: 0.0  # [s], [0, 1e6]; after t = 0 during which the reference rests at its start pose
+    amplitude: 2.0  # [m], (0, 1000]; figure_eight
+    period: 40.0  # [s], (0, 1e4]; figure_eight

@@ -15,8 +15,9 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from unicycle_abc_ros.cli.tune import build_problem, parser
 from unicycle_abc_ros.sim.scenario import load_scenario
-from unicycle_abc_ros.tuning.cli import build_problem, check_run, parser, plot_convergence, plot_estimates
+from unicycle_abc_ros.sim.tune_report import check_run, plot_convergence, plot_estimates
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -11,6 +11,7 @@ __all__ = [
     'CHILD_FRAME',
     'CONTROLLER_STATE_FIELDS',
     'DEFAULT_RECORD_TOPICS',
+    'MIN_VARIANCE',
     'ODOM_FRAME',
     'PATH_FUTURE_S',
     'PATH_HISTORY_S',
@@ -27,10 +28,13 @@ __all__ = [
     'TOPIC_REFERENCE_FUTURE',
     'TOPIC_REFERENCE_PATH',
     'TOPIC_ROBOT_PATH',
-    'TOPIC_WHEEL_SPEEDS',
     'TOPIC_TYPES',
+    'TOPIC_WHEEL_SPEEDS',
+    'UNMEASURED_VARIANCE',
     'VISUALISATION_TOPIC_TYPES',
     'WHEEL_JOINTS',
+    'pose_covariance',
+    'twist_covariance',
 ]
 
 TOPIC_ODOM = 'odom'  # nav_msgs/msg/Odometry, odom -> base_link
@@ -92,3 +96,33 @@ DEFAULT_RECORD_TOPICS = (
     TOPIC_CONTROLLER_CONFIG,
     TOPIC_GROUND_TRUTH,
 )
+
+
+# --- the covariances an odometry message reports (the plant node and simulated bags alike) -------
+
+#: Variance reported for the three axes a planar robot does not measure (z, roll, pitch): large, so
+#: that a fusing filter such as robot_localization ignores them.
+UNMEASURED_VARIANCE = 1.0e6
+#: Floor on the variances the plant does measure: exactly zero makes some filters singular.
+MIN_VARIANCE = 1.0e-9
+
+
+def pose_covariance(position_std: float, heading_std: float) -> list[float]:
+    """Row-major 6x6 covariance of (x, y, z, roll, pitch, yaw) for planar odometry."""
+    pos = max(position_std * position_std, MIN_VARIANCE)
+    yaw = max(heading_std * heading_std, MIN_VARIANCE)
+    return _diagonal((pos, pos, UNMEASURED_VARIANCE, UNMEASURED_VARIANCE, UNMEASURED_VARIANCE, yaw))
+
+
+def twist_covariance(linear_std: float, angular_std: float) -> list[float]:
+    """Row-major 6x6 covariance of (vx, vy, vz, wx, wy, wz); vy is zero by construction."""
+    lin = max(linear_std * linear_std, MIN_VARIANCE)
+    ang = max(angular_std * angular_std, MIN_VARIANCE)
+    return _diagonal((lin, MIN_VARIANCE, UNMEASURED_VARIANCE, UNMEASURED_VARIANCE, UNMEASURED_VARIANCE, ang))
+
+
+def _diagonal(diag: tuple[float, ...]) -> list[float]:
+    out = [0.0] * 36
+    for i, val in enumerate(diag):
+        out[7 * i] = float(val)
+    return out

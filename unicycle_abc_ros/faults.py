@@ -100,8 +100,9 @@ def _teleport(rec: OdomRecord, anchor: tuple[float, float], f: Fault) -> OdomRec
     c, s = math.cos(f.dtheta), math.sin(f.dtheta)
     rx, ry = rec.x - anchor[0], rec.y - anchor[1]
     qx, qy, qz, qw = _rotate_quaternion_z(rec, f.dtheta)
-    return replace(rec, x=anchor[0] + f.dx + c * rx - s * ry, y=anchor[1] + f.dy + s * rx + c * ry,
-                   qx=qx, qy=qy, qz=qz, qw=qw)  # fmt: skip
+    return replace(
+        rec, x=anchor[0] + f.dx + c * rx - s * ry, y=anchor[1] + f.dy + s * rx + c * ry, qx=qx, qy=qy, qz=qz, qw=qw
+    )
 
 
 class FaultInjector:

@@ -215,11 +215,14 @@ class PublisherStreams:
             # stopped being fed: one that left before cannot have sent it, nor one still sending after.
             # A leave seen at this stream's last tick was seen after that message: it was still there.
             orphans = [
-                s for s in confirmed
-                if s.born_tick < stream.born_tick and s.fed_tick < stream.born_tick and s.last < stream.first
+                s
+                for s in confirmed
+                if s.born_tick < stream.born_tick
+                and s.fed_tick < stream.born_tick
+                and s.last < stream.first
                 and (id(s) in here or stream.fed_tick <= self._left.get(s.gid, -1))
                 and not any(s.fed_tick <= tick < stream.born_tick for tick in self._left.values())
-            ]  # fmt: skip
+            ]
             orphan = max(orphans, key=lambda s: (s.last, s.fed_tick), default=None)
             # Every publisher of the graph, now and when this stream started, has a stream already:
             # this one cannot be another. And no publisher appeared since the orphan's last message
@@ -252,8 +255,9 @@ class PublisherStreams:
         appeared = sum(1 for tick, _ in self._appeared if tick >= since_tick)
         if not appeared:
             return True
-        born = sum(1 for s in (*self.live, *self.retired)
-                   if s is not stream and not s.provisional and s.born_tick > since_tick)  # fmt: skip
+        born = sum(
+            1 for s in (*self.live, *self.retired) if s is not stream and not s.provisional and s.born_tick > since_tick
+        )
         return born >= appeared
 
     def _present(self) -> list[SequenceStream]:
@@ -270,8 +274,9 @@ class PublisherStreams:
         waiting = [s for s in self.live if s.gid is None]
         pairs = sorted(
             (s.fed_s < e.first_seen_s, s.provisional, abs(e.first_seen_s - s.born_s), -s.born_tick, i, j)
-            for i, (g, e) in enumerate(free) for j, s in enumerate(waiting)
-        )  # fmt: skip
+            for i, (g, e) in enumerate(free)
+            for j, s in enumerate(waiting)
+        )
         for *_, i, j in pairs:
             (gid, endpoint), stream = free[i], waiting[j]
             if gid in self._claimed or stream.gid is not None:

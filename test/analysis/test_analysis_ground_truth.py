@@ -15,10 +15,11 @@ import pytest
 from analysis_bags import TS, SyntheticBag, odometry
 from matplotlib.figure import Figure
 
-from unicycle_abc_ros.analysis import cli
-from unicycle_abc_ros.analysis.bag_reader import TopicNames, open_run
+from unicycle_abc_ros.analysis import analyze_bag
 from unicycle_abc_ros.analysis.figures import plot_error
 from unicycle_abc_ros.analysis.metrics import AnalysisOptions
+from unicycle_abc_ros.bags import TopicNames, open_run
+from unicycle_abc_ros.cli import analyze as cli
 from unicycle_abc_ros.core import Pose2D
 from unicycle_abc_ros.sim.plant import CalibrationError, OdometryConfig, PlantConfig
 from unicycle_abc_ros.sim.scenario import load_scenario
@@ -48,7 +49,7 @@ def runs(tmp_path_factory):
     for name, scenario in (('ideal', paper), ('radius', calibrated)):
         result = simulate(scenario)
         bag = write_bag(result, base / name)
-        res = cli.analyze_bag(bag, name, TopicNames(), AnalysisOptions())
+        res = analyze_bag(bag, name, TopicNames(), AnalysisOptions())
         out[name] = (result, bag, res)
     return out
 
@@ -83,11 +84,11 @@ def test_simulated_bag_carries_the_plant_truth_every_step(runs):
 def test_bag_without_ground_truth_analyses_exactly_as_before(runs, tmp_path):
     result, _, with_truth = runs['radius']
     bag = write_bag(dataclasses.replace(result, ground_truth=None), tmp_path / 'no_truth')
-    plain = cli.analyze_bag(bag, 'radius', TopicNames(), AnalysisOptions()).metrics
+    plain = analyze_bag(bag, 'radius', TopicNames(), AnalysisOptions()).metrics.to_dict()
     assert not any(block in plain for block in NEW_BLOCKS)
     assert 'ground_truth' not in plain['samples']
     # Every metric of the bag without ground truth is, bit for bit, the one with it.
-    full = dict(with_truth.metrics)
+    full = with_truth.metrics.to_dict()
     for block in NEW_BLOCKS:
         full.pop(block)
     full['samples'] = {k: v for k, v in full['samples'].items() if not k.startswith('ground_truth')}
@@ -97,7 +98,7 @@ def test_bag_without_ground_truth_analyses_exactly_as_before(runs, tmp_path):
 
 def test_ideal_base_true_tracking_equals_tracking_as_odometry_sees_it(runs):
     # The ideal base reports its true pose as odometry, at the same stamps: the two error blocks agree.
-    m = runs['ideal'][2].metrics
+    m = runs['ideal'][2].metrics.to_dict()
     _close(m['true_errors'], m['errors'], 1e-12)
     _close(m['true_settling'], m['settling'], 1e-12)
     assert m['drift']['position_m'] == {'rms': 0.0, 'max_abs': 0.0}
@@ -108,7 +109,7 @@ def test_radius_error_is_invisible_to_odometry_but_not_to_the_truth(runs):
     # The base turns commands into wheel speeds with the nominal radius and integrates its odometry
     # with it too, so odometry sees an ideal unicycle that does exactly what it is told: the loop it
     # closes is the ideal one, and tracking as odometry sees it is the ideal run's (to round-off).
-    ideal, radius = runs['ideal'][2].metrics, runs['radius'][2].metrics
+    ideal, radius = runs['ideal'][2].metrics.to_dict(), runs['radius'][2].metrics.to_dict()
     _close(radius['errors'], ideal['errors'], 1e-9)
     assert radius['errors']['steady_position_rms_m'] < 1e-3
     # The truth drives 1 % faster with the same curvature (v and omega both scale by 1 + EPS), so it
@@ -132,7 +133,7 @@ def test_radius_error_heading_drift_is_epsilon_times_the_heading_turned(runs):
     result, _, res = runs['radius']
     turned = _heading_turned(result)
     assert turned[-1] == pytest.approx(18.5, abs=0.01)
-    assert res.metrics['drift']['heading_rad']['max_abs'] == pytest.approx(EPS * turned[-1], rel=1e-9)
+    assert res.metrics.drift.heading_rad.max_abs == pytest.approx(EPS * turned[-1], rel=1e-9)
 
 
 def test_radius_error_position_drift_is_the_chord_of_the_heading_drift(runs):
@@ -143,7 +144,7 @@ def test_radius_error_position_drift_is_the_chord_of_the_heading_drift(runs):
     # the two centres that the first seconds leave (a few mm): 2 * 0.833 * sin(0.0925) = 0.154 m at 30 s.
     # Odometry is on the reference (0.6 mm), so the true error in the last 10 s is that drift too.
     result, _, res = runs['radius']
-    m = res.metrics
+    m = res.metrics.to_dict()
     radius = 0.5 / 0.6  # [m], the paper's circle
     chord = 2 * radius * np.sin(EPS * _heading_turned(result) / 2)
     assert m['drift']['final_m'] == pytest.approx(chord[-1], abs=0.01)

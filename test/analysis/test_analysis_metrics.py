@@ -8,8 +8,8 @@ import math
 import pytest
 from analysis_bags import KNOWN_N, NS, SyntheticBag, write_known_run
 
-from unicycle_abc_ros.analysis import cli
-from unicycle_abc_ros.analysis.metrics import Decimator, SettlingTracker, SignalStats
+from unicycle_abc_ros.analysis.metrics import Decimator, SettlingTracker, SignalMetrics, SignalStats
+from unicycle_abc_ros.cli import analyze as cli
 from unicycle_abc_ros.core import Pose2D, TrackingError, Twist2D, robot_pose_from_error
 
 H = 0.01  # [s], sample period of the known run
@@ -166,7 +166,7 @@ def test_signal_stats_are_zero_for_a_zero_signal():
     st = SignalStats()
     for k in range(5):
         st.add(0.1 * k, 0.0)
-    assert st.result() == {'rms': 0.0, 'max_abs': 0.0, 'iae': 0.0, 'ise': 0.0}
+    assert st.result() == SignalMetrics(rms=0.0, max_abs=0.0, iae=0.0, ise=0.0)
 
 
 def test_settling_is_none_when_the_run_ends_outside_the_band():

@@ -14,9 +14,10 @@ from analysis_bags import SyntheticBag, write_closed_loop, write_known_run
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from unicycle_abc_ros.analysis import cli
+from unicycle_abc_ros.analysis import analyze_bag
 from unicycle_abc_ros.analysis.figures import FIGURES, plot_error, plot_estimate, plot_input, plot_path, plot_tracking
 from unicycle_abc_ros.analysis.metrics import RunResult, RunSeries
+from unicycle_abc_ros.cli import analyze as cli
 from unicycle_abc_ros.core import Pose2D
 
 REPO = Path(__file__).resolve().parents[2]
@@ -99,11 +100,11 @@ def test_long_bag_keeps_plot_series_bounded(tmp_path):
         bag.reference(t_ns, t_ns, Pose2D(0.0, 0.0, 0.0))
         bag.odom(t_ns, t_ns, Pose2D(0.0, 0.0, 0.0))
     path = bag.close()
-    from unicycle_abc_ros.analysis.bag_reader import TopicNames
     from unicycle_abc_ros.analysis.metrics import AnalysisOptions
+    from unicycle_abc_ros.bags import TopicNames
 
-    res = cli.analyze_bag(path, 'long', TopicNames(), AnalysisOptions(max_points=100))
-    assert res.metrics['samples']['aligned'] == 3000
+    res = analyze_bag(path, 'long', TopicNames(), AnalysisOptions(max_points=100))
+    assert res.metrics.samples.aligned == 3000
     assert len(res.series.track) <= 101
 
 
@@ -178,8 +179,9 @@ def test_bad_bag_exits_1_with_a_clear_message_and_no_traceback(case, tmp_path, c
 def test_bad_bag_from_the_installed_executable_prints_no_traceback(tmp_path):
     # The console script, as a user runs it: exit code 1 and one line on stderr.
     exe = Path(sys.executable).parent / 'analyze'
-    proc = subprocess.run([str(exe), str(tmp_path / 'missing'), '--out', str(tmp_path / 'o')],
-                          capture_output=True, text=True, timeout=60)  # fmt: skip
+    proc = subprocess.run(
+        [str(exe), str(tmp_path / 'missing'), '--out', str(tmp_path / 'o')], capture_output=True, text=True, timeout=60
+    )
     assert proc.returncode == 1
     assert 'no such file or directory' in proc.stderr
     assert 'Traceback' not in proc.stderr
@@ -187,7 +189,7 @@ def test_bad_bag_from_the_installed_executable_prints_no_traceback(tmp_path):
 
 def test_analysis_never_imports_rclpy():
     code = (
-        'import sys; import unicycle_abc_ros.analysis, unicycle_abc_ros.analysis.cli, '
+        'import sys; import unicycle_abc_ros.analysis, unicycle_abc_ros.cli.analyze, unicycle_abc_ros.cli.replay, '
         'unicycle_abc_ros.analysis.replay, unicycle_abc_ros.analysis.recover, unicycle_abc_ros.analysis.figures, '
         'unicycle_abc_ros.analysis.report; print("rclpy" in sys.modules)'
     )

@@ -13,6 +13,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from unicycle_abc_ros.analysis import recover
+from unicycle_abc_ros.cli import recover as recover_cli
 from unicycle_abc_ros.errors import BagError
 from unicycle_abc_ros.ros.recorder_node import BagWriter, SequenceGapCounter, new_bag_path
 
@@ -47,7 +48,7 @@ def test_flushed_chunks_survive_a_kill_and_recover_saves_them(tmp_path, capsys):
     w.close()
     assert not (killed / 'metadata.yaml').exists()
 
-    assert recover.main([str(killed), '--out', str(tmp_path / 'rec')]) == 0
+    assert recover_cli.main([str(killed), '--out', str(tmp_path / 'rec')]) == 0
     out = capsys.readouterr().out
     assert 'saved 100 messages (/chatter 100)' in out
     with AnyReader([tmp_path / 'rec']) as r:
@@ -62,7 +63,7 @@ def test_without_the_time_flush_a_kill_loses_the_whole_open_chunk(tmp_path, caps
         w.write(conn, 1_000 + i, _msg(i))
     killed = _snapshot(tmp_path / 'plain', tmp_path / 'killed')
     w.close()
-    assert recover.main([str(killed), '--out', str(tmp_path / 'rec')]) == 1
+    assert recover_cli.main([str(killed), '--out', str(tmp_path / 'rec')]) == 1
     assert 'nothing to recover' in capsys.readouterr().err
 
 
@@ -94,19 +95,19 @@ def test_recover_of_an_intact_bag_copies_everything(tmp_path, capsys):
     for i in range(10):
         w.write(conn, i, _msg(i))
     w.close()
-    assert recover.main([str(tmp_path / 'ok' / 'ok.mcap'), '--out', str(tmp_path / 'copy')]) == 0
+    assert recover_cli.main([str(tmp_path / 'ok' / 'ok.mcap'), '--out', str(tmp_path / 'copy')]) == 0
     out = capsys.readouterr().out
     assert 'complete (footer found)' in out and 'saved 10 messages' in out
 
 
 def test_recover_never_overwrites_and_reports_missing_input(tmp_path, capsys):
     (tmp_path / 'exists').mkdir()
-    assert recover.main([str(tmp_path / 'nope'), '--out', str(tmp_path / 'new')]) == 1
+    assert recover_cli.main([str(tmp_path / 'nope'), '--out', str(tmp_path / 'new')]) == 1
     assert 'no such file or directory' in capsys.readouterr().err
     w, conn = _open_writer(tmp_path / 'src')
     w.write(conn, 1, _msg(1))
     w.close()
-    assert recover.main([str(tmp_path / 'src'), '--out', str(tmp_path / 'exists')]) == 1
+    assert recover_cli.main([str(tmp_path / 'src'), '--out', str(tmp_path / 'exists')]) == 1
     err = capsys.readouterr().err
     assert 'exists already' in err and 'Traceback' not in err
 

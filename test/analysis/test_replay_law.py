@@ -9,6 +9,7 @@ import pytest
 from analysis_bags import SyntheticBag, write_closed_loop
 
 from unicycle_abc_ros.analysis import replay
+from unicycle_abc_ros.cli import replay as replay_cli
 from unicycle_abc_ros.core import ControllerConfig, Limits
 from unicycle_abc_ros.core.types import Pose2D, Twist2D
 
@@ -26,7 +27,7 @@ def test_replay_of_a_core_closed_loop_deviates_by_zero(tmp_path, capsys):
     assert (res.steps, res.braking_steps, res.tracking_steps) == (400, 3, 397)
     assert max(*res.max_cmd_deviation, *res.max_estimate_deviation, *res.max_raw_deviation) < 1e-12
     assert (res.inputs_missing, res.commands_unpaired) == (0, 0)
-    assert replay.main([str(bag)]) == 0
+    assert replay_cli.main([str(bag)]) == 0
     assert 'OK: max deviation' in capsys.readouterr().out
 
 
@@ -79,11 +80,11 @@ def test_replay_reports_a_changed_command_and_exits_1(tmp_path, capsys):
     assert res.max_cmd_deviation[0] == pytest.approx(1e-3, rel=1e-6)
     assert res.max_cmd_deviation[1] < 1e-12
     out_json = tmp_path / 'replay.json'
-    assert replay.main([str(bag), '--tolerance', '1e-6', '--json', str(out_json)]) == 1
+    assert replay_cli.main([str(bag), '--tolerance', '1e-6', '--json', str(out_json)]) == 1
     assert 'MISMATCH' in capsys.readouterr().out
     assert json.loads(out_json.read_text())['max_deviation'] == pytest.approx(1e-3, rel=1e-6)
     # A tolerance above the change accepts it.
-    assert replay.main([str(bag), '--tolerance', '2e-3']) == 0
+    assert replay_cli.main([str(bag), '--tolerance', '2e-3']) == 0
 
 
 def test_replay_without_controller_config_is_a_clear_error(tmp_path, capsys):
@@ -93,7 +94,7 @@ def test_replay_without_controller_config_is_a_clear_error(tmp_path, capsys):
     bag.cmd(1, Twist2D(0.0, 0.0))
     bag.state(1, 1, inputs_fresh=1.0)
     path = bag.close()
-    assert replay.main([str(path)]) == 1
+    assert replay_cli.main([str(path)]) == 1
     err = capsys.readouterr().err
     assert 'replay: error:' in err and 'controller_config' in err and 'Traceback' not in err
 
@@ -124,7 +125,7 @@ def test_last_step_whose_input_came_after_the_recording_stopped_is_reported_not_
     bag = write_closed_loop(tmp_path / 'cut', steps=100, omit_odom=frozenset({99}))
     res = replay.replay_bag(bag)
     assert (res.cut_off, res.inputs_missing) == (1, 0)
-    assert replay.main([str(bag)]) == 0
+    assert replay_cli.main([str(bag)]) == 0
     assert '1 last steps not replayed' in capsys.readouterr().out
 
 
@@ -135,5 +136,5 @@ def test_step_whose_input_is_missing_mid_bag_fails_the_replay(tmp_path, capsys):
     # so the remaining steps are still checked (and agree), but the replay is incomplete.
     assert (res.cut_off, res.inputs_missing) == (0, 1)
     assert res.max_deviation < 1e-12
-    assert replay.main([str(bag)]) == 1
+    assert replay_cli.main([str(bag)]) == 1
     assert 'INCOMPLETE' in capsys.readouterr().out

@@ -22,8 +22,12 @@ def test_fleet_section_measures_jitter_and_cpu_of_every_controller_while_each_on
     by_name = {f.name: f for f in figs}
     for n, robots in ((1, '1 robot'), (2, '2 robots')):
         prefix = f'100 Hz, EventsExecutor, {robots}'
-        for part in ('period jitter p99, worst controller', 'period jitter p50, median controller',
-                     'CPU per controller (median)', 'CPU of all its processes'):  # fmt: skip
+        for part in (
+            'period jitter p99, worst controller',
+            'period jitter p50, median controller',
+            'CPU per controller (median)',
+            'CPU of all its processes',
+        ):
             f = by_name.get(f'{prefix}: {part}')
             assert f is not None, f'no figure {prefix}: {part}'
             # A NaN is a controller that published fewer than 3 commands in the window; 0 % CPU one

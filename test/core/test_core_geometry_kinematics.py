@@ -30,9 +30,16 @@ GEOM = WheelGeometry(wheel_radius=0.033, wheel_separation=0.160)
 
 @pytest.mark.parametrize(
     ('angle', 'wrapped'),
-    [(0.0, 0.0), (math.pi, math.pi), (-math.pi, math.pi), (3 * math.pi, math.pi), (2 * math.pi + 0.1, 0.1),
-     (-2 * math.pi - 0.1, -0.1), (7.0, 7.0 - 2 * math.pi)],
-)  # fmt: skip
+    [
+        (0.0, 0.0),
+        (math.pi, math.pi),
+        (-math.pi, math.pi),
+        (3 * math.pi, math.pi),
+        (2 * math.pi + 0.1, 0.1),
+        (-2 * math.pi - 0.1, -0.1),
+        (7.0, 7.0 - 2 * math.pi),
+    ],
+)
 def test_wrap_angle_maps_into_half_open_interval(angle, wrapped):
     assert wrap_angle(angle) == pytest.approx(wrapped, abs=1e-12)
     assert -math.pi < wrap_angle(angle) <= math.pi

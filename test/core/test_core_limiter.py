@@ -10,8 +10,9 @@ import pytest
 from unicycle_abc_ros.core.limiter import SpeedLimits, limit_speed
 from unicycle_abc_ros.errors import ConfigError
 
-ALL = SpeedLimits(max_velocity=1.0, min_velocity=-1.0, max_acceleration=2.0, min_acceleration=-2.0,
-                  max_jerk=10.0, min_jerk=-10.0)  # fmt: skip
+ALL = SpeedLimits(
+    max_velocity=1.0, min_velocity=-1.0, max_acceleration=2.0, min_acceleration=-2.0, max_jerk=10.0, min_jerk=-10.0
+)
 
 
 def _run(limits: SpeedLimits, commands, dt: float) -> list[float]:

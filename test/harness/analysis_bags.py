@@ -38,10 +38,16 @@ NS = 1_000_000_000
 
 def qos(latched: bool = False) -> Qos:
     return Qos(
-        QosHistory.KEEP_LAST, 10, QosReliability.RELIABLE,
+        QosHistory.KEEP_LAST,
+        10,
+        QosReliability.RELIABLE,
         QosDurability.TRANSIENT_LOCAL if latched else QosDurability.VOLATILE,
-        _INF, _INF, QosLiveliness.AUTOMATIC, _INF, False,
-    )  # fmt: skip
+        _INF,
+        _INF,
+        QosLiveliness.AUTOMATIC,
+        _INF,
+        False,
+    )
 
 
 def _time(ns: int):
@@ -100,9 +106,11 @@ class SyntheticBag:
             if topics is not None and topic not in topics:
                 continue
             self.conn[topic] = self.w.add_connection(
-                prefix + topic, msgtype, typestore=TS,
+                prefix + topic,
+                msgtype,
+                typestore=TS,
                 offered_qos_profiles=[qos(latched=topic == contract.TOPIC_CONTROLLER_CONFIG)],
-            )  # fmt: skip
+            )
 
     def write(self, topic: str, log_ns: int, msg) -> None:
         self.w.write(self.conn[topic], log_ns, TS.serialize_cdr(msg, self.types[topic]))
@@ -176,22 +184,36 @@ def write_known_run(path: Path, log_clock=None) -> Path:
         fresh = k >= 5
         # The controller computed step k 2 ms after odom k (its stamp); the recorder got it 0.5 ms later.
         bag.state(
-            log(t_ns + 2_500_000), t_ns + 2_000_000,
-            x_e=e.x_e + (0.003 if k == 300 else 0.0), y_e=e.y_e, theta_e=e.theta_e,
-            v_hat=0.49 * k / 400, omega_hat=0.606 * k / 400,
+            log(t_ns + 2_500_000),
+            t_ns + 2_000_000,
+            x_e=e.x_e + (0.003 if k == 300 else 0.0),
+            y_e=e.y_e,
+            theta_e=e.theta_e,
+            v_hat=0.49 * k / 400,
+            omega_hat=0.606 * k / 400,
             saturation_scale=0.8 if 40 <= k < 80 else 1.0,
             inputs_fresh=1.0 if fresh else 0.0,
-            odom_stamp=t_ns / NS, reference_stamp=t_ns / NS,
-        )  # fmt: skip
+            odom_stamp=t_ns / NS,
+            reference_stamp=t_ns / NS,
+        )
     return bag.close()
 
 
-def write_closed_loop(path: Path, steps: int = 300, config: ControllerConfig | None = None, *,
-                      reference_lag: int = 1, braking_steps: int = 3, tamper: dict | None = None,
-                      stamped_cmd: bool = False, claim_lag: int | None = None,
-                      omit_odom: frozenset[int] = frozenset(),
-                      late_cmd: frozenset[int] = frozenset(), burst: range = range(0),
-                      stall_at: int | None = None) -> Path:  # fmt: skip
+def write_closed_loop(
+    path: Path,
+    steps: int = 300,
+    config: ControllerConfig | None = None,
+    *,
+    reference_lag: int = 1,
+    braking_steps: int = 3,
+    tamper: dict | None = None,
+    stamped_cmd: bool = False,
+    claim_lag: int | None = None,
+    omit_odom: frozenset[int] = frozenset(),
+    late_cmd: frozenset[int] = frozenset(),
+    burst: range = range(0),
+    stall_at: int | None = None,
+) -> Path:
     """A closed loop run through the core controller exactly as the node runs it.
 
     At step k the controller uses the newest odom (stamp t_k) and a reference that is
@@ -236,11 +258,19 @@ def write_closed_loop(path: Path, steps: int = 300, config: ControllerConfig | N
             st = ctl.step(err, dt, Twist2D(0.5, 0.6) if ctl.needs_reference_twist else None)
             cmd = st.command
             values = dict(
-                x_e=err.x_e, y_e=err.y_e, theta_e=err.theta_e, v_hat=st.estimates.v_hat,
-                omega_hat=st.estimates.omega_hat, u1_raw=st.law.v, u2_raw=st.law.omega,
-                saturation_scale=st.scale, adapting=float(st.adapted), inputs_fresh=1.0,
-                odom_stamp=t_ns / NS, reference_stamp=refs[k - claim_lag][0] / NS,
-            )  # fmt: skip
+                x_e=err.x_e,
+                y_e=err.y_e,
+                theta_e=err.theta_e,
+                v_hat=st.estimates.v_hat,
+                omega_hat=st.estimates.omega_hat,
+                u1_raw=st.law.v,
+                u2_raw=st.law.omega,
+                saturation_scale=st.scale,
+                adapting=float(st.adapted),
+                inputs_fresh=1.0,
+                odom_stamp=t_ns / NS,
+                reference_stamp=refs[k - claim_lag][0] / NS,
+            )
         sent = cmd
         if tamper and k in tamper:
             sent = Twist2D(cmd.v + tamper[k], cmd.omega)
@@ -259,3 +289,48 @@ def write_closed_loop(path: Path, steps: int = 300, config: ControllerConfig | N
             bag.state(step_ns + 60_000 + shift, step_ns, **values)
         pose = integrate_unicycle(pose, cmd, dt)
     return bag.close()
+
+
+# -- the reference runs whose metrics.json is pinned in test/analysis/data/reference_metrics.json --
+
+REPO = Path(__file__).resolve().parents[2]
+SHIPPED_BAGS = ('reference_sim', 'reference_live')
+
+
+def write_truth_run(path: Path) -> Path:
+    """A run with ground truth on the contract topic: truth stamped 5 ms after each odom (so the drift
+    interpolates it), starting 20 ms late (two odom stamps before it: unmatched), a reference that
+    ends 80 ms before the odom (held for 50 ms, then unaligned)."""
+    bag = SyntheticBag(path, topics={'odom', 'reference', 'ground_truth'})
+    for k in range(60):
+        t_ns = 10_000_000 * k
+        ref = circle_pose(t_ns / NS)
+        if k < 52:
+            bag.reference(t_ns, t_ns, ref, Twist2D(0.5, 0.6))
+        bag.odom(t_ns + 1_000_000, t_ns, robot_pose_from_error(ref, TrackingError(0.05, -0.02, 0.01 * (k % 7))))
+        if k >= 2:
+            s_ns = t_ns + 5_000_000
+            true = robot_pose_from_error(circle_pose(s_ns / NS), TrackingError(0.07, -0.01, 0.02))
+            bag.write(contract.TOPIC_GROUND_TRUTH, s_ns + 500_000, odometry(s_ns, true, Twist2D(0.5, 0.6)))
+    return bag.close()
+
+
+def write_reference_runs(base: Path) -> list[Path]:
+    """The bags of the pinned reference metrics, in order: synthetic ones written under ``base``, then
+    the shipped bags. Their labels are the directory names."""
+    epoch = 1_700_000_000 * NS
+    return [
+        write_known_run(base / 'known'),
+        write_known_run(base / 'known_wall_clock', log_clock=lambda ns: epoch + ns // 4),
+        write_closed_loop(
+            base / 'closed_loop',
+            steps=300,
+            stamped_cmd=True,
+            omit_odom=frozenset({50, 51}),
+            late_cmd=frozenset({80}),
+            burst=range(120, 125),
+            stall_at=200,
+        ),
+        write_truth_run(base / 'truth'),
+        *(REPO / 'bags' / name for name in SHIPPED_BAGS),
+    ]

@@ -18,15 +18,14 @@ from reliability_harness import (
     CONTROLLER,
     TIMEOUT_S,
     WARN_PERIOD_S,
-    Monitor,
     ProcessSet,
     dotted,
     record,
     ros_args,
     throttle_bound,
     warnings_naming,
-    zero,
 )
+from reliability_monitor import Monitor, zero
 from ros_harness import next_domain_id, release_domain_id
 from rosgraph_msgs.msg import Clock as ClockMsg
 
@@ -135,7 +134,7 @@ def test_stalled_clock_makes_the_wall_clock_watchdog_publish_zero_and_the_loop_r
             'time_to_recover_s': recovered,
             'warnings': n,
             **mon.safety(wall0, time.monotonic(), wall=True),
-        },  # fmt: skip
+        },
     )
 
 
@@ -181,7 +180,7 @@ def test_clock_jumping_back_drops_the_old_inputs_and_resumes_on_the_new_time_lin
             'time_to_recover_s': recovered,
             'warnings': n,
             **mon.safety(jumped, time.monotonic(), wall=True),
-        },  # fmt: skip
+        },
     )
 
 
@@ -201,5 +200,5 @@ def test_no_command_of_the_whole_clock_run_was_non_finite_or_over_its_limits(loo
             'wheel_speeds_checked': len(mon.wheels),
             'states_with_their_command': complete,
             **figures,
-        },  # fmt: skip
+        },
     )

@@ -98,8 +98,15 @@ def test_quaternion_beyond_the_tolerance_is_a_problem_and_within_it_is_not():
 
 
 def test_odom_record_round_trip_keeps_every_other_field():
-    msg = conv.odometry_msg(Pose2D(1.0, 2.0, 0.3), Twist2D(0.5, 0.6), conv.ns_to_time_msg(123), 'odom', 'base_link',
-                            conv.pose_covariance(0.1, 0.2), conv.twist_covariance(0.3, 0.4))  # fmt: skip
+    msg = conv.odometry_msg(
+        Pose2D(1.0, 2.0, 0.3),
+        Twist2D(0.5, 0.6),
+        conv.ns_to_time_msg(123),
+        'odom',
+        'base_link',
+        conv.pose_covariance(0.1, 0.2),
+        conv.twist_covariance(0.3, 0.4),
+    )
     rec = conv.odom_record(msg)
     assert conv.odometry_from_record(rec, msg) == msg
     out = conv.odometry_from_record(dataclasses.replace(rec, x=-5.0, frame_id='map', stamp_ns=99), msg)
@@ -162,12 +169,12 @@ class _Logger:
 
 
 def test_each_fault_has_its_own_throttle_and_counts_what_it_held_back(monkeypatch):
-    from unicycle_abc_ros.ros import controller_node
+    from unicycle_abc_ros.ros import controller_inputs
 
     now = [100.0]
-    monkeypatch.setattr(controller_node.time, 'monotonic', lambda: now[0])
+    monkeypatch.setattr(controller_inputs.time, 'monotonic', lambda: now[0])
     log = _Logger()
-    warnings = controller_node._FaultWarnings(log, period_s=2.0)
+    warnings = controller_inputs.FaultWarnings(log, period_s=2.0)
     for _ in range(5):
         warnings.warn('odom: wrong frame', 'rejected odom: wrong frame')
         warnings.warn('odom jumped', 'odom jumped')  # another fault is not hidden by the first
@@ -219,8 +226,15 @@ def _renderer():
 
 def test_renderer_replaces_only_the_table_and_names_each_rows_test():
     r = _renderer()
-    rows = {'odom_dropout_long': {'fault': 'dropout', 'injected': 'no odom', 'asserted': 'brakes | resumes',
-                                  'test': 'test_x.py::test_y', 'figures': {'warnings': 1, 'time_to_brake_s': 0.52}}}  # fmt: skip
+    rows = {
+        'odom_dropout_long': {
+            'fault': 'dropout',
+            'injected': 'no odom',
+            'asserted': 'brakes | resumes',
+            'test': 'test_x.py::test_y',
+            'figures': {'warnings': 1, 'time_to_brake_s': 0.52},
+        }
+    }
     doc = f'intro\n{r.BEGIN}\nold table\n{r.END}\noutro\n'
     out = r.render(rows, doc)
     assert out.startswith('intro\n') and out.endswith('\noutro\n') and 'old table' not in out

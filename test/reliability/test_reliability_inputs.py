@@ -20,6 +20,9 @@ loop runs at 50 Hz (a lockstep step costs the same wall time at any rate, so thi
 module's run time); test_reliability_processes.py runs the default 100 Hz in real time.
 Process faults, which stop simulated time, are in test_reliability_processes.py; clock faults in
 test_reliability_clock.py.
+
+Over 500 lines on purpose: its tests run in sequence on one module-scoped process set, and the last
+one checks every command of that whole run, which splitting the module would cut into separate runs.
 """
 
 from __future__ import annotations
@@ -36,7 +39,6 @@ from reliability_harness import (
     TIMEOUT_S,
     V_R,
     WARN_PERIOD_S,
-    Monitor,
     ProcessSet,
     dotted,
     last_warning_epoch,
@@ -44,8 +46,8 @@ from reliability_harness import (
     ros_args,
     throttle_bound,
     warnings_naming,
-    zero,
 )
+from reliability_monitor import Monitor, zero
 from ros_harness import next_domain_id, release_domain_id
 
 from unicycle_abc_ros.core import wrap_angle
@@ -200,8 +202,12 @@ def _brake_figures(mon: Monitor, stream, t0: float, t1: float, label: str) -> di
     # (the plant waits for the relayed reference, not for the relayed odom).
     resumed = mon.first_cmd(after, lambda c: not zero(c))
     assert resumed is not None and resumed.t - after <= 3 * STEP_S + 1e-6, f'{label}: did not resume'
-    return {'silent_s': after - before, 'time_to_brake_s': time_to_brake, 'time_to_resume_s': resumed.t - after,
-            '_after': after}  # fmt: skip
+    return {
+        'silent_s': after - before,
+        'time_to_brake_s': time_to_brake,
+        'time_to_resume_s': resumed.t - after,
+        '_after': after,
+    }
 
 
 def _finish(figures: dict) -> dict:
@@ -238,7 +244,7 @@ def test_short_odom_dropout_below_the_timeout_keeps_driving(loop, request):
             'max_error_m': max_error,
             'time_to_recover_s': recovered,
             **mon.safety(t0 - 0.5, mon.now_s()),
-        },  # fmt: skip
+        },
     )
 
 
@@ -305,14 +311,15 @@ def test_odom_delay_and_jitter_below_the_timeout_keep_tracking_within_a_bias(loo
             'max_error_during_m': bias,
             'time_to_recover_s': recovered,
             **mon.safety(t0 - 0.5, mon.now_s()),
-        },  # fmt: skip
+        },
     )
 
 
 def test_odom_delay_beyond_the_timeout_brakes_and_names_it(loop, request):
     delay_s, duration_s = 0.8, 2.0
-    ps, mon, t0, wall0 = _fault(loop, {'kind': 'delay', 'delay_s': delay_s, 'duration_s': duration_s},
-                                duration_s=duration_s, tail_s=delay_s)  # fmt: skip
+    ps, mon, t0, wall0 = _fault(
+        loop, {'kind': 'delay', 'delay_s': delay_s, 'duration_s': duration_s}, duration_s=duration_s, tail_s=delay_s
+    )
 
     # Delayed odom arrives from 0.8 s on, newer than the last accepted, so it is accepted; but its
     # stamp is older than the timeout: the controller keeps braking and never steps on it. After the
@@ -363,7 +370,7 @@ def test_out_of_order_odom_is_rejected_and_named(loop, request):
             'zero_commands': 0,
             'warnings': n,
             **mon.safety(t0 - 0.5, mon.now_s()),
-        },  # fmt: skip
+        },
     )
 
 
@@ -389,7 +396,7 @@ def test_duplicate_odom_stamps_are_rejected_and_named(loop, request):
             'zero_commands': 0,
             'warnings': n,
             **mon.safety(t0 - 0.5, mon.now_s()),
-        },  # fmt: skip
+        },
     )
 
 
@@ -464,7 +471,7 @@ def test_non_finite_odom_and_reference_fields_are_rejected_per_field_family(loop
             'zero_commands': 0,
             'warnings': n,
             **mon.safety(t0 - 0.5, mon.now_s()),
-        },  # fmt: skip
+        },
     )
 
 
@@ -479,8 +486,11 @@ def test_non_unit_quaternion_is_rejected_beyond_the_tolerance_and_used_within_it
     def norm(r) -> float:
         return math.sqrt(r.qx**2 + r.qy**2 + r.qz**2 + r.qw**2)
 
-    scaled = {round(m.record.stamp_ns * 1e-9, 6): norm(m.record) for m in mon.odom_in
-              if m.record.stamp_ns * 1e-9 >= t0 and abs(norm(m.record) - 1) > 1e-3}  # fmt: skip
+    scaled = {
+        round(m.record.stamp_ns * 1e-9, 6): norm(m.record)
+        for m in mon.odom_in
+        if m.record.stamp_ns * 1e-9 >= t0 and abs(norm(m.record) - 1) > 1e-3
+    }
     far = {t for t, n in scaled.items() if n > 1.5}
     near = {t for t, n in scaled.items() if n < 1.5}
     assert len(far) == len(near) == 15, (len(far), len(near))
@@ -504,7 +514,7 @@ def test_non_unit_quaternion_is_rejected_beyond_the_tolerance_and_used_within_it
             'used_norm_1.005': len(near & used),
             'warnings': n,
             **mon.safety(t0 - 0.5, mon.now_s()),
-        },  # fmt: skip
+        },
     )
 
 
@@ -689,9 +699,13 @@ def _new_reference(loop, seconds: float, **reference: object) -> tuple[ProcessSe
     ps.procs['reference'].stop()
     mon.reset_controller()
     robot = mon.truth.last_odom.pose
-    ps.start('reference', 'reference',
-             *ros_args({'reference': 'reference_raw'}, **SIM, min_subscribers=2, start__x=robot.x, start__y=robot.y,
-                       **reference))  # fmt: skip
+    ps.start(
+        'reference',
+        'reference',
+        *ros_args(
+            {'reference': 'reference_raw'}, **SIM, min_subscribers=2, start__x=robot.x, start__y=robot.y, **reference
+        ),
+    )
     t_old = mon.truth.last_reference.stamp_ns
     assert mon.spin_until(lambda: mon.truth.last_reference.stamp_ns > t_old + 1e9 * STEP_S * 1.5, 30.0, ps.alive())
     t0 = mon.now_s()
@@ -706,8 +720,11 @@ def _tracking_figures(mon: Monitor, t0: float, t1: float) -> dict[str, float]:
     half = [e for t, e in errors if t >= (t0 + t1) / 2]
     last = [e for t, e in errors if t >= t1 - (t1 - t0) / 4]
     assert max(e for _, e in errors) < 4.0, 'the error diverged'
-    return {'max_error_m': max(e for _, e in errors), 'max_error_second_half_m': max(half),
-            'max_error_last_quarter_m': max(last)}  # fmt: skip
+    return {
+        'max_error_m': max(e for _, e in errors),
+        'max_error_second_half_m': max(half),
+        'max_error_last_quarter_m': max(last),
+    }
 
 
 def test_figure_eight_with_time_varying_velocities_stays_bounded(loop, request):
@@ -772,5 +789,5 @@ def test_no_command_of_the_whole_run_was_non_finite_or_over_its_limits(loop, req
             'states_with_their_command': complete,
             'sim_s': mon.now_s(),
             **figures,
-        },  # fmt: skip
+        },
     )

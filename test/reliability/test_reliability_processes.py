@@ -19,14 +19,13 @@ from rcl_interfaces.msg import ParameterType, ParameterValue
 from reliability_harness import (
     CONTROLLER,
     TIMEOUT_S,
-    Monitor,
     ProcessSet,
     acted_in_time,
     dotted,
     record,
     ros_args,
-    zero,
 )
+from reliability_monitor import Monitor, zero
 from ros_harness import next_domain_id, release_domain_id
 from rosbags.highlevel import AnyReader
 
@@ -163,7 +162,7 @@ def test_random_invalid_parameter_sets_are_rejected_with_reasons_and_the_node_ke
             'commands_during': len(cmds),
             'fuzz_wall_s': t1 - t0,
             **mon.safety(t0, t1),
-        },  # fmt: skip
+        },
     )
 
 
@@ -179,13 +178,17 @@ def test_recorder_killed_with_sigkill_loses_only_about_the_last_second(loop, req
     result = recover.recover(tmp / 'bag', tmp / 'recovered')
     with AnyReader([tmp / 'recovered']) as reader:
         saved = {
-            conn.topic: {reader.deserialize(raw, conn.msgtype).header.stamp.sec * 10**9
-                         + reader.deserialize(raw, conn.msgtype).header.stamp.nanosec
-                         for conn, _, raw in reader.messages(connections=[conn])}
+            conn.topic: {
+                reader.deserialize(raw, conn.msgtype).header.stamp.sec * 10**9
+                + reader.deserialize(raw, conn.msgtype).header.stamp.nanosec
+                for conn, _, raw in reader.messages(connections=[conn])
+            }
             for conn in reader.connections
-        }  # fmt: skip
-    sent = {'/odom': [(m.wall, m.record.stamp_ns) for m in mon.odom_in if m.wall < killed],
-            '/cmd_vel': [(c.wall, round(c.t * 1e9)) for c in mon.cmds if c.wall < killed]}  # fmt: skip
+        }
+    sent = {
+        '/odom': [(m.wall, m.record.stamp_ns) for m in mon.odom_in if m.wall < killed],
+        '/cmd_vel': [(c.wall, round(c.t * 1e9)) for c in mon.cmds if c.wall < killed],
+    }
     lost, lost_s = {}, {}
     for topic, msgs in sent.items():
         have = saved[topic]
@@ -267,7 +270,7 @@ def test_killed_plant_brakes_within_the_timeout_and_a_restarted_plant_resumes(lo
             'moving_again_after_kill_wall_s': resumed - killed,
             'time_to_recover_s': recovered,
             **mon.safety(0.0, mon.now_s()),
-        },  # fmt: skip
+        },
     )
 
 
@@ -345,7 +348,7 @@ def test_killed_controller_lets_the_plant_timeout_stop_the_robot_and_a_fresh_con
             'controller_down_s': fresh[0].wall - killed if fresh else math.nan,
             'time_to_recover_s': recovered,
             **mon.safety(0.0, mon.now_s()),
-        },  # fmt: skip
+        },
     )
 
 
@@ -365,5 +368,5 @@ def test_no_command_of_the_whole_process_run_was_non_finite_or_over_its_limits(l
             'wheel_speeds_checked': len(mon.wheels),
             'states_with_their_command': complete,
             **figures,
-        },  # fmt: skip
+        },
     )

@@ -35,14 +35,13 @@ from reliability_harness import (
     CONTROLLER,
     TIMEOUT_S,
     V_R,
-    Monitor,
     ProcessSet,
     dotted,
     record,
     ros_args,
     warnings_naming,
-    zero,
 )
+from reliability_monitor import Monitor, zero
 from ros_harness import next_domain_id, release_domain_id
 
 from unicycle_abc_ros.core import integrate_unicycle, tracking_error
@@ -171,8 +170,13 @@ class _Set:
 
         def up() -> bool:
             n = mon.node
-            return (bool(mon.configs) and n.count_subscribers('odom') >= 2 and n.count_publishers('odom') >= 1
-                    and n.count_publishers('odom_raw') >= 1 and n.count_subscribers('odom_raw') >= 2)  # fmt: skip
+            return (
+                bool(mon.configs)
+                and n.count_subscribers('odom') >= 2
+                and n.count_publishers('odom') >= 1
+                and n.count_publishers('odom_raw') >= 1
+                and n.count_subscribers('odom_raw') >= 2
+            )
 
         assert mon.spin_until(up, 60.0, ps.alive()), 'controller, injector or plant not up'
         ps.start('reference', 'reference', *ros_args({'reference': 'reference_raw'}, min_subscribers=2))
@@ -232,8 +236,11 @@ def _rms(values: list[float]) -> float:
 def _configure(s: _Set, *, odom_delay_s: float, reference_delay_s: float, compensation: bool) -> None:
     """Install the delays (only when they change: each install restarts the injector's windows) and compensation."""
     if (odom_delay_s, reference_delay_s) != (s.odom_delay_s, s.reference_delay_s):
-        faults = [{'kind': 'delay', 'delay_s': d, 'stream': stream}
-                  for stream, d in (('odom', odom_delay_s), ('reference', reference_delay_s)) if d > 0.0]  # fmt: skip
+        faults = [
+            {'kind': 'delay', 'delay_s': d, 'stream': stream}
+            for stream, d in (('odom', odom_delay_s), ('reference', reference_delay_s))
+            if d > 0.0
+        ]
         s.mon.inject(*faults, injector_log=lambda: s.ps.log('injector'))
         s.odom_delay_s, s.reference_delay_s = odom_delay_s, reference_delay_s
     if compensation != s.compensation:
@@ -317,16 +324,21 @@ def _reported_error_offsets(s: _Set, t0: float, t1: float) -> list[float]:
     along its twist to the step's stamp, against the raw reference carried to it by its own twist.
     """
     states = [st for st in s.mon.states_between(t0, t1) if st.values['inputs_fresh'] == 1.0]
-    return [math.hypot(st.values['x_e'] - true.x_e, st.values['y_e'] - true.y_e)
-            for st, true in zip(states, s.raw.errors_at([st.t for st in states]), strict=True) if true]  # fmt: skip
+    return [
+        math.hypot(st.values['x_e'] - true.x_e, st.values['y_e'] - true.y_e)
+        for st, true in zip(states, s.raw.errors_at([st.t for st in states]), strict=True)
+        if true
+    ]
 
 
 def _row_text(stream: str, delay_s: float, compensation: bool) -> tuple[str, str]:
     what = 'odometry' if stream == 'odom' else 'reference'
     on = 'on' if compensation else 'off'
     fault = f'{what} delayed {delay_s:g} s, compensation {on}'
-    injected = (f'{stream} published {delay_s:g} s after its stamp by fault_injector (wall clock, 100 Hz); '
-                f'latency_compensation {str(compensation).lower()} via SetParameters')  # fmt: skip
+    injected = (
+        f'{stream} published {delay_s:g} s after its stamp by fault_injector (wall clock, 100 Hz); '
+        f'latency_compensation {str(compensation).lower()} via SetParameters'
+    )
     return fault, injected
 
 
@@ -372,8 +384,10 @@ def _delayed(s: _Set, request, stream: str, delay_s: float, compensation: bool) 
         assert rms_m <= TARGET_DELAYED_M, f'{rms_m * 1e3:.2f} mm RMS with compensation'
     else:
         bias = V_R * delay_s
-        asserted = (f'steady-state error > {BIAS_FRACTION:g} v_r delay = {BIAS_FRACTION * bias * 1e3:g} mm '
-                    '(the bias compensation removes); no brake; limits')  # fmt: skip
+        asserted = (
+            f'steady-state error > {BIAS_FRACTION:g} v_r delay = {BIAS_FRACTION * bias * 1e3:g} mm '
+            '(the bias compensation removes); no brake; limits'
+        )
         assert rms_m > BIAS_FRACTION * bias, f'{rms_m * 1e3:.2f} mm RMS without compensation: is it still on?'
     fault, injected = _row_text(stream, delay_s, compensation)
     row = f'timing_{stream}_delay_{delay_s:g}_{"on" if compensation else "off"}'
@@ -424,7 +438,7 @@ def test_delay_beyond_max_prediction_brakes_and_names_it(loops, request):
             'time_to_resume_s': resumed,
             'warnings': n,
             **mon.safety(t_fault - 1.0, t_end),
-        },  # fmt: skip
+        },
     )
 
 

@@ -121,8 +121,13 @@ def test_ros2_launch_sim_converges_and_ctrl_c_ends_every_process_with_0(tmp_path
 
     ws = tmp_path / 'ws'
     (ws / 'src').mkdir(parents=True)
-    shutil.copytree(REPO, ws / 'src' / 'unicycle_abc_ros', ignore=shutil.ignore_patterns(
-        '.venv', '.git', 'build', 'install', 'log', 'bags', '__pycache__', '.pytest_cache', '.hypothesis', 'docs'))  # fmt: skip
+    shutil.copytree(
+        REPO,
+        ws / 'src' / 'unicycle_abc_ros',
+        ignore=shutil.ignore_patterns(
+            '.venv', '.git', 'build', 'install', 'log', 'bags', '__pycache__', '.pytest_cache', '.hypothesis', 'docs'
+        ),
+    )
     env = ros_env(domain_id)
     build = subprocess.run(
         ['colcon', 'build'], cwd=ws, env=env, capture_output=True, text=True, timeout=300, check=False
@@ -131,8 +136,12 @@ def test_ros2_launch_sim_converges_and_ctrl_c_ends_every_process_with_0(tmp_path
     log = (tmp_path / 'launch.log').open('wb')
     proc = subprocess.Popen(
         ['sh', '-c', '. install/setup.sh && exec ros2 launch unicycle_abc_ros sim.launch.py'],
-        cwd=ws, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
-    )  # fmt: skip
+        cwd=ws,
+        env=env,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain_id)
     try:

@@ -20,7 +20,7 @@ from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from unicycle_abc_ros.analysis import recover
+from unicycle_abc_ros.cli import recover as recover_cli
 
 pytestmark = pytest.mark.ros
 
@@ -35,8 +35,11 @@ def _spin(ex, seconds: float) -> None:
 
 def _wait_subscribed(ex, pubs, recorder, timeout: float = 20.0, count: int = 1) -> None:
     """Until each publisher has ``count`` subscriptions (the recorder's, plus any of the test's own)."""
-    ok = wait_until(lambda: all(p.get_subscription_count() >= count for p in pubs), timeout,
-                    spin=lambda: ex.spin_once(timeout_sec=0.05))  # fmt: skip
+    ok = wait_until(
+        lambda: all(p.get_subscription_count() >= count for p in pubs),
+        timeout,
+        spin=lambda: ex.spin_once(timeout_sec=0.05),
+    )
     assert ok, f'recorder never subscribed:\n{recorder.output()}'
 
 
@@ -69,8 +72,12 @@ def test_recorded_bag_holds_the_published_bytes_for_both_readers(ros, spawn, tmp
     state_pub = node.create_publisher(JointState, 'controller_state', 100)
     # A raw subscriber of our own sees the bytes on the wire, padding included, as the recorder does.
     wire: dict[str, list[bytes]] = {}
-    for topic, cls, qos in (('/odom', Odometry, 100), ('/cmd_vel', Twist, 100), ('/controller_state', JointState, 100),
-                            ('/controller_config', String, LATCHED)):  # fmt: skip
+    for topic, cls, qos in (
+        ('/odom', Odometry, 100),
+        ('/cmd_vel', Twist, 100),
+        ('/controller_state', JointState, 100),
+        ('/controller_config', String, LATCHED),
+    ):
         node.create_subscription(cls, topic, lambda data, t=topic: wire.setdefault(t, []).append(data), qos, raw=True)
     bag = tmp_path / 'bag'
     rec = spawn('recorder', '-o', str(bag))
@@ -105,8 +112,12 @@ def test_recorded_bag_holds_the_published_bytes_for_both_readers(ros, spawn, tmp
     assert raw.keys() == wire.keys()
     for topic in raw:
         assert raw[topic] == [b + b'\x00' * (-len(b) % 4) for b in wire[topic]], topic
-    for topic, cls, sent in (('/odom', Odometry, odoms), ('/cmd_vel', Twist, cmds),
-                             ('/controller_state', JointState, states), ('/controller_config', String, [config])):  # fmt: skip
+    for topic, cls, sent in (
+        ('/odom', Odometry, odoms),
+        ('/cmd_vel', Twist, cmds),
+        ('/controller_state', JointState, states),
+        ('/controller_config', String, [config]),
+    ):
         assert [deserialize_message(b, cls) for b in raw[topic]] == sent, topic
 
     # The mcap reader with the ROS 2 decoder (what Foxglove does): indexed, ros2msg schemas, cdr.
@@ -162,7 +173,7 @@ def test_sigkill_then_recover_loses_at_most_the_last_second(ros, spawn, tmp_path
     rec.stop(signal.SIGKILL)
     assert not (bag / 'metadata.yaml').exists()
 
-    assert recover.main([str(bag), '--out', str(tmp_path / 'rec')]) == 0
+    assert recover_cli.main([str(bag), '--out', str(tmp_path / 'rec')]) == 0
     assert 'saved' in capsys.readouterr().out
     with AnyReader([tmp_path / 'rec']) as r:
         saved = [r.deserialize(raw, c.msgtype).pose.pose.position.x for c, _, raw in r.messages()]
@@ -234,8 +245,13 @@ def test_a_stopping_recorder_writes_what_its_subscriptions_still_hold(ros, tmp_p
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain_id)
     try:
-        rec = RecorderNode(context=ctx, parameter_overrides=[
-            Parameter('topics', Parameter.Type.STRING_ARRAY, ['chatter']), Parameter('output', value=str(bag))])  # fmt: skip
+        rec = RecorderNode(
+            context=ctx,
+            parameter_overrides=[
+                Parameter('topics', Parameter.Type.STRING_ARRAY, ['chatter']),
+                Parameter('output', value=str(bag)),
+            ],
+        )
         rex = SingleThreadedExecutor(context=ctx)
         rex.add_node(rec)
         both = lambda: (ex.spin_once(timeout_sec=0.01), rex.spin_once(timeout_sec=0.01))  # noqa: E731

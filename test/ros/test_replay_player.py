@@ -126,9 +126,22 @@ def test_controller_runs_against_a_played_bag_and_reproduces_its_commands(ros, s
     assert wait_until(lambda: node.count_publishers('cmd_vel') > 0, 20.0, spin=lambda: ex.spin_once(0.05))
     # /clock at 400 Hz of wall time = 200 Hz of bag time, so no 10 ms control tick is skipped; the
     # bag starts only once the controller subscribes both topics (else it misses the start).
-    player = spawn('player', str(live), '--topics', 'odom', 'reference', '--rate', '2.0',
-                   '--playback-duration', str(played_s),
-                   '--ros-args', '-p', 'clock_hz:=400.0', '-p', 'wait_for_subscribers:=1')  # fmt: skip
+    player = spawn(
+        'player',
+        str(live),
+        '--topics',
+        'odom',
+        'reference',
+        '--rate',
+        '2.0',
+        '--playback-duration',
+        str(played_s),
+        '--ros-args',
+        '-p',
+        'clock_hz:=400.0',
+        '-p',
+        'wait_for_subscribers:=1',
+    )
     assert wait_until(lambda: not player.alive(), 90.0, spin=lambda: ex.spin_once(0.05)), 'player did not finish'
     ex.spin_once(0.2)
     moving = [v for v, _ in got if abs(v) > 1e-9]

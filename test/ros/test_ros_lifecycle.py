@@ -15,9 +15,9 @@ from geometry_msgs.msg import Twist, TwistStamped
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from nav_msgs.msg import Odometry
+from probe_harness import REFERENCE_POSE, ROBOT_POSE, Probe
 from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from test_ros_inprocess import REFERENCE_POSE, ROBOT_POSE, Probe
 
 from unicycle_abc_ros.core import Twist2D
 from unicycle_abc_ros.ros.conversions import odometry_msg, time_msg_to_ns
@@ -45,10 +45,11 @@ class _Driver:
 
         node.create_timer(0.01, feed)
         node.create_subscription(
-            TwistStamped, 'cmd_vel',
+            TwistStamped,
+            'cmd_vel',
             lambda m: self.cmds.append((time_msg_to_ns(m.header.stamp), Twist2D(m.twist.linear.x, m.twist.angular.z))),
             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
-        )  # fmt: skip
+        )
         self.get = node.create_client(GetState, '/controller/get_state')
         self.change = node.create_client(ChangeState, '/controller/change_state')
 

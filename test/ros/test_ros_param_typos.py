@@ -35,10 +35,14 @@ def context(domain_id):
 
 def test_unknown_overrides_are_listed_with_the_nearest_declared_name(context):
     node = Node(
-        'probe', context=context,
-        parameter_overrides=[Parameter('gains.kk2', value=3.0), Parameter('gains.k1', value=2.0),
-                             Parameter('zzz_unrelated', value=1)],
-    )  # fmt: skip
+        'probe',
+        context=context,
+        parameter_overrides=[
+            Parameter('gains.kk2', value=3.0),
+            Parameter('gains.k1', value=2.0),
+            Parameter('zzz_unrelated', value=1),
+        ],
+    )
     try:
         params.declare(node, params.controller_specs())
         # gains.k1 is declared (and use_sim_time, which rclpy declares itself, is never reported).
@@ -66,8 +70,12 @@ def test_a_command_line_typo_stops_the_installed_controller_with_exit_1(tmp_path
     # The executable as `ros2 run` starts it; a -p override is as undeclared as a params-file one.
     proc = subprocess.run(
         [executable('controller'), '--ros-args', '-p', 'limits.max_linaer:=0.22'],
-        env=ros_env(domain_id), capture_output=True, text=True, timeout=60, check=False,
-    )  # fmt: skip
+        env=ros_env(domain_id),
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "'limits.max_linaer' (did you mean 'limits.max_linear'?)" in proc.stderr, proc.stderr
     assert 'Traceback' not in proc.stderr
@@ -80,9 +88,16 @@ def test_the_shipped_params_file_and_a_section_for_another_node_are_not_typos(co
     other.write_text('plant:\n  ros__parameters:\n    command_timeout: 0.3\n')  # not this node's section
     node = ControllerNode(
         context=context,
-        cli_args=['--ros-args', '--params-file', str(config_file('controller.yaml')), '--params-file', str(other),
-                  '-p', 'use_sim_time:=false'],
-    )  # fmt: skip
+        cli_args=[
+            '--ros-args',
+            '--params-file',
+            str(config_file('controller.yaml')),
+            '--params-file',
+            str(other),
+            '-p',
+            'use_sim_time:=false',
+        ],
+    )
     try:
         assert params.unknown_parameters(node) == []
     finally:
@@ -107,18 +122,25 @@ def test_managed_controller_refuses_to_configure_with_a_typo_and_stays_unconfigu
         node.destroy_node()
 
 
-@pytest.mark.parametrize(('executable_name', 'typo', 'nearest'), [
-    ('plant', 'command_timeot:=0.3', 'command_timeout'),
-    ('reference', 'start.xx:=1.0', 'start.x'),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ('executable_name', 'typo', 'nearest'),
+    [
+        ('plant', 'command_timeot:=0.3', 'command_timeout'),
+        ('reference', 'start.xx:=1.0', 'start.x'),
+    ],
+)
 def test_every_node_refuses_an_undeclared_override_naming_the_nearest_parameter(
     domain_id, executable_name, typo, nearest
 ):
     # spin_node checks every node it starts; the controller checks in configure (managed: that transition).
     proc = subprocess.run(
         [executable(executable_name), '--ros-args', '-p', typo],
-        env=ros_env(domain_id), capture_output=True, text=True, timeout=60, check=False,
-    )  # fmt: skip
+        env=ros_env(domain_id),
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
     name = typo.split(':=')[0]
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert f"'{name}' (did you mean '{nearest}'?)" in proc.stderr, proc.stderr

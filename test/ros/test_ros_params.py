@@ -173,7 +173,24 @@ def test_declaring_a_field_without_description_is_an_error():
         mystery: float = 1.0
 
     with pytest.raises(ConfigError, match="'mystery' has no description"):
-        parameters._specs_from(parameters.flatten_defaults(Undocumented), {}, False)
+        parameters.specs_of(Undocumented)
+
+
+def test_a_bound_the_declaration_excludes_passes_rclpy_but_the_set_is_refused_with_the_range(context):
+    from rclpy.parameter import Parameter
+
+    from unicycle_abc_ros.ros.controller_node import ControllerNode
+
+    node = ControllerNode(context=context)
+    try:
+        desc = node.describe_parameter('limits.max_linear')
+        assert desc.floating_point_range[0].from_value == 0.0 and '(0, inf]' in desc.additional_constraints
+        result = node.set_parameters([Parameter('limits.max_linear', value=0.0)])[0]
+        assert not result.successful
+        assert 'max_linear must be a number > 0, i.e. in (0, inf]' in result.reason, result.reason
+        assert math.isinf(node.config.limits.max_linear)  # the old set stays in force
+    finally:
+        node.destroy_node()
 
 
 def test_a_node_declares_exactly_the_generated_parameters(context):

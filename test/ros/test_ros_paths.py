@@ -6,11 +6,12 @@ import math
 
 import pytest
 from nav_msgs.msg import Path
-from test_ros_inprocess import REFERENCE_POSE, ROBOT_POSE, Probe
+from probe_harness import REFERENCE_POSE, ROBOT_POSE, Probe
 
 from unicycle_abc_ros import contract
 from unicycle_abc_ros.core import Pose2D
-from unicycle_abc_ros.ros.controller_node import ControllerNode, _PathHistory
+from unicycle_abc_ros.ros.controller_node import ControllerNode
+from unicycle_abc_ros.ros.controller_paths import PathHistory
 from unicycle_abc_ros.ros.conversions import time_msg_to_ns, yaw_from_quaternion
 
 pytestmark = pytest.mark.ros
@@ -89,7 +90,7 @@ def test_path_rate_zero_publishes_no_path(probe):
 
 
 def test_path_history_is_bounded_spaced_ends_at_the_newest_and_restarts_on_a_clock_jump():
-    history = _PathHistory(history_s=2.0, spacing_s=0.1)
+    history = PathHistory(history_s=2.0, spacing_s=0.1)
     for k in range(1000):  # 10 s of 100 Hz input, the last at 9.99 s
         history.add(k * 10_000_000, Pose2D(k * 0.01, 0.0, 0.0))
     poses = history.poses()

@@ -379,8 +379,8 @@ def test_demo_bag_is_complete_replays_exactly_and_tracks_like_simulate(domain_id
     """
     import json
 
-    from unicycle_abc_ros.analysis.bag_reader import open_run
     from unicycle_abc_ros.analysis.replay import replay_bag
+    from unicycle_abc_ros.bags import open_run
     from unicycle_abc_ros.ros.demo import main
     from unicycle_abc_ros.sim.scenario import load_scenario
     from unicycle_abc_ros.sim.simulator import simulate, steady_rms_position
@@ -414,8 +414,9 @@ def test_demo_bag_is_complete_replays_exactly_and_tracks_like_simulate(domain_id
     # the chord of a 10-20 ms arc); a late odom along the commands sent, at most their speed x age.
     late = [s for s in states if s.reference_age > 0.0]
     assert late  # the case that biased the loop before
-    assert all(s.reference_prediction == pytest.approx(abs(s.v_hat) * s.reference_age, rel=1e-5, abs=1e-12)
-               for s in late)  # fmt: skip
+    assert all(
+        s.reference_prediction == pytest.approx(abs(s.v_hat) * s.reference_age, rel=1e-5, abs=1e-12) for s in late
+    )
     assert all(s.odom_prediction <= 1.0 * s.odom_age for s in states if s.odom_age > 0.0)
     # Within 1.5x of simulate's steady state on the same scenario and duration.
     metrics = json.loads((tmp_path / f'{bag.name}_report' / 'metrics.json').read_text())['runs'][0]

@@ -288,8 +288,12 @@ def test_node_of_a_killed_harness_closes_its_bag_and_exits_instead_of_running_on
     try:
         bag = tmp_path / 'bag'
         log = tmp_path / 'recorder.log'
-        parent = subprocess.Popen([sys.executable, '-c', _PARENT, str(log), executable('recorder'), 'chatter', '-o',
-                                   str(bag)], env=ros_env(domain), stdout=subprocess.PIPE, text=True)  # fmt: skip
+        parent = subprocess.Popen(
+            [sys.executable, '-c', _PARENT, str(log), executable('recorder'), 'chatter', '-o', str(bag)],
+            env=ros_env(domain),
+            stdout=subprocess.PIPE,
+            text=True,
+        )
         child = int(parent.stdout.readline())
         try:
             assert wait_until(lambda: 'recording' in log.read_text(errors='replace'), 30.0), log.read_text()

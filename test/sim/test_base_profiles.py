@@ -31,7 +31,7 @@ def test_a_base_scenario_stays_within_the_base_limits_and_tracks(base, name):
     assert np.max(np.abs(r['v'])) < lin.max_velocity and np.max(np.abs(r['omega'])) < ang.max_velocity
     if np.isfinite(lin.max_acceleration):  # the first step starts from rest: the limiter ramps it
         assert np.max(np.abs(np.diff(r['v'][1:]))) / dt < lin.max_acceleration
-    assert np.all(r['scale'][r['inputs_fresh'] == 1.0] == 1.0)  # never saturated: no frozen estimates
+    assert np.all(r['saturation_scale'][r['inputs_fresh'] == 1.0] == 1.0)  # never saturated: no frozen estimates
     assert steady_rms_position(r) < 0.01
 
 
@@ -40,7 +40,7 @@ def test_the_paper_circle_on_a_burger_falls_behind_with_frozen_estimates():
     # at v_hat(0) = omega_hat(0) = 0 and the robot falls behind the reference for good.
     r = simulate(load_scenario('turtlebot3_burger_paper'))
     fresh = r['inputs_fresh'] == 1.0
-    assert np.all(r['scale'][fresh][1:] < 1.0)
+    assert np.all(r['saturation_scale'][fresh][1:] < 1.0)
     assert np.all(r['v_hat'] == 0.0) and np.all(r['omega_hat'] == 0.0)
     assert np.max(np.abs(r['v'])) <= 0.22 + 1e-12
     err = r.true_error()

@@ -21,8 +21,15 @@ def test_demo_defaults_to_the_paper_scenario_on_the_ideal_base():
     p, r = _params(plant), _params(reference)
     assert (r['kind'], float(r['v_r']), float(r['omega_r'])) == ('circle', 0.5, 0.6)
     # Only the start pose and the loop settings: every other plant field is the ideal default.
-    assert set(p) == {'initial_pose.x', 'initial_pose.y', 'initial_pose.theta', 'rate_hz', 'publish_clock',
-                      'lockstep_wait_for_reference', 'lockstep_min_subscribers'}  # fmt: skip
+    assert set(p) == {
+        'initial_pose.x',
+        'initial_pose.y',
+        'initial_pose.theta',
+        'rate_hz',
+        'publish_clock',
+        'lockstep_wait_for_reference',
+        'lockstep_min_subscribers',
+    }
 
 
 def test_demo_base_runs_its_own_scenario_and_every_argument_is_a_declared_parameter():

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
 
+from unicycle_abc_ros.cli.simulate import main as simulate_main
 from unicycle_abc_ros.core import Limits, TrackingError
-from unicycle_abc_ros.sim.batch import BATCH_COLUMNS, BatchSpec, simulate_batch
-from unicycle_abc_ros.sim.cli import main as simulate_main
+from unicycle_abc_ros.sim.batch import BATCH_COLUMNS, BatchSpec, scenario_batch, simulate_batch
 from unicycle_abc_ros.sim.scenario import load_scenario
 from unicycle_abc_ros.sim.simulator import simulate
 
@@ -41,6 +42,47 @@ def test_each_robot_of_a_batch_matches_the_scalar_simulator(law):
         )
 
 
+def _numpy_trig_is_math() -> bool:
+    a = np.random.default_rng(0).uniform(-4.0, 4.0, 10_000)
+    return np.array_equal(np.sin(a), [math.sin(x) for x in a]) and np.array_equal(np.cos(a), [math.cos(x) for x in a])
+
+
+@pytest.mark.parametrize(
+    ('name', 'law', 'limits'),
+    [
+        ('paper', 'adaptive', Limits(0.4, 1.0, 12.0)),
+        ('paper', 'kanayama', Limits(0.4, 1.0, 12.0)),
+        ('line', 'adaptive', Limits()),
+        ('paper_negative_heading', 'paper_printed', Limits(max_linear=0.6)),
+    ],
+)
+def test_on_an_exact_base_a_robot_of_a_batch_equals_the_scalar_simulator_bit_for_bit(name, law, limits):
+    # Both loops run core's functions (tracking_error, safe_inverse, adaptive_terms, saturate,
+    # integrate_unicycle, the reference's arc), the batch on arrays and the scalar on floats, in the
+    # same order; their forms agree element by element (test/core/test_core_array_forms.py), so the
+    # runs agree to the bit: with saturation by the controller and by the base, and on a line (the
+    # small-angle branch of the arc). A vectorised sin or cos that rounds unlike math's breaks that
+    # premise, not this code: the test is skipped there.
+    if not _numpy_trig_is_math():
+        pytest.skip("numpy's sin and cos round unlike math's on this platform")
+    sc = load_scenario(name)
+    sc = dataclasses.replace(
+        sc,
+        duration_s=10.0,
+        plant=dataclasses.replace(sc.plant, limits=Limits(0.3, 0.8, 10.0)),
+        controller=dataclasses.replace(sc.controller, law=law, limits=limits),
+    )
+    res = simulate_batch(scenario_batch(sc, 2))
+    s = simulate(sc)
+    late = s['t'] >= 8.0  # scenario_batch's settle_from_s
+    assert (np.abs(s['v']) > 0.3).any()  # the base clips what the controller sends
+    for i in range(2):
+        assert res.final_error[i].tolist() == [s['x_e'][-1], s['y_e'][-1], s['theta_e'][-1]]
+        assert res.peak_abs_v[i] == np.max(np.abs(s['v'])) and res.peak_abs_omega[i] == np.max(np.abs(s['omega']))
+        assert res.max_pos_error_after[i] == max(np.max(np.abs(s['x_e'][late])), np.max(np.abs(s['y_e'][late])))
+        assert res.max_heading_error_after[i] == np.max(np.abs(s['theta_e'][late]))
+
+
 def test_batch_of_the_paper_scenario_converges_everywhere():
     n = 50
     spec = BatchSpec(
@@ -54,9 +96,14 @@ def test_batch_of_the_paper_scenario_converges_everywhere():
 def test_batch_flags_non_finite_robots_instead_of_crashing():
     # Unguarded law, theta_e(0) = -0.5, sampled so that one robot lands exactly on w_bar = 0.
     spec = BatchSpec(
-        np.array([1.25, 1.25]), np.array([3.5, 3.5]), np.array([[0.5, 0.4, 0.5], [0.5, 0.4, 0.0]]),
-        np.full(2, 0.5), np.full(2, 0.6), law='adaptive_unguarded', duration_s=2.0,
-    )  # fmt: skip
+        np.array([1.25, 1.25]),
+        np.array([3.5, 3.5]),
+        np.array([[0.5, 0.4, 0.5], [0.5, 0.4, 0.0]]),
+        np.full(2, 0.5),
+        np.full(2, 0.6),
+        law='adaptive_unguarded',
+        duration_s=2.0,
+    )
     res = simulate_batch(spec)
     assert res.finite.tolist() == [True, False]
 
@@ -68,8 +115,24 @@ def test_batch_rejects_mismatched_array_lengths():
 
 def test_batch_cli_writes_one_documented_row_per_robot(tmp_path, capsys):
     out = tmp_path / 'sweep.csv'
-    rc = simulate_main(['--batch', '20', '--k1', '1:2', '--k2', '2:4', '--error-spread', '0.1', '0.1', '0.1',
-                        '--duration', '10', '--csv', str(out)])  # fmt: skip
+    rc = simulate_main(
+        [
+            '--batch',
+            '20',
+            '--k1',
+            '1:2',
+            '--k2',
+            '2:4',
+            '--error-spread',
+            '0.1',
+            '0.1',
+            '0.1',
+            '--duration',
+            '10',
+            '--csv',
+            str(out),
+        ]
+    )
     assert rc == 0
     assert 'robot-steps/s' in capsys.readouterr().out
     header = out.read_text().splitlines()[0].split(',')
@@ -88,20 +151,43 @@ def test_every_gain_may_be_per_robot_and_matches_robots_run_one_by_one():
     rng = np.random.default_rng(2)
     n = 4
     e0 = np.tile([0.3, 0.2, 0.4], (n, 1))
-    per_robot = {'gamma_omega': rng.uniform(0.5, 2, n), 'gamma_v': rng.uniform(0.5, 2, n),
-                 'singularity_threshold': rng.uniform(0.05, 0.2, n)}  # fmt: skip
+    per_robot = {
+        'gamma_omega': rng.uniform(0.5, 2, n),
+        'gamma_v': rng.uniform(0.5, 2, n),
+        'singularity_threshold': rng.uniform(0.05, 0.2, n),
+    }
     k1, k2 = rng.uniform(1, 2, n), rng.uniform(2, 4, n)
     together = simulate_batch(BatchSpec(k1, k2, e0, np.full(n, 0.5), np.full(n, 0.6), duration_s=5.0, **per_robot))
     for i in range(n):
-        one = simulate_batch(BatchSpec(k1[i:i + 1], k2[i:i + 1], e0[i:i + 1], np.full(1, 0.5), np.full(1, 0.6),
-                                       duration_s=5.0, **{k: float(v[i]) for k, v in per_robot.items()}))  # fmt: skip
+        one = simulate_batch(
+            BatchSpec(
+                k1[i : i + 1],
+                k2[i : i + 1],
+                e0[i : i + 1],
+                np.full(1, 0.5),
+                np.full(1, 0.6),
+                duration_s=5.0,
+                **{k: float(v[i]) for k, v in per_robot.items()},
+            )
+        )
         assert together.final_error[i] == pytest.approx(one.final_error[0], abs=1e-12)
     kx, ky, kt = rng.uniform(0.5, 2, n), rng.uniform(2, 6, n), rng.uniform(2, 6, n)
-    kan = simulate_batch(BatchSpec(k1, k2, e0, np.full(n, 0.5), np.full(n, 0.6), law='kanayama', duration_s=5.0,
-                                   kx=kx, ky=ky, ktheta=kt))  # fmt: skip
+    kan = simulate_batch(
+        BatchSpec(k1, k2, e0, np.full(n, 0.5), np.full(n, 0.6), law='kanayama', duration_s=5.0, kx=kx, ky=ky, ktheta=kt)
+    )
     for i in range(n):
-        one = simulate_batch(BatchSpec(k1[:1], k2[:1], e0[:1], np.full(1, 0.5), np.full(1, 0.6), law='kanayama',
-                                       duration_s=5.0, kanayama=KanayamaGains(kx[i], ky[i], kt[i])))  # fmt: skip
+        one = simulate_batch(
+            BatchSpec(
+                k1[:1],
+                k2[:1],
+                e0[:1],
+                np.full(1, 0.5),
+                np.full(1, 0.6),
+                law='kanayama',
+                duration_s=5.0,
+                kanayama=KanayamaGains(kx[i], ky[i], kt[i]),
+            )
+        )
         assert kan.final_error[i] == pytest.approx(one.final_error[0], abs=1e-12)
 
 
@@ -112,8 +198,14 @@ def test_batch_rejects_a_gain_that_is_not_positive_for_every_robot():
 
 def test_ideal_batch_reports_true_errors_equal_to_the_odometry_ones():
     n = 3
-    spec = BatchSpec(np.full(n, 1.25), np.full(n, 3.5), np.tile([0.5, 0.4, 0.5], (n, 1)), np.full(n, 0.5),
-                     np.full(n, 0.6), duration_s=10.0)  # fmt: skip
+    spec = BatchSpec(
+        np.full(n, 1.25),
+        np.full(n, 3.5),
+        np.tile([0.5, 0.4, 0.5], (n, 1)),
+        np.full(n, 0.5),
+        np.full(n, 0.6),
+        duration_s=10.0,
+    )
     res = simulate_batch(spec)
     # Ideal base: odometry is the truth, seen at the same instant.
     assert res.true_final_error == pytest.approx(res.final_error, abs=1e-12)
@@ -128,10 +220,20 @@ def test_batch_on_a_real_base_sees_odometry_and_reports_the_truth():
 
     n = 2
     burger = load_base('turtlebot3_burger')
-    plants = (dataclasses.replace(burger, calibration_error=dataclasses.replace(burger.calibration_error,
-                                                                                left_radius=0.01)), burger)  # fmt: skip
-    spec = BatchSpec(np.full(n, 1.25), np.full(n, 3.5), np.tile([0.05, 0.03, 0.05], (n, 1)), np.full(n, 0.15),
-                     np.full(n, 0.5), duration_s=20.0, limits=Limits(0.22, 2.84), plant=plants)  # fmt: skip
+    plants = (
+        dataclasses.replace(burger, calibration_error=dataclasses.replace(burger.calibration_error, left_radius=0.01)),
+        burger,
+    )
+    spec = BatchSpec(
+        np.full(n, 1.25),
+        np.full(n, 3.5),
+        np.tile([0.05, 0.03, 0.05], (n, 1)),
+        np.full(n, 0.15),
+        np.full(n, 0.5),
+        duration_s=20.0,
+        limits=Limits(0.22, 2.84),
+        plant=plants,
+    )
     res = simulate_batch(spec)
     assert res.finite.all()
     # The miscalibrated robot tracks in its odometry, but truly drifts away from the reference.
@@ -163,7 +265,7 @@ def _effect_plants():
             noise_heading_std=0.002,
             noise_seed=7,
             odometry=OdometryConfig(ticks_per_rev=1024, rate_hz=30.0, latency=0.02),
-        ),  # fmt: skip
+        ),
         # 0.6 s latency: every reading is older than max_prediction_s = 0.5 s, so it brakes throughout.
         PlantConfig(odometry=OdometryConfig(latency=0.6)),
     ]
@@ -177,15 +279,27 @@ def test_each_robot_of_a_batch_runs_the_scalar_timing_model_on_a_real_base(law, 
     n, duration = len(plants), 6.0
     sc = load_scenario('paper')
     e0 = np.tile(list(sc.initial_error), (n, 1))
-    spec = BatchSpec(np.full(n, 1.25), np.full(n, 3.5), e0, np.full(n, 0.5), np.full(n, 0.6), law=law,
-                     duration_s=duration, plant=plants, latency_compensation=compensate,
-                     steady_window_s=2.0)  # fmt: skip
+    spec = BatchSpec(
+        np.full(n, 1.25),
+        np.full(n, 3.5),
+        e0,
+        np.full(n, 0.5),
+        np.full(n, 0.6),
+        law=law,
+        duration_s=duration,
+        plant=plants,
+        latency_compensation=compensate,
+        steady_window_s=2.0,
+    )
     res = simulate_batch(spec)
     for i, plant in enumerate(plants):
         one = dataclasses.replace(
-            sc, plant=plant, duration_s=duration, timing=ScenarioTiming(latency_compensation=compensate),
+            sc,
+            plant=plant,
+            duration_s=duration,
+            timing=ScenarioTiming(latency_compensation=compensate),
             controller=dataclasses.replace(sc.controller, law=law),
-        )  # fmt: skip
+        )
         s = simulate(one)
         true = s.true_error()
         assert res.final_error[i] == pytest.approx([s['x_e'][-1], s['y_e'][-1], s['theta_e'][-1]], abs=1e-9)

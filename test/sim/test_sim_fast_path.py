@@ -17,7 +17,8 @@ import pytest
 from unicycle_abc_ros.core import Limits, TrackingError
 from unicycle_abc_ros.sim import simulator
 from unicycle_abc_ros.sim.batch import BatchSpec, simulate_batch
-from unicycle_abc_ros.sim.plant import BatchPlant, OdometryConfig, PlantConfig, is_exact_base, stamps_fall_on_ticks
+from unicycle_abc_ros.sim.batch_plant import BatchPlant
+from unicycle_abc_ros.sim.plant import OdometryConfig, PlantConfig, is_exact_base, stamps_fall_on_ticks
 from unicycle_abc_ros.sim.scenario import ScenarioTiming, load_scenario
 from unicycle_abc_ros.sim.simulator import simulate, takes_fast_path
 
@@ -43,10 +44,15 @@ def _kanayama_paper():
 
 @pytest.mark.parametrize(
     'scenario',
-    [load_scenario('paper'), load_scenario('line'), load_scenario('figure_eight'),
-     load_scenario('paper_negative_heading'), _kanayama_paper()],
+    [
+        load_scenario('paper'),
+        load_scenario('line'),
+        load_scenario('figure_eight'),
+        load_scenario('paper_negative_heading'),
+        _kanayama_paper(),
+    ],
     ids=['paper', 'line', 'figure_eight', 'paper_negative_heading', 'kanayama'],
-)  # fmt: skip
+)
 def test_fast_simulate_equals_the_general_loop_bit_for_bit(scenario):
     assert takes_fast_path(scenario)
     _assert_same_run(simulate(scenario), simulate(scenario, fast_path=False))
@@ -56,9 +62,10 @@ def test_fast_simulate_with_base_and_controller_limits_equals_the_general_loop()
     # The ideal base still clips by its own limits: the fast path must clip as the plant does.
     sc = load_scenario('paper')
     sc = dataclasses.replace(
-        sc, plant=dataclasses.replace(sc.plant, limits=Limits(0.3, 0.8, 10.0)),
+        sc,
+        plant=dataclasses.replace(sc.plant, limits=Limits(0.3, 0.8, 10.0)),
         controller=dataclasses.replace(sc.controller, limits=Limits(0.4, 1.0, 12.0)),
-    )  # fmt: skip
+    )
     fast = simulate(sc)
     assert (np.abs(fast['v']) > 0.3 + 1e-12).any()  # the controller sends more than the base drives
     _assert_same_run(fast, simulate(sc, fast_path=False))
@@ -68,8 +75,11 @@ def test_fast_simulate_of_a_run_stopped_by_the_singularity_keeps_the_messages_of
     # Unguarded law, theta_e(0) = 0 and omega_hat(0) = 0: w_bar = 0 exactly at t = 0, so the run
     # stops at its first step, after the odometry and reference of that step were received.
     sc = load_scenario('paper')
-    sc = dataclasses.replace(sc, initial_error=TrackingError(0.5, 0.4, 0.0),
-                             controller=dataclasses.replace(sc.controller, law='adaptive_unguarded'))  # fmt: skip
+    sc = dataclasses.replace(
+        sc,
+        initial_error=TrackingError(0.5, 0.4, 0.0),
+        controller=dataclasses.replace(sc.controller, law='adaptive_unguarded'),
+    )
     fast = simulate(sc)
     assert fast.stopped and len(fast.data) == 0 and len(fast.odometry) == len(fast.references) == 1
     _assert_same_run(fast, simulate(sc, fast_path=False))
@@ -116,10 +126,16 @@ def test_fast_batch_equals_the_general_batch_bit_for_bit(law, limits):
     rng = np.random.default_rng(3)
     n = 12
     spec = BatchSpec(
-        rng.uniform(0.8, 2.0, n), rng.uniform(1.0, 5.0, n), rng.uniform(-0.5, 0.5, (n, 3)),
-        rng.choice([0.5, 0.3], n), rng.choice([0.6, -0.4, 0.0], n), law=law, limits=limits, duration_s=10.0,
+        rng.uniform(0.8, 2.0, n),
+        rng.uniform(1.0, 5.0, n),
+        rng.uniform(-0.5, 0.5, (n, 3)),
+        rng.choice([0.5, 0.3], n),
+        rng.choice([0.6, -0.4, 0.0], n),
+        law=law,
+        limits=limits,
+        duration_s=10.0,
         plant=PlantConfig(limits=Limits(1.2, 1.2, 25.0)) if limits.max_linear < 2 else PlantConfig(),
-    )  # fmt: skip
+    )
     _assert_same_batch(simulate_batch(spec), simulate_batch(spec, fast_path=False))
 
 

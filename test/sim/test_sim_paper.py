@@ -21,7 +21,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from unicycle_abc_ros import contract
-from unicycle_abc_ros.sim.cli import main as simulate_main
+from unicycle_abc_ros.cli.simulate import main as simulate_main
 from unicycle_abc_ros.sim.scenario import load_scenario
 from unicycle_abc_ros.sim.simulator import simulate, summarize, write_bag
 
@@ -33,8 +33,14 @@ def paper():
 
 def test_paper_scenario_matches_the_published_setup():
     sc = load_scenario('paper')
-    assert sc.reference == {'kind': 'circle', 'v_r': 0.5, 'omega_r': 0.6, 'start_x': 0.0, 'start_y': 0.0,
-                            'start_theta': 0.0}  # fmt: skip
+    assert sc.reference == {
+        'kind': 'circle',
+        'v_r': 0.5,
+        'omega_r': 0.6,
+        'start_x': 0.0,
+        'start_y': 0.0,
+        'start_theta': 0.0,
+    }
     assert tuple(sc.initial_error) == (0.5, 0.4, 0.5)
     assert (sc.controller.gains.k1, sc.controller.gains.k2) == (1.25, 3.5)
     assert (sc.controller.estimator.v_hat0, sc.controller.estimator.omega_hat0) == (0.0, 0.0)

@@ -13,8 +13,8 @@ from unicycle_abc_ros.core.kinematics import integrate_unicycle
 from unicycle_abc_ros.core.limiter import SpeedLimits
 from unicycle_abc_ros.core.types import Limits, Pose2D, Twist2D, WheelGeometry
 from unicycle_abc_ros.errors import ConfigError
+from unicycle_abc_ros.sim.batch_plant import BatchPlant
 from unicycle_abc_ros.sim.plant import (
-    BatchPlant,
     CalibrationError,
     OdometryConfig,
     PlantConfig,
@@ -256,9 +256,10 @@ def _every_effect(i: int) -> PlantConfig:
         angular_limiter=SpeedLimits(2.5, -2.5, 5.0 + i, -5.0 - i, 80.0, -80.0),
         motor_time_constant=0.05 * i,  # robot 0: no lag
         calibration_error=CalibrationError(0.01 * i, -0.005 * i, 0.02 - 0.01 * i),
-        odometry=OdometryConfig(ticks_per_rev=(0, 1024, 4096, 2048, 4096)[i], rate_hz=(0.0, 30.0, 50.0, 20.0, 100.0)[i],
-                                latency=0.015 * i),
-    )  # fmt: skip
+        odometry=OdometryConfig(
+            ticks_per_rev=(0, 1024, 4096, 2048, 4096)[i], rate_hz=(0.0, 30.0, 50.0, 20.0, 100.0)[i], latency=0.015 * i
+        ),
+    )
 
 
 def test_each_robot_of_a_batch_plant_equals_its_scalar_plant():
@@ -346,9 +347,14 @@ def test_a_mapping_overrides_only_the_fields_it_names():
 
 def test_ideal_fast_path_equals_the_batch_with_limits_delay_noise_and_latency():
     cfg = PlantConfig(
-        limits=Limits(max_linear=0.3, max_angular=1.5, max_wheel=8.0), command_delay=0.02, command_timeout=0.2,
-        noise_position_std=0.01, noise_heading_std=0.01, noise_seed=3, odometry=OdometryConfig(latency=0.01),
-    )  # fmt: skip
+        limits=Limits(max_linear=0.3, max_angular=1.5, max_wheel=8.0),
+        command_delay=0.02,
+        command_timeout=0.2,
+        noise_position_std=0.01,
+        noise_heading_std=0.01,
+        noise_seed=3,
+        odometry=OdometryConfig(latency=0.01),
+    )
     scalar, batch = UnicyclePlant(cfg), BatchPlant([cfg])
     rng = np.random.default_rng(1)
     for k in range(300):

@@ -8,9 +8,10 @@ import dataclasses
 import numpy as np
 import pytest
 
+from unicycle_abc_ros.cli.robustness import main
 from unicycle_abc_ros.sim.batch import BatchSpec, simulate_batch
 from unicycle_abc_ros.sim.plant import PlantConfig
-from unicycle_abc_ros.sim.robustness import EFFECTS, ROBUSTNESS_COLUMNS, main, run_study
+from unicycle_abc_ros.sim.robustness import EFFECTS, ROBUSTNESS_COLUMNS, run_study
 
 _BY_NAME = {e.name: e for e in EFFECTS}
 
@@ -32,8 +33,25 @@ class _Null:
 
 def test_cli_writes_the_documented_csv_table_and_figure_with_a_progress_bar(tmp_path, capsys):
     out, fig = tmp_path / 'rob', tmp_path / 'fig' / 'robustness.png'
-    rc = main(['--out', str(out), '--figure', str(fig), '--effects', 'noise_position', 'latency', '--points', '2',
-               '--starts', '2', '--duration', '40', '--bisect', '1'])  # fmt: skip
+    rc = main(
+        [
+            '--out',
+            str(out),
+            '--figure',
+            str(fig),
+            '--effects',
+            'noise_position',
+            'latency',
+            '--points',
+            '2',
+            '--starts',
+            '2',
+            '--duration',
+            '40',
+            '--bisect',
+            '1',
+        ]
+    )
     assert rc == 0
     captured = capsys.readouterr()
     assert '100.0%' in captured.err  # the bar ends full, on stderr
@@ -61,8 +79,16 @@ def test_cli_rejects_an_empty_study():
 def test_zero_magnitude_of_every_effect_reproduces_the_ideal_run():
     # Each effect at 0 (noise, latency with and without compensation, motor lag, radius error) is the
     # ideal base; the one start is the paper's error, so every zero row is the plain paper run.
-    ideal = simulate_batch(BatchSpec(np.full(1, 1.25), np.full(1, 3.5), np.array([[0.5, 0.4, 0.5]]), np.full(1, 0.5),
-                                     np.full(1, 0.6), duration_s=20.0))  # fmt: skip
+    ideal = simulate_batch(
+        BatchSpec(
+            np.full(1, 1.25),
+            np.full(1, 3.5),
+            np.array([[0.5, 0.4, 0.5]]),
+            np.full(1, 0.5),
+            np.full(1, 0.6),
+            duration_s=20.0,
+        )
+    )
     for name in ('noise_position', 'noise_heading', 'latency', 'latency_uncompensated', 'motor_tau', 'radius_error'):
         row = _rows(name, [0.0])[('adaptive', 0.0)]
         assert row['steady_rms_true_m'] == ideal.true_steady_rms_position[0], name
@@ -85,8 +111,9 @@ def test_compensated_latency_is_invisible_until_max_prediction_then_the_robot_br
     # reading along them is exact. Past max_prediction_s = 0.5 s every reading is stale on arrival:
     # the controller brakes at every step, the wheels never turn, the error is the reference's run.
     rows = _rows('latency', [0.0, 0.3, 0.55], duration=40.0)
-    assert rows[('adaptive', 0.3)]['steady_rms_true_m'] == pytest.approx(rows[('adaptive', 0.0)]['steady_rms_true_m'],
-                                                                         rel=0.2)  # fmt: skip
+    assert rows[('adaptive', 0.3)]['steady_rms_true_m'] == pytest.approx(
+        rows[('adaptive', 0.0)]['steady_rms_true_m'], rel=0.2
+    )
     # (Not equal: the robot waits 0.3 s for its first reading, so its transient starts later.)
     late = rows[('adaptive', 0.55)]
     assert late['broken'] and 'brakes on stale odometry' in late['reason'] and late['peak_wheel_rad_s'] == 0.0
@@ -115,8 +142,17 @@ def test_a_plus_two_percent_radius_error_drifts_the_truth_unseen_by_odometry():
     # The controller tracks its odometry perfectly; the true robot leads the reference by the angle
     # e omega_r t, a chord of 2 R sin(e omega_r t / 2) with R = v_r / omega_r.
     plant = _BY_NAME['radius_error'].apply(PlantConfig(), 0.02)
-    res = simulate_batch(BatchSpec(np.full(1, 1.25), np.full(1, 3.5), np.array([[0.5, 0.4, 0.5]]), np.full(1, 0.5),
-                                   np.full(1, 0.6), duration_s=20.0, plant=plant))  # fmt: skip
+    res = simulate_batch(
+        BatchSpec(
+            np.full(1, 1.25),
+            np.full(1, 3.5),
+            np.array([[0.5, 0.4, 0.5]]),
+            np.full(1, 0.5),
+            np.full(1, 0.6),
+            duration_s=20.0,
+            plant=plant,
+        )
+    )
     t = np.arange(1001, 2001) * 0.01  # the last 10 s
     chord = 2 * (0.5 / 0.6) * np.sin(0.02 * 0.6 * t / 2)
     assert res.max_pos_error_after[0] < 0.01  # odometry: tracked

@@ -12,13 +12,14 @@ import numpy as np
 import pytest
 import yaml
 
+from unicycle_abc_ros.cli import tune as cli
 from unicycle_abc_ros.core import ControllerConfig, Gains
 from unicycle_abc_ros.ros import params
 from unicycle_abc_ros.sim import tune as tune_mod
 from unicycle_abc_ros.sim.batch import BatchSpec, simulate_batch
 from unicycle_abc_ros.sim.plant import PlantConfig
 from unicycle_abc_ros.sim.tune import EffortLimits, Scores, TuneProblem, minimise, score
-from unicycle_abc_ros.tuning import cli
+from unicycle_abc_ros.sim.tune_report import PARAMS_FILE
 
 # A short, cheap tuning run of the paper scenario (5 s, 2 starts, 2 plants).
 FAST = ['--scenario', 'paper', '--duration', '5', '--starts', '2', '--holdout', '2', '--latency', '0',
@@ -56,12 +57,22 @@ def test_one_gain_kanayama_problem_converges_to_the_computable_optimum():
     # Straight line (omega_r = 0), start x_e = 0.3 m, y_e = theta_e = 0: Kanayama's law keeps y_e = theta_e = 0
     # and gives x_e' = -kx x_e, so IAE = x0 (1 - e^{-kx T}) / kx falls as kx rises. The first command is the
     # largest, u1(0) = v_r + kx x0; with |u1| <= 0.8 m/s the constrained optimum is kx = (0.8 - 0.5) / 0.3 = 1.
-    lo, hi = cli.bounds_of(('kx',))
+    lo, hi = tune_mod.bounds_of(('kx',))
     problem = TuneProblem(
-        law='kanayama', names=('kx',), x0=np.array([-0.5]), lower=lo, upper=hi, controller=ControllerConfig(),
-        v_r=0.5, omega_r=0.0, starts=np.array([[0.3, 0.0, 0.0]]), holdout=np.zeros((0, 3)),
-        plants=(('nominal', PlantConfig()),), limits=EffortLimits(max_linear=0.8), duration_s=5.0,
-    )  # fmt: skip
+        law='kanayama',
+        names=('kx',),
+        x0=np.array([-0.5]),
+        lower=lo,
+        upper=hi,
+        controller=ControllerConfig(),
+        v_r=0.5,
+        omega_r=0.0,
+        starts=np.array([[0.3, 0.0, 0.0]]),
+        holdout=np.zeros((0, 3)),
+        plants=(('nominal', PlantConfig()),),
+        limits=EffortLimits(max_linear=0.8),
+        duration_s=5.0,
+    )
     result = tune_mod.tune(problem, budget=120, popsize=6, sigma0=0.3)
     assert result.gains['kx'] == pytest.approx(1.0, rel=0.01)
     assert result.gains['kx'] <= 1.0 + 1e-9
@@ -94,15 +105,21 @@ def limited_run(tmp_path_factory):
 def test_returned_gains_respect_the_limits_when_resimulated(limited_run):
     argv, out = limited_run
     problem, _ = cli.build_problem(cli.parser().parse_args(argv))
-    values = _tuned_values(out / cli.PARAMS_FILE)
+    values = _tuned_values(out / PARAMS_FILE)
     # Re-simulate, independently of the tuner's score(): every training start on every plant, unlimited
     # controller (so the peaks are the raw demand), with the gains read back from the file.
     n = len(problem.starts) * len(problem.plants)
     spec = BatchSpec(
-        np.full(n, values['gains.k1']), np.full(n, values['gains.k2']), np.tile(problem.starts, (len(problem.plants), 1)),
-        np.full(n, 0.5), np.full(n, 0.6), gamma_omega=values['gains.gamma_omega'], gamma_v=values['gains.gamma_v'],
-        duration_s=5.0, plant=[pc for _, pc in problem.plants for _ in problem.starts],
-    )  # fmt: skip
+        np.full(n, values['gains.k1']),
+        np.full(n, values['gains.k2']),
+        np.tile(problem.starts, (len(problem.plants), 1)),
+        np.full(n, 0.5),
+        np.full(n, 0.6),
+        gamma_omega=values['gains.gamma_omega'],
+        gamma_v=values['gains.gamma_v'],
+        duration_s=5.0,
+        plant=[pc for _, pc in problem.plants for _ in problem.starts],
+    )
     res = simulate_batch(spec)
     assert res.finite.all()
     assert res.peak_abs_v.max() <= 0.9 and res.peak_abs_omega.max() <= 0.9 and res.peak_abs_wheel.max() <= 28.0
@@ -115,7 +132,7 @@ def test_returned_gains_respect_the_limits_when_resimulated(limited_run):
 def test_written_params_file_passes_the_controller_whole_set_validation(limited_run):
     _, out = limited_run
     values = {s.name: s.default for s in params.controller_specs()}
-    tuned = _tuned_values(out / cli.PARAMS_FILE)
+    tuned = _tuned_values(out / PARAMS_FILE)
     assert set(tuned) <= set(values)  # only declared parameter names
     for name, val in tuned.items():  # types the node declares (a double parameter rejects an int)
         assert type(val) is type(values[name]), name
@@ -135,11 +152,11 @@ def test_written_params_file_loads_into_the_controller_node(limited_run, domain_
     from unicycle_abc_ros.ros.controller_node import ControllerNode
 
     _, out = limited_run
-    tuned = _tuned_values(out / cli.PARAMS_FILE)
+    tuned = _tuned_values(out / PARAMS_FILE)
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id)
     try:
-        node = ControllerNode(context=ctx, cli_args=['--ros-args', '--params-file', str(out / cli.PARAMS_FILE)])
+        node = ControllerNode(context=ctx, cli_args=['--ros-args', '--params-file', str(out / PARAMS_FILE)])
         try:
             assert node.config.gains.k1 == tuned['gains.k1'] and node.config.gains.gamma_v == tuned['gains.gamma_v']
             assert node.config.limits.max_wheel == 28.0
@@ -196,7 +213,7 @@ def test_ctrl_c_keeps_the_best_so_far_and_still_writes_the_outputs(tmp_path, mon
     assert summary['interrupted'] and summary['generations'] == 2 and summary['evaluations'] == 12
     history = np.loadtxt(out / 'history.csv', delimiter=',', skiprows=1)
     assert summary['objective_value'] == pytest.approx(history[-1, 1])
-    assert (out / cli.PARAMS_FILE).is_file()
+    assert (out / PARAMS_FILE).is_file()
     assert 'Interrupted (Ctrl-C)' in (out / 'report.md').read_text()
     assert '(interrupted)' in capsys.readouterr().out
 

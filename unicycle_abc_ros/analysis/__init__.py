@@ -1,15 +1,27 @@
-"""Reading bags, computing metrics, drawing the paper's figures, replaying and recovering runs.
+"""Computing metrics, drawing the paper's figures, writing the report, replaying and recovering runs.
 
-Never imports rclpy: everything here works on a machine with only Python. :mod:`.bag_reader`
-is the one module that reads bags; everything downstream sees core values and numpy arrays.
+Never imports rclpy: everything here works on a machine with only Python. Bags are read through
+:mod:`unicycle_abc_ros.bags` (the one reader), so everything here sees core values and numpy
+arrays. :mod:`.metrics` computes one typed :class:`RunMetrics` per run, one module per concern,
+and writes and reads ``metrics.json`` from it. The bag names below are re-exported for callers
+of the analysis.
 """
 
-from unicycle_abc_ros.analysis.bag_reader import (
+from unicycle_abc_ros.analysis.metrics import (
+    AnalysisOptions,
+    MetricsFile,
+    RunAnalyzer,
+    RunMetrics,
+    RunResult,
+    RunSeries,
+    analyze_bag,
+    read_metrics,
+)
+from unicycle_abc_ros.bags import (
     ROLES,
     BagSummary,
     CommandRecord,
     ConfigRecord,
-    ControllerState,
     OdomRecord,
     RawMessage,
     RunReader,
@@ -20,7 +32,7 @@ from unicycle_abc_ros.analysis.bag_reader import (
     open_run,
     summarize_bag,
 )
-from unicycle_abc_ros.analysis.metrics import AnalysisOptions, RunAnalyzer, RunResult, RunSeries
+from unicycle_abc_ros.core.loop import ControllerState
 
 __all__ = [
     'ROLES',
@@ -29,16 +41,20 @@ __all__ = [
     'CommandRecord',
     'ConfigRecord',
     'ControllerState',
+    'MetricsFile',
     'OdomRecord',
     'RawMessage',
     'RunAnalyzer',
+    'RunMetrics',
     'RunReader',
     'RunResult',
     'RunSeries',
     'StateRecord',
     'TopicNames',
     'WheelRecord',
+    'analyze_bag',
     'iter_raw_messages',
     'open_run',
+    'read_metrics',
     'summarize_bag',
 ]

@@ -108,8 +108,14 @@ def plot_path(ax: Axes, runs: Sequence[RunResult]) -> None:
     for i, run in enumerate(runs):
         tr = run.series.track
         ax.plot(tr[:, _C['x']], tr[:, _C['y']], color=_color(i), label=f'{run.label} robot')
-        ax.plot(tr[:, _C['x_r']], tr[:, _C['y_r']], '--', color='k' if single else _color(i), alpha=0.8,
-                label=f'{run.label} reference')  # fmt: skip
+        ax.plot(
+            tr[:, _C['x_r']],
+            tr[:, _C['y_r']],
+            '--',
+            color='k' if single else _color(i),
+            alpha=0.8,
+            label=f'{run.label} reference',
+        )
         if len(tr):
             ax.plot(tr[0, _C['x']], tr[0, _C['y']], 'o', color=_color(i), markersize=4)
         g = _truth(run)
@@ -143,8 +149,14 @@ def plot_estimate(ax: Axes, runs: Sequence[RunResult], which: str) -> None:
         ax.plot(e[:, 0], e[:, col], color=_color(i), label=run.label)
         tr = run.series.track
         if len(tr) and np.any(tr[:, _C[true_col]] != 0.0):
-            ax.plot(tr[:, _C['t']], tr[:, _C[true_col]], '--', color='k' if single else _color(i), alpha=0.8,
-                    label=f'{run.label} true')  # fmt: skip
+            ax.plot(
+                tr[:, _C['t']],
+                tr[:, _C[true_col]],
+                '--',
+                color='k' if single else _color(i),
+                alpha=0.8,
+                label=f'{run.label} true',
+            )
     ax.set_xlabel('time [s]')
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)

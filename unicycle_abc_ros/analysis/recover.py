@@ -1,7 +1,6 @@
-"""``recover``: rebuild a readable, indexed rosbag2/MCAP bag from one that a crash cut off.
+"""Recover: rebuild a readable, indexed rosbag2/MCAP bag from one that a crash cut off.
 
-    recover bags/run_20260101_120000 --out bags/run_20260101_120000_recovered
-    recover damaged.mcap --out rebuilt/
+The command line is :mod:`unicycle_abc_ros.cli.recover`.
 
 A recorder killed by SIGKILL or a power cut leaves an MCAP file without its summary and footer,
 and no metadata.yaml. Every chunk that reached the disk is complete and self-describing
@@ -13,9 +12,7 @@ never modified.
 
 from __future__ import annotations
 
-import argparse
 import itertools
-import sys
 from collections import Counter
 from pathlib import Path
 
@@ -23,10 +20,10 @@ from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, W
 from rosbags.rosbag2.errors import WriterError
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
-from unicycle_abc_ros.analysis.bag_reader import McapSalvage, SalvagedChannel
-from unicycle_abc_ros.errors import BagError, UnicycleAbcError
+from unicycle_abc_ros.bags import McapSalvage, SalvagedChannel
+from unicycle_abc_ros.errors import BagError
 
-__all__ = ['RecoverResult', 'main', 'parser', 'recover', 'run']
+__all__ = ['RecoverResult', 'recover']
 
 
 class RecoverResult:
@@ -79,9 +76,13 @@ def recover(source: Path | str, out: Path | str, compress: bool | None = None) -
             conn = conns.get(ch)
             if conn is None:
                 conn = writer.add_connection(
-                    ch.topic, ch.msgtype, msgdef=ch.msgdef, rihs01=_type_hash(ch),
-                    serialization_format=ch.message_encoding or 'cdr', offered_qos_profiles=list(ch.qos),
-                )  # fmt: skip
+                    ch.topic,
+                    ch.msgtype,
+                    msgdef=ch.msgdef,
+                    rihs01=_type_hash(ch),
+                    serialization_format=ch.message_encoding or 'cdr',
+                    offered_qos_profiles=list(ch.qos),
+                )
                 conns[ch] = conn
             writer.write(conn, log_ns, data)
             counts[ch.topic] += 1
@@ -94,37 +95,3 @@ def recover(source: Path | str, out: Path | str, compress: bool | None = None) -
             raise BagError(msg) from err
         raise
     return RecoverResult(out, counts, salvage.stop_reason, salvage.skipped)
-
-
-def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog='recover', description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    p.add_argument('source', type=Path, metavar='BAG_OR_MCAP', help='a rosbag2 directory or an .mcap file')
-    p.add_argument(
-        '--out', type=Path, required=True, metavar='NEW_DIR', help='bag directory to create (must not exist)'
-    )
-    c = p.add_mutually_exclusive_group()
-    c.add_argument('--compress', dest='compress', action='store_true', default=None, help='zstd-compress the chunks')
-    c.add_argument('--no-compress', dest='compress', action='store_false', help='write uncompressed chunks')
-    return p
-
-
-def run(args: argparse.Namespace) -> int:
-    result = recover(args.source, args.out, args.compress)
-    for note in result.notes:
-        print(f'recover: {note}')
-    per_topic = ', '.join(f'{t} {n}' for t, n in sorted(result.counts.items()))
-    print(f'recover: saved {result.total} messages ({per_topic}) into {result.out}')
-    if result.skipped:
-        print(f'recover: {result.skipped} messages skipped: their channel definition was lost')
-    return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(argv)
-    try:
-        return run(args)
-    except UnicycleAbcError as err:
-        print(f'recover: error: {err}', file=sys.stderr)
-        return 1

@@ -1,7 +1,6 @@
-"""``replay``: run the recorded inputs through the core law offline and compare with what the node sent.
+"""Replay: run the recorded inputs through the core law offline and compare with what the node sent.
 
-    replay bags/reference_live
-    replay run/ --tolerance 1e-6 --json replay.json
+The command line is :mod:`unicycle_abc_ros.cli.replay`.
 
 It rebuilds the controller and its timing model from the bag's ``controller_config``
 (``core.config_from_dict``; ``rate_hz``, ``trigger``, ``latency_compensation``) and, for every
@@ -26,17 +25,14 @@ reported).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
 import math
-import sys
 from collections import deque
 from pathlib import Path
 from typing import NamedTuple
 
 from unicycle_abc_ros.analysis.align import StampIndex, seconds_to_ns
-from unicycle_abc_ros.analysis.bag_reader import ConfigRecord, StateRecord, TopicNames, open_run, read_configs
+from unicycle_abc_ros.bags import ConfigRecord, StateRecord, TopicNames, open_run, read_configs
 from unicycle_abc_ros.core.controller import TrackingController
 from unicycle_abc_ros.core.loop import track
 from unicycle_abc_ros.core.timing import (
@@ -46,13 +42,13 @@ from unicycle_abc_ros.core.timing import (
     timing_from_record,
 )
 from unicycle_abc_ros.core.types import Twist2D
-from unicycle_abc_ros.errors import BagError, UnicycleAbcError
+from unicycle_abc_ros.errors import BagError
 
 #: Unstamped cmd_vel read before and after a step's controller_state among which its own is looked for.
 _PAIR_SPAN = 16
 _PAIR_EXACT = 1e-9  # [m/s, rad/s], a command this close to the replayed one is taken at once
 
-__all__ = ['ReplayResult', 'main', 'parser', 'replay_bag', 'run']
+__all__ = ['ReplayResult', 'replay_bag']
 
 _ZERO = Twist2D(0.0, 0.0)
 
@@ -98,19 +94,36 @@ class ReplayResult(NamedTuple):
             f'max |v_hat - recorded|       = {dv:.3e} m/s',
             f'max |omega_hat - recorded|   = {dw:.3e} rad/s',
             f'max |raw law output - recorded u1_raw, u2_raw| = {r1:.3e} m/s, {r2:.3e} rad/s',
-            *([f'{self.inputs_missing} steps used an odom or reference message that is not in the bag']
-              if self.inputs_missing else []),
-            *([f'{self.commands_unpaired} steps have no cmd_vel message to compare with']
-              if self.commands_unpaired else []),
-            *([f'{self.cut_off} last steps not replayed: their input arrived after the recording stopped']
-              if self.cut_off else []),
-            *([f'{self.warm_up} first steps not compared: their prediction used commands sent before the '
-               'recording began'] if self.warm_up else []),
-            *([f'max |dt - recorded step_dt|    = {self.max_dt_deviation:.3e} s']
-              if math.isfinite(self.max_dt_deviation) else []),
-            f'{verdict}: max deviation {self.max_deviation:.3e} '
-            f'{"<=" if within else ">"} tolerance {tolerance:g}',
-        ]  # fmt: skip
+            *(
+                [f'{self.inputs_missing} steps used an odom or reference message that is not in the bag']
+                if self.inputs_missing
+                else []
+            ),
+            *(
+                [f'{self.commands_unpaired} steps have no cmd_vel message to compare with']
+                if self.commands_unpaired
+                else []
+            ),
+            *(
+                [f'{self.cut_off} last steps not replayed: their input arrived after the recording stopped']
+                if self.cut_off
+                else []
+            ),
+            *(
+                [
+                    f'{self.warm_up} first steps not compared: their prediction used commands sent before the '
+                    'recording began'
+                ]
+                if self.warm_up
+                else []
+            ),
+            *(
+                [f'max |dt - recorded step_dt|    = {self.max_dt_deviation:.3e} s']
+                if math.isfinite(self.max_dt_deviation)
+                else []
+            ),
+            f'{verdict}: max deviation {self.max_deviation:.3e} {"<=" if within else ">"} tolerance {tolerance:g}',
+        ]
 
 
 class _Replayer:
@@ -319,48 +332,20 @@ def replay_bag(path: Path | str, names: TopicNames | None = None, stamp_toleranc
         msg = f'{path}: no controller_state steps to replay'
         raise BagError(msg)
     return ReplayResult(
-        rp.steps, rp.tracking, rp.braking, rp.missing, rp.cut_off, rp.warm_up, rp.unpaired, rp.changes,
-        tuple(rp.dev_cmd), tuple(rp.dev_est), tuple(rp.dev_raw), rp.dev_dt, rp.config.law, rp.rate_hz,
-        rp.timing.trigger, rp.timing.latency_compensation,
-    )  # fmt: skip
-
-
-def parser() -> argparse.ArgumentParser:
-    from unicycle_abc_ros.analysis.cli import add_topic_arguments
-
-    p = argparse.ArgumentParser(
-        prog='replay', description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+        rp.steps,
+        rp.tracking,
+        rp.braking,
+        rp.missing,
+        rp.cut_off,
+        rp.warm_up,
+        rp.unpaired,
+        rp.changes,
+        tuple(rp.dev_cmd),
+        tuple(rp.dev_est),
+        tuple(rp.dev_raw),
+        rp.dev_dt,
+        rp.config.law,
+        rp.rate_hz,
+        rp.timing.trigger,
+        rp.timing.latency_compensation,
     )
-    p.add_argument(
-        'bag',
-        type=Path,
-        metavar='BAG',
-        help='rosbag2 directory with odom, reference, cmd_vel, controller_state, controller_config',
-    )
-    p.add_argument(
-        '--tolerance', type=float, default=1e-9, help='largest deviation accepted [m/s, rad/s] (default 1e-9)'
-    )
-    p.add_argument('--json', type=Path, metavar='FILE', help='also write the result as JSON')
-    add_topic_arguments(p)
-    return p
-
-
-def run(args: argparse.Namespace) -> int:
-    from unicycle_abc_ros.analysis.cli import topic_names
-
-    result = replay_bag(args.bag, topic_names(args))
-    for line in result.lines(args.tolerance):
-        print(line)
-    if args.json:
-        doc = result._asdict() | {'max_deviation': result.max_deviation, 'tolerance': args.tolerance}
-        args.json.write_text(json.dumps(doc, indent=2, default=lambda v: None) + '\n')
-    return 0 if result.ok(args.tolerance) else 1
-
-
-def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(argv)
-    try:
-        return run(args)
-    except UnicycleAbcError as err:
-        print(f'replay: error: {err}', file=sys.stderr)
-        return 1

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import csv
-import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
 
 from unicycle_abc_ros.analysis.figures import FIGURES
-from unicycle_abc_ros.analysis.metrics import RunResult, flatten
+from unicycle_abc_ros.analysis.metrics import AnalysisOptions, MetricsFile, RunMetrics, RunResult, flatten
 
 __all__ = ['KEY_METRICS', 'summary_table', 'write_csv', 'write_json', 'write_report']
 
@@ -66,12 +65,13 @@ KEY_METRICS = (
 )
 
 
-def _get(metrics: dict, path: str):
+def _get(metrics: RunMetrics, path: str):
+    """The metric at a dotted path (field names, as in metrics.json); None where a block is absent."""
     val = metrics
     for part in path.split('.'):
-        if not isinstance(val, dict) or part not in val:
+        val = getattr(val, part, None)
+        if val is None:
             return None
-        val = val[part]
     return val
 
 
@@ -102,24 +102,15 @@ def summary_table(results: Sequence[RunResult], markdown: bool = False) -> str:
     return '\n'.join('  '.join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in [header, *rows])
 
 
-def _json_safe(obj):
-    if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
-def write_json(results: Sequence[RunResult], path: Path, options: dict) -> None:
-    doc = {'options': options, 'runs': [_json_safe(r.metrics) for r in results]}
-    path.write_text(json.dumps(doc, indent=2, sort_keys=False) + '\n')
+def write_json(results: Sequence[RunResult], path: Path, options: AnalysisOptions | dict) -> None:
+    """``metrics.json``: the options and each run's metrics (see :class:`MetricsFile`)."""
+    opt = options if isinstance(options, AnalysisOptions) else AnalysisOptions(**options)
+    MetricsFile(opt, tuple(r.metrics for r in results)).write(path)
 
 
 def write_csv(results: Sequence[RunResult], path: Path) -> None:
     """One row per run; columns are the dotted metric paths."""
-    rows = [flatten(r.metrics) for r in results]
+    rows = [flatten(r.metrics.to_dict()) for r in results]
     columns: list[str] = []
     for row in rows:
         columns += [k for k in row if k not in columns]
@@ -135,16 +126,18 @@ def write_report(results: Sequence[RunResult], out_dir: Path, figures: Sequence[
     several = len(results) > 1
     lines = ['# Run analysis', '']
     lines += ['Bags analysed:', '']
-    lines += [f'- **{r.label}**: `{r.metrics["bag"]}`' for r in results]
+    lines += [f'- **{r.label}**: `{r.metrics.bag}`' for r in results]
     lines += ['', '## Comparison' if several else '## Summary', '', summary_table(results, markdown=True), '']
-    lines += ['Errors are recomputed from `odom` and `reference` (reference interpolated to each odom stamp), '
-              'not taken from the controller: this is tracking as odometry sees it. Where a bag has '
-              '`ground_truth` (a simulated plant\'s true pose), the rows marked *true* are the same metrics of '
-              'the true pose against the reference (interpolated to each ground-truth stamp): the true '
-              'tracking; the odometry drift is the distance from odom to the truth at the odom stamps. '
-              'They read \'-\' for a bag without ground truth. Definitions: '
-              '`unicycle_abc_ros/analysis/metrics.py`. Every metric is in `metrics.json` and `metrics.csv`.',
-              '']  # fmt: skip
+    lines += [
+        'Errors are recomputed from `odom` and `reference` (reference interpolated to each odom stamp), '
+        'not taken from the controller: this is tracking as odometry sees it. Where a bag has '
+        "`ground_truth` (a simulated plant's true pose), the rows marked *true* are the same metrics of "
+        'the true pose against the reference (interpolated to each ground-truth stamp): the true '
+        'tracking; the odometry drift is the distance from odom to the truth at the odom stamps. '
+        "They read '-' for a bag without ground truth. Definitions: "
+        '`unicycle_abc_ros/analysis/metrics/`. Every metric is in `metrics.json` and `metrics.csv`.',
+        '',
+    ]
     lines += ['## Checks', '']
     for r in results:
         lines += _checks(r)
@@ -160,56 +153,56 @@ def write_report(results: Sequence[RunResult], out_dir: Path, figures: Sequence[
 
 def _checks(r: RunResult) -> list[str]:
     m = r.metrics
-    d = m['diagnostics']
-    s = m['samples']
+    d = m.diagnostics
+    s = m.samples
     out = [f'**{r.label}**', '']
-    if d['checked_steps']:
-        worst = max(d['same_inputs_max_abs'].values())
+    if d.checked_steps:
+        worst = d.same_inputs_max_abs.largest
         verdict = 'agree' if worst < 1e-9 else 'DISAGREE'
         out.append(
             f'- Controller diagnostics {verdict} with errors recomputed from the very odom and reference '
-            f'messages each step used: max difference {worst:.2e} over {d["checked_steps"]} steps'
-            + (f' ({d["unmatched_steps"]} steps whose inputs were not in the bag)' if d['unmatched_steps'] else '')
+            f'messages each step used: max difference {worst:.2e} over {d.checked_steps} steps'
+            + (f' ({d.unmatched_steps} steps whose inputs were not in the bag)' if d.unmatched_steps else '')
             + '.'
         )
-    elif d.get('predicted_steps'):
+    elif d.predicted_steps:
         out.append(
-            f'- All {d["predicted_steps"]} checked steps carried their inputs to the step instant (latency '
+            f'- All {d.predicted_steps} checked steps carried their inputs to the step instant (latency '
             'compensation); `replay` checks that prediction exactly.'
         )
     else:
         out.append('- No controller_state with input stamps: the controller diagnostics could not be checked.')
-    if d['time_aligned_max_abs']:
-        worst = max(d['time_aligned_max_abs'].values())
+    if d.time_aligned_max_abs is not None:
+        worst = d.time_aligned_max_abs.largest
         out.append(
             f"- Against the error rebuilt at each step's own instant (robot and reference interpolated to the "
-            f'step stamp), the diagnostics differ by at most {worst:.2e} over {d["time_aligned_steps"]} steps: '
+            f'step stamp), the diagnostics differ by at most {worst:.2e} over {d.time_aligned_steps} steps: '
             "what the controller could not know of the inputs' age (0 when it compensates exactly)."
         )
     out.append(
-        f'- Samples: {s["odom"]} odom, {s["reference"]} reference, {s["aligned"]} aligned'
-        f' ({s["odom_unaligned"]} odom outside the reference time span), {s["cmd_vel"]} cmd_vel,'
-        f' {s["controller_state"]} controller_state.'
+        f'- Samples: {s.odom} odom, {s.reference} reference, {s.aligned} aligned'
+        f' ({s.odom_unaligned} odom outside the reference time span), {s.cmd_vel} cmd_vel,'
+        f' {s.controller_state} controller_state.'
     )
-    if 'drift' in m:
-        seen, true, drift = m['errors'], m['true_errors'], m['drift']
+    if m.drift is not None and m.true_errors is not None:
+        seen, true, drift = m.errors, m.true_errors, m.drift
         out.append(
-            f'- Ground truth: {s["ground_truth"]} samples. Position error RMS {_fmt(seen["position_m"]["rms"], ".4g")} m '
-            f'as odometry sees it, {_fmt(true["position_m"]["rms"], ".4g")} m true; steady state (last '
-            f'{seen["steady_window_s"]:g} s) {_fmt(seen["steady_position_rms_m"], ".3g")} m as odometry sees it, '
-            f'{_fmt(true["steady_position_rms_m"], ".3g")} m true. Odometry drift from the truth: '
-            f'RMS {_fmt(drift["position_m"]["rms"], ".3g")} m, max {_fmt(drift["position_m"]["max_abs"], ".3g")} m, '
-            f'heading max {_fmt(drift["heading_rad"]["max_abs"], ".3g")} rad.'
+            f'- Ground truth: {s.ground_truth} samples. Position error RMS {_fmt(seen.position_m.rms, ".4g")} m '
+            f'as odometry sees it, {_fmt(true.position_m.rms, ".4g")} m true; steady state (last '
+            f'{seen.steady_window_s:g} s) {_fmt(seen.steady_position_rms_m, ".3g")} m as odometry sees it, '
+            f'{_fmt(true.steady_position_rms_m, ".3g")} m true. Odometry drift from the truth: '
+            f'RMS {_fmt(drift.position_m.rms, ".3g")} m, max {_fmt(drift.position_m.max_abs, ".3g")} m, '
+            f'heading max {_fmt(drift.heading_rad.max_abs, ".3g")} rad.'
         )
-    if s['odom_stamps_not_increasing']:
-        out.append(f'- {s["odom_stamps_not_increasing"]} odom header stamps did not increase.')
-    rate = m['timing']['loop_to_receive_clock_rate']
+    if s.odom_stamps_not_increasing:
+        out.append(f'- {s.odom_stamps_not_increasing} odom header stamps did not increase.')
+    rate = m.timing.loop_to_receive_clock_rate
     if rate is not None and abs(rate - 1.0) >= 0.05:
         out.append(
             f"- The loop clock ran {rate:.2f}x the recorder's clock (a simulated-time loop recorded on the "
             f'wall clock): everything is timed on the loop clock except the cmd_vel receive periods.'
         )
-    late = m['timing']['late_periods']
+    late = m.timing.late_periods
     if late:
         out.append(f'- {late} cmd_vel periods exceeded 1.5 nominal periods (missed or late control steps).')
     out.append('')

@@ -80,8 +80,12 @@ def revision(exclude: Path | None = None) -> str:
         ['git', 'rev-parse', '--short', 'HEAD'], capture_output=True, text=True, check=False
     ).stdout.strip()
     spec = ['.'] + ([f':(exclude){exclude}'] if exclude else [])
-    dirty = subprocess.run(['git', 'status', '--porcelain', '--untracked-files=no', '--', *spec],
-                           capture_output=True, text=True, check=False).stdout.strip()  # fmt: skip
+    dirty = subprocess.run(
+        ['git', 'status', '--porcelain', '--untracked-files=no', '--', *spec],
+        capture_output=True,
+        text=True,
+        check=False,
+    ).stdout.strip()
     return f'`{rev or "?"}`' + (' + uncommitted changes' if rev and dirty else '')
 
 

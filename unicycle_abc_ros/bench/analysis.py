@@ -57,8 +57,8 @@ def _templates():
     from rosbags.rosbag2 import Reader
 
     from unicycle_abc_ros import contract
+    from unicycle_abc_ros.bags.writer import RunBagWriter
     from unicycle_abc_ros.core.types import Pose2D, Twist2D, WheelSpeeds
-    from unicycle_abc_ros.rosbag_io import RunBagWriter
 
     n_state = len(contract.CONTROLLER_STATE_FIELDS)
     with tempfile.TemporaryDirectory() as tmp:
@@ -109,41 +109,47 @@ def _templates():
 def _columns(result) -> dict[str, dict[str, np.ndarray]]:
     """The values of every variable field per topic, as simulator.write_bag computes them."""
     from unicycle_abc_ros import contract
-    from unicycle_abc_ros.sim.simulator import _STATE_COLUMNS  # private on purpose: in step with write_bag
 
     t_ns = np.rint(result['t'] * 1e9).astype(np.int64)
     sec, nsec = np.divmod(t_ns, _NS)
-    t_s = t_ns * 1e-9
 
     def quat(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         # math.sin/cos, as RunBagWriter uses them: numpy's may differ in the last bit.
-        return (np.array([math.sin(0.5 * v) for v in theta.tolist()]),
-                np.array([math.cos(0.5 * v) for v in theta.tolist()]))  # fmt: skip
+        return (
+            np.array([math.sin(0.5 * v) for v in theta.tolist()]),
+            np.array([math.cos(0.5 * v) for v in theta.tolist()]),
+        )
 
     v, w = result['v'], result['omega']
     prev_v, prev_w = np.concatenate([[0.0], v[:-1]]), np.concatenate([[0.0], w[:-1]])
     qz, qw = quat(result['theta'])
     rqz, rqw = quat(result['theta_r'])
     stamp = {'sec': sec.astype(np.int32), 'nsec': nsec.astype(np.uint32)}
-    state = {name: result[col] for name, col in _STATE_COLUMNS.items()}
-    state |= {'inputs_fresh': np.ones_like(t_s), 'odom_stamp': t_s, 'reference_stamp': t_s}
+    state = {name: result[name] for name in contract.CONTROLLER_STATE_FIELDS}  # as write_bag: the state columns
     return {
         't_ns': {'t_ns': t_ns},
         'odom': {**stamp, 'x': result['x'], 'y': result['y'], 'qz': qz, 'qw': qw, 'v': prev_v, 'omega': prev_w},
-        'reference': {**stamp, 'x': result['x_r'], 'y': result['y_r'], 'qz': rqz, 'qw': rqw, 'v': result['v_r'],
-                      'omega': result['omega_r']},
+        'reference': {
+            **stamp,
+            'x': result['x_r'],
+            'y': result['y_r'],
+            'qz': rqz,
+            'qw': rqw,
+            'v': result['v_r'],
+            'omega': result['omega_r'],
+        },
         # The ideal base: the truth is the odometry, its twist the command applied over the last step.
         'ground_truth': {**stamp, 'x': result['x'], 'y': result['y'], 'qz': qz, 'qw': qw, 'v': prev_v, 'omega': prev_w},
         'cmd_vel': {'v': v, 'omega': w},
         'wheel_speeds': {**stamp, 'left': result['wheel_left'], 'right': result['wheel_right']},
         'controller_state': {**stamp, **{f's{i}': state[n] for i, n in enumerate(contract.CONTROLLER_STATE_FIELDS)}},
-    }  # fmt: skip
+    }
 
 
 def write_run_bag_fast(result, path: Path, block: int = 20_000) -> int:
     """Write ``result`` as ``simulator.write_bag`` does, byte for byte, from CDR templates; return the message count."""
+    from unicycle_abc_ros.bags.writer import RunBagWriter
     from unicycle_abc_ros.core.controller import config_to_dict
-    from unicycle_abc_ros.rosbag_io import RunBagWriter
 
     class RawWriter(RunBagWriter):
         def raw(self, topic: str, t_ns: int, data: bytes) -> None:
@@ -165,11 +171,19 @@ def write_run_bag_fast(result, path: Path, block: int = 20_000) -> int:
     count = 1
     try:
         tm = sc.timing  # the same configuration record as simulator.write_bag's
-        writer.controller_config(0, config_to_dict(sc.controller) | {
-            'rate_hz': sc.rate_hz, 'stamped_cmd_vel': False, 'source': 'simulate', 'trigger': 'timer',
-            'latency_compensation': tm.latency_compensation, 'max_prediction_s': tm.max_prediction_s,
-            'input_timeout_s': tm.input_timeout_s,
-        })  # fmt: skip
+        writer.controller_config(
+            0,
+            config_to_dict(sc.controller)
+            | {
+                'rate_hz': sc.rate_hz,
+                'stamped_cmd_vel': False,
+                'source': 'simulate',
+                'trigger': 'timer',
+                'latency_compensation': tm.latency_compensation,
+                'max_prediction_s': tm.max_prediction_s,
+                'input_timeout_s': tm.input_timeout_s,
+            },
+        )
         for lo in range(0, n, block):
             hi = min(n, lo + block)
             rows = {}
@@ -222,7 +236,7 @@ def _report(marks: list[tuple[int, float]], extra: dict) -> None:
 
 def _run_analyze(bag: str, out: str) -> int:
     """``analyze BAG --out OUT --quiet`` in this process, with its progress hook timed."""
-    from unicycle_abc_ros.analysis import cli
+    from unicycle_abc_ros.cli import analyze as cli
 
     marks: list[tuple[int, float]] = []
     streaming_kib: list[int] = []

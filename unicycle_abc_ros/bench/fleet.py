@@ -65,7 +65,7 @@ JITTER_LIMIT_MS = 2.0
 #: keeps the whole section under about 3 minutes even when the jitter never passes the limit.
 TIME_CAP_S = 150.0
 _EXEC_NAME = {'single_threaded': 'SingleThreadedExecutor', 'events': 'EventsExecutor'}
-_PINGER_EXEC = {'single_threaded': 'single', 'events': 'events'}  # bench.loop's names
+_PINGER_EXEC = {'single_threaded': 'single', 'events': 'events'}  # bench.loop_roles' names
 
 
 def robot_namespace(k: int) -> str:
@@ -99,8 +99,10 @@ def _run_feeder(args: argparse.Namespace) -> int:
             reference = [Parameter('rate_hz', value=args.feed_rate)]
             for k in range(1, args.robots + 1):
                 ns = robot_namespace(k)
-                nodes += [PlantNode(namespace=ns, parameter_overrides=plant),
-                          ReferenceNode(namespace=ns, parameter_overrides=reference)]  # fmt: skip
+                nodes += [
+                    PlantNode(namespace=ns, parameter_overrides=plant),
+                    ReferenceNode(namespace=ns, parameter_overrides=reference),
+                ]
             # The cheaper executor, whichever the controllers use: the feeder is the harness, not the subject.
             executor = make_executor('events')
             for node in nodes:
@@ -239,7 +241,7 @@ def run_fleet(executor: str, robots: int, window_s: float, n_chunks: int, log_ro
     env = ros_env(lease.domain_id)
     try:
         if robots == 0:
-            loop_helper = [sys.executable, '-m', 'unicycle_abc_ros.bench.loop']
+            loop_helper = [sys.executable, '-m', 'unicycle_abc_ros.bench.loop_roles']
             start('pinger', [*loop_helper, 'pinger', '--executor', _PINGER_EXEC[executor], '--rate', f'{RATE_HZ:g}'])
             subjects.append('pinger')
         else:
@@ -256,16 +258,19 @@ def run_fleet(executor: str, robots: int, window_s: float, n_chunks: int, log_ro
             dead = [n for n, p in procs.items() if not p.alive()]
             # The logs say why: a controller logs why it brakes, a process that exited its traceback.
             logs = {n: p.log_tail(400) for n, p in procs.items()}
-            msg = (f'fleet bench {executor} N={robots}: not every controller tracking within {ready_s:.0f} s; '
-                   f'exited: {dead or "none"}; logs: {logs}')  # fmt: skip
+            msg = (
+                f'fleet bench {executor} N={robots}: not every controller tracking within {ready_s:.0f} s; '
+                f'exited: {dead or "none"}; logs: {logs}'
+            )
             raise RuntimeError(msg)
         time.sleep(min(1.0, window_s / 3))  # settle
         marks = []  # (wall clock [ns], monotonic [s], CPU seconds per process, machine ticks) per chunk edge
         for k in range(n_chunks + 1):
             if k:
                 time.sleep(window_s / n_chunks)
-            marks.append((time.time_ns(), time.monotonic(), {n: cpu_seconds(p.pid) for n, p in procs.items()},
-                          machine_ticks()))  # fmt: skip
+            marks.append(
+                (time.time_ns(), time.monotonic(), {n: cpu_seconds(p.pid) for n, p in procs.items()}, machine_ticks())
+            )
     finally:
         # SIGINT to all first, so that they shut down in parallel; stop() then waits for each (bounded).
         for p in procs.values():
@@ -279,8 +284,7 @@ def run_fleet(executor: str, robots: int, window_s: float, n_chunks: int, log_ro
     d = np.load(out)
     edges = np.array([m[0] for m in marks], dtype=np.int64)
     t0, t1 = int(edges[0]), int(edges[-1])
-    chunk_cpu = {n: [100.0 * (b[2][n] - a[2][n]) / (b[1] - a[1]) for a, b in itertools.pairwise(marks)]
-                 for n in procs}  # fmt: skip
+    chunk_cpu = {n: [100.0 * (b[2][n] - a[2][n]) / (b[1] - a[1]) for a, b in itertools.pairwise(marks)] for n in procs}
     # The fleet's own processes in % of the machine, from each one's scheduler time (/proc/<pid>/stat),
     # not from /proc/stat's busy ticks: a 100 Hz load that wakes between the kernel's ticks is
     # sampled idle there (0 busy ticks in a 0.6 s window of one robot's fleet, seen in the suite).
@@ -382,8 +386,9 @@ def _figures(windows: dict[int, FleetWindow]) -> list[Figure]:
     for n, w in windows.items():
         if n == 0:
             continue
-        base, base_name = (bare, f'bare rclpy timer node, {_EXEC_NAME[ex]}') if n == 1 else (
-            windows[1], '1 robot, same executor')  # fmt: skip
+        base, base_name = (
+            (bare, f'bare rclpy timer node, {_EXEC_NAME[ex]}') if n == 1 else (windows[1], '1 robot, same executor')
+        )
         name = f'{RATE_HZ:g} Hz, {_EXEC_NAME[ex]}, {n} robot{"s" if n > 1 else ""}'
 
         def row(
@@ -391,8 +396,14 @@ def _figures(windows: dict[int, FleetWindow]) -> list[Figure]:
         ) -> Figure:
             value = _sample(w.per_chunk(getattr(w, key), how), unit)
             met = value.median <= JITTER_LIMIT_MS if target else None
-            return Figure(f'{name}: {label}', value, base_name,
-                          _sample(base.per_chunk(getattr(base, key), how), unit), target, met)  # fmt: skip
+            return Figure(
+                f'{name}: {label}',
+                value,
+                base_name,
+                _sample(base.per_chunk(getattr(base, key), how), unit),
+                target,
+                met,
+            )
 
         figs += [
             row('period jitter p99, worst controller', 'jit99', np.max, 'ms', f'≤ {JITTER_LIMIT_MS:g} ms'),

@@ -49,11 +49,23 @@ def bench_law(smoke: bool = False) -> list[Figure]:
         'µs',
     )
     return [
-        Figure('law step, adaptive (safe form + saturation + diagnostics)', res['adaptive'], 'Kanayama step',
-               res['kanayama'], '≤ 5 µs', res['adaptive'].median <= 5.0),
-        Figure('law step, adaptive inside the singularity band', res['adaptive_band'], 'Kanayama step',
-               res['kanayama'], '≤ 5 µs', res['adaptive_band'].median <= 5.0),
-    ]  # fmt: skip
+        Figure(
+            'law step, adaptive (safe form + saturation + diagnostics)',
+            res['adaptive'],
+            'Kanayama step',
+            res['kanayama'],
+            '≤ 5 µs',
+            res['adaptive'].median <= 5.0,
+        ),
+        Figure(
+            'law step, adaptive inside the singularity band',
+            res['adaptive_band'],
+            'Kanayama step',
+            res['kanayama'],
+            '≤ 5 µs',
+            res['adaptive_band'].median <= 5.0,
+        ),
+    ]
 
 
 def bench_sim(smoke: bool = False) -> list[Figure]:
@@ -80,20 +92,34 @@ def bench_sim(smoke: bool = False) -> list[Figure]:
     # Targets: the issue "the simulator's speed back, with every model kept" (what the loop reached
     # before the timing and plant models entered the step); 10 000x is out of CPython's reach (notes).
     figs = [
-        Figure('simulate --scenario paper, real-time factor', res['adaptive'], 'same loop with the Kanayama law',
-               res['kanayama'], '≥ 1 000×', res['adaptive'].median >= 1_000),
-        Figure('simulate --scenario paper, ideal-base fast path', res['adaptive'],
-               'general path, same scenario (fast_path=False)', res['general']),
+        Figure(
+            'simulate --scenario paper, real-time factor',
+            res['adaptive'],
+            'same loop with the Kanayama law',
+            res['kanayama'],
+            '≥ 1 000×',
+            res['adaptive'].median >= 1_000,
+        ),
+        Figure(
+            'simulate --scenario paper, ideal-base fast path',
+            res['adaptive'],
+            'general path, same scenario (fast_path=False)',
+            res['general'],
+        ),
         Figure('simulate --scenario paper, time per step', per_step, 'Kanayama', per_step_k),
-    ]  # fmt: skip
+    ]
     scalar_rate = Sample(tuple(steps / (sc.duration_s / v) for v in res['adaptive'].values), 'robot-steps/s')
     sizes = (1, 100, 1000) if smoke else (1, 100, 10_000)
     general = {}
     for n in sizes:
         spec = BatchSpec(
-            np.full(n, 1.25), np.full(n, 3.5), np.tile([0.5, 0.4, 0.5], (n, 1)), np.full(n, 0.5), np.full(n, 0.6),
+            np.full(n, 1.25),
+            np.full(n, 3.5),
+            np.tile([0.5, 0.4, 0.5], (n, 1)),
+            np.full(n, 0.5),
+            np.full(n, 0.6),
             duration_s=sc.duration_s,
-        )  # fmt: skip
+        )
 
         def measure(spec=spec, n=n, fast_path=True):
             t0 = time.perf_counter()
@@ -103,10 +129,18 @@ def bench_sim(smoke: bool = False) -> list[Figure]:
         reps = 1 if n >= 10_000 and smoke else 3
         both = interleaved({'fast': measure, 'general': lambda m=measure: m(fast_path=False)}, reps, 'robot-steps/s')
         s, general[n] = both['fast'], both['general']
-        target, met = {100: ('≥ 10⁶ robot-steps/s', s.median >= 1e6),
-                       10_000: ('≥ 6 × 10⁶ robot-steps/s', s.median >= 6e6)}.get(n, ('', None))  # fmt: skip
+        target, met = {
+            100: ('≥ 10⁶ robot-steps/s', s.median >= 1e6),
+            10_000: ('≥ 6 × 10⁶ robot-steps/s', s.median >= 6e6),
+        }.get(n, ('', None))
         figs.append(Figure(f'batched simulate, N = {n}', s, 'scalar simulate', scalar_rate, target, met))
     n = sizes[-1]
-    figs.append(Figure(f'batched simulate, N = {n}, ideal-base fast path', figs[-1].value,
-                       'general path, same batch (fast_path=False)', general[n]))  # fmt: skip
+    figs.append(
+        Figure(
+            f'batched simulate, N = {n}, ideal-base fast path',
+            figs[-1].value,
+            'general path, same batch (fast_path=False)',
+            general[n],
+        )
+    )
     return figs

@@ -18,24 +18,22 @@ hops through a Python process that odom -> controller -> probe takes, with no wa
 The bare timer's own baseline is a paced ``time.sleep`` loop in the bench process (no ROS).
 
 The controller runs once as the installed executable (``rclpy.spin``: SingleThreadedExecutor) and
-once in this module's launcher with ``rclpy.experimental.events_executor.EventsExecutor``; at 100
+once in the launcher of :mod:`.loop_roles` with ``rclpy.experimental.events_executor.EventsExecutor``; at 100
 and 500 Hz each of the two also with ``-p trigger:=odom`` (the step runs on odom arrival instead of
 on the timer), right after its ``trigger: timer`` window, to show what the timer-driven design costs
 in latency and what the odom trigger costs in CPU; and at 500 Hz, where this user may, all of it once
 more with every process under SCHED_FIFO (``chrt -f 10``), to show what the code does when the OS
 lets it run on time.
 
-This module doubles as the launcher of those helper processes:
-``python -m unicycle_abc_ros.bench.loop {probe,pinger,echo,controller} ...``.
+The helper processes (probe, pinger, echo, and the controller in the launcher) are
+:mod:`.loop_roles`; this module starts them, measures and reports.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import itertools
 import os
-import signal
 import subprocess
 import sys
 import tempfile
@@ -102,223 +100,7 @@ def executable(name: str) -> str:
 
 
 def _helper(role: str, *args: str) -> list[str]:
-    return [sys.executable, '-m', 'unicycle_abc_ros.bench.loop', role, *args]
-
-
-# --- helper processes (run in their own interpreter, import rclpy there) -------------------------
-
-
-def _make_executor(kind: str):
-    if kind == 'events':
-        from rclpy.experimental.events_executor import EventsExecutor
-
-        return EventsExecutor()
-    from rclpy.executors import SingleThreadedExecutor
-
-    return SingleThreadedExecutor()
-
-
-def _init_rclpy(args: list[str] | None = None) -> list[int]:
-    """``rclpy.init`` with our own SIGINT/SIGTERM handlers, which only record the signal."""
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
-    stopped: list[int] = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda signum, frame: stopped.append(signum))
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    return stopped
-
-
-def _spin(node, executor_kind: str, stopped: list[int]) -> None:
-    """Spin ``node`` with one executor until a signal lands in ``stopped``.
-
-    A ``spin_once`` loop, for both executors: it is what ``rclpy.spin`` does for the
-    SingleThreadedExecutor, and ``EventsExecutor.spin()`` of rclpy 7.1.5 runs no callback at all
-    here (it busy-waits and ignores SIGINT; ``spin_once`` and ``spin_until_future_complete`` work).
-    """
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-
-    executor = _make_executor(executor_kind)
-    executor.add_node(node)
-    try:
-        while not stopped and rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown()
-
-
-def _run_controller(args: argparse.Namespace, ros_args: list[str]) -> int:
-    """The controller node class, spun by the chosen executor (``trigger`` etc. come in ``ros_args``)."""
-    import rclpy
-
-    from unicycle_abc_ros.ros.controller_node import ControllerNode
-
-    stopped = _init_rclpy(['controller', *ros_args])
-    node = None
-    profile = None
-    try:
-        node = ControllerNode()
-        if args.profile:
-            import cProfile
-
-            profile = cProfile.Profile()
-            profile.enable()
-        _spin(node, args.executor, stopped)
-    finally:
-        if profile is not None:
-            profile.disable()
-            profile.dump_stats(args.profile)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
-
-def _run_pinger(args: argparse.Namespace) -> int:
-    """The baseline timer: publishes a std_msgs/Header stamped with the node clock at ``--rate``."""
-    import rclpy
-    from rclpy.node import Node
-    from std_msgs.msg import Header
-
-    stopped = _init_rclpy()
-    node = Node('bench_pinger')
-    pub = node.create_publisher(Header, 'ping', 10)
-    clock = node.get_clock()
-
-    def tick() -> None:
-        msg = Header()
-        msg.stamp = clock.now().to_msg()
-        pub.publish(msg)
-
-    node.create_timer(1.0 / args.rate, tick)
-    try:
-        _spin(node, args.executor, stopped)
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
-
-def _run_echo(args: argparse.Namespace) -> int:
-    """The baseline hop: republishes every raw ``ping`` on ``pong`` at once, byte for byte."""
-    import rclpy
-    from rclpy.node import Node
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import Header
-
-    stopped = _init_rclpy()
-    node = Node('bench_echo')
-    pub = node.create_publisher(Header, 'pong', 10)
-    # Best effort as the controller's inputs are, so that the hop is the same kind.
-    best_effort = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
-    node.create_subscription(Header, 'ping', pub.publish, best_effort, raw=True)
-    try:
-        _spin(node, args.executor, stopped)
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
-
-_PROBE_TOPICS = {
-    # topic: (message type, what it is for)
-    # Not odom: every subscription costs the probe CPU that the loop under test then lacks.
-    'loop': {'cmd_vel': 'geometry_msgs/msg/TwistStamped', 'controller_state': 'sensor_msgs/msg/JointState'},
-    'base': {'ping': 'std_msgs/msg/Header', 'pong': 'std_msgs/msg/Header'},
-}  # fmt: skip
-
-
-def _run_probe(args: argparse.Namespace) -> int:
-    """Subscribe raw, keep (receive timestamp, bytes) per message; on SIGINT decode and save to --out."""
-    import importlib
-
-    import rclpy
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from rclpy.serialization import deserialize_message
-
-    stopped = _init_rclpy()
-    node = rclpy.create_node('bench_probe')
-    topics = _PROBE_TOPICS[args.mode]
-    classes = {}
-    got: dict[str, list[tuple[int, bytes]]] = {t: [] for t in topics}
-    # Deep best-effort queues: the probe may lag behind (its receive stamps come from the
-    # middleware, so lagging does not change them), but it must not drop.
-    qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.BEST_EFFORT)
-    for topic, msgtype in topics.items():
-        pkg, _, name = msgtype.split('/')
-        classes[topic] = getattr(importlib.import_module(f'{pkg}.msg'), name)
-        store = got[topic].append
-
-        def on_msg(data: bytes, info: dict, store=store) -> None:
-            store((info['received_timestamp'], data))
-
-        node.create_subscription(classes[topic], topic, on_msg, qos, raw=True)
-
-    def tracking() -> bool:
-        """Whether the newest controller_state says the inputs were fresh (the controller tracks)."""
-        if 'controller_state' not in got:
-            return True
-        msg = deserialize_message(got['controller_state'][-1][1], classes['controller_state'])
-        return dict(zip(msg.name, msg.position, strict=False)).get('inputs_fresh', 0.0) >= 1.0
-
-    def ready_check() -> None:
-        # Traffic on every topic, and (loop) the controller past its start-up braking: on a loaded
-        # machine it can brake for a while before odom and reference are both fresh.
-        if all(len(v) >= 20 for v in got.values()) and tracking():
-            print('READY', flush=True)
-            ready_timer.cancel()
-
-    ready_timer = node.create_timer(0.05, ready_check)
-    _spin(node, 'single', stopped)  # the EventsExecutor cannot take raw messages with their info
-    out: dict[str, np.ndarray] = {}
-    for topic, rows in got.items():
-        recv = np.array([r for r, _ in rows], dtype=np.int64)
-        stamps = np.empty(len(rows), dtype=np.int64)
-        extra = np.full((len(rows), 2), np.nan)
-        for i, (_, data) in enumerate(rows):
-            msg = deserialize_message(data, classes[topic])
-            header = msg if topic in ('ping', 'pong') else msg.header
-            stamps[i] = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
-            if topic == 'controller_state':
-                values = dict(zip(msg.name, msg.position, strict=False))
-                extra[i] = values.get('odom_stamp', np.nan), values.get('inputs_fresh', np.nan)
-        out[f'{topic}_recv'] = recv
-        out[f'{topic}_stamp'] = stamps
-        if topic == 'controller_state':
-            out['controller_state_odom'] = extra[:, 0]
-            out['controller_state_fresh'] = extra[:, 1]
-    np.savez(args.out, **out)
-    node.destroy_node()
-    rclpy.try_shutdown()
-    return 0
-
-
-def helper_main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    ros_args: list[str] = []
-    if '--ros-args' in argv:
-        i = argv.index('--ros-args')
-        argv, ros_args = argv[:i], argv[i:]
-    p = argparse.ArgumentParser(prog='python -m unicycle_abc_ros.bench.loop')
-    sub = p.add_subparsers(dest='role', required=True)
-    c = sub.add_parser('controller', help='ControllerNode spun by --executor (then --ros-args ...)')
-    c.add_argument('--executor', choices=('single', 'events'), default='single')
-    c.add_argument('--profile', metavar='FILE', help='cProfile the spin loop into FILE (for notes.md)')
-    for role in ('pinger', 'echo'):
-        s = sub.add_parser(role)
-        s.add_argument('--executor', choices=('single', 'events'), default='single')
-        s.add_argument('--rate', type=float, default=100.0)
-    pr = sub.add_parser('probe')
-    pr.add_argument('--mode', choices=tuple(_PROBE_TOPICS), required=True)
-    pr.add_argument('--out', required=True)
-    args = p.parse_args(argv)
-    if args.role == 'controller':
-        return _run_controller(args, ros_args)
-    return {'pinger': _run_pinger, 'echo': _run_echo, 'probe': _run_probe}[args.role](args)
+    return [sys.executable, '-m', 'unicycle_abc_ros.bench.loop_roles', role, *args]
 
 
 # --- one measured configuration ------------------------------------------------------------------
@@ -466,8 +248,9 @@ def run_config(
                 _paced_sleep(window_s / n_chunks, rate, wakes)
             elif k:
                 time.sleep(window_s / n_chunks)
-            marks.append((time.time_ns(), time.monotonic(), {n: cpu_seconds(p.pid) for n, p in procs.items()},
-                          machine_ticks()))  # fmt: skip
+            marks.append(
+                (time.time_ns(), time.monotonic(), {n: cpu_seconds(p.pid) for n, p in procs.items()}, machine_ticks())
+            )
         probe.stop(timeout=30.0)  # it decodes and saves on SIGINT
     finally:
         for p in procs.values():
@@ -537,8 +320,11 @@ def bench_loop(smoke: bool = False) -> list[Figure]:
         root = Path(tmp)
         for rate in rates:
             # Each odom-triggered window right after the timer-driven one it is compared with.
-            variants = ['base', 'single', 'single_odom', 'events', 'events_odom'] if rate in ODOM_RATES else [
-                'base', 'single', 'events']  # fmt: skip
+            variants = (
+                ['base', 'single', 'single_odom', 'events', 'events_odom']
+                if rate in ODOM_RATES
+                else ['base', 'single', 'events']
+            )
             res = {v: run_config(v, rate, window_s, n_chunks, root) for v in variants}
             figs += _figures(rate, res)
             if rate == 500.0 and rt:
@@ -607,8 +393,15 @@ def _figures(rate: float, res: dict[str, Window], suffix: str = '') -> list[Figu
             ]  # fmt: skip
         if variant == 'single':
             note = _window_note(f'{rate:g} Hz{suffix}', res)
-            figs.append(Figure(f'{rate:g} Hz{suffix}: CPU, plant process', _sample(w.cpu['plant'], '% core'),
-                               'bare rclpy timer node', b_cpu, note=note))  # fmt: skip
+            figs.append(
+                Figure(
+                    f'{rate:g} Hz{suffix}: CPU, plant process',
+                    _sample(w.cpu['plant'], '% core'),
+                    'bare rclpy timer node',
+                    b_cpu,
+                    note=note,
+                )
+            )
     return figs
 
 
@@ -616,14 +409,14 @@ def _window_note(label: str, res: dict[str, Window]) -> str:
     parts = []
     for variant, w in res.items():
         cpu = ', '.join(f'{n} {np.median(c):.0f} %' for n, c in w.cpu.items())
-        text = (f'{variant}: CPU {cpu}; other load on the machine {w.info["foreign_cpu"]:.0f} % of a core; '
-                f'sender tick jitter p99 (header stamps) {w.info["tick_jit99_ms"]:.2f} ms')  # fmt: skip
+        text = (
+            f'{variant}: CPU {cpu}; other load on the machine {w.info["foreign_cpu"]:.0f} % of a core; '
+            f'sender tick jitter p99 (header stamps) {w.info["tick_jit99_ms"]:.2f} ms'
+        )
         if 'wait_p50_ms' in w.info:
-            text += (f'; latency split (p50): odom stamp → step {w.info["wait_p50_ms"]:.2f} ms, '
-                     f'step → cmd_vel receipt {w.info["out_p50_ms"]:.2f} ms')  # fmt: skip
+            text += (
+                f'; latency split (p50): odom stamp → step {w.info["wait_p50_ms"]:.2f} ms, '
+                f'step → cmd_vel receipt {w.info["out_p50_ms"]:.2f} ms'
+            )
         parts.append(text)
     return f'{label} windows — ' + ' | '.join(parts)
-
-
-if __name__ == '__main__':
-    sys.exit(helper_main())

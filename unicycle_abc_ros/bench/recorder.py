@@ -75,18 +75,21 @@ def _messages(topics: tuple[str, ...], steps: int) -> list[dict[str, tuple[type,
     pose_cov, twist_cov = pose_covariance(0.0, 0.0), twist_covariance(0.0, 0.0)
     classes = {'odom': Odometry, FLOOD: Odometry, 'reference': Odometry, 'cmd_vel': TwistStamped,
                'wheel_speeds': JointState, 'controller_state': JointState}  # fmt: skip
-    from unicycle_abc_ros.sim.simulator import SIGNALS
-
-    state_cols = {f: f for f in CONTROLLER_STATE_FIELDS if f in SIGNALS} | {'saturation_scale': 'scale',
-                                                                             'adapting': 'adapted'}  # fmt: skip
 
     def build(topic: str, k: int, stamp: Time):
         def c(name: str) -> float:
             return float(run[name][k])
 
         if topic in ('odom', FLOOD):
-            return odometry_msg(Pose2D(c('x'), c('y'), c('theta')), Twist2D(c('v'), c('omega')), stamp, 'odom',
-                                'base_link', pose_cov, twist_cov)  # fmt: skip
+            return odometry_msg(
+                Pose2D(c('x'), c('y'), c('theta')),
+                Twist2D(c('v'), c('omega')),
+                stamp,
+                'odom',
+                'base_link',
+                pose_cov,
+                twist_cov,
+            )
         if topic == 'reference':
             ref_pose, ref_twist = Pose2D(c('x_r'), c('y_r'), c('theta_r')), Twist2D(c('v_r'), c('omega_r'))
             return odometry_msg(ref_pose, ref_twist, stamp, 'odom', 'reference_link')
@@ -95,9 +98,8 @@ def _messages(topics: tuple[str, ...], steps: int) -> list[dict[str, tuple[type,
         if topic == 'wheel_speeds':
             return wheel_joint_state(WheelSpeeds(c('wheel_left'), c('wheel_right')), WHEEL_JOINTS, stamp)
         t_s = stamp.sec + stamp.nanosec * 1e-9
-        values = {f: c(col) for f, col in state_cols.items()} | {'inputs_fresh': 1.0, 'odom_stamp': t_s,
-                                                                 'reference_stamp': t_s}  # fmt: skip
-        return controller_state_msg({f: values.get(f, 0.0) for f in CONTROLLER_STATE_FIELDS}, stamp)
+        values = {f: c(f) for f in CONTROLLER_STATE_FIELDS} | {'odom_stamp': t_s, 'reference_stamp': t_s}
+        return controller_state_msg(values, stamp)
 
     out = []
     for step in range(1, steps + 1):
@@ -175,8 +177,8 @@ def _idle_cpu_s(pid: int, seconds: float = 1.0, period_s: float = 0.25) -> float
 def _wait_idle(pid: int, timeout_s: float, quiet_cpu_s: float = 0.01, period_s: float = 0.25) -> bool:
     """Wait (bounded) until ``pid`` uses less than ``quiet_cpu_s`` per ``period_s``, twice in a row.
 
-    Give ``quiet_cpu_s`` above the process's own idle use (:func:`_idle_cpu_s`): a fixed 10 ms was
-    below a recorder's idle use on a loaded machine, and the wait ran into its timeout (30 s).
+    Give ``quiet_cpu_s`` above the process's own idle use (:func:`_idle_cpu_s`): on a loaded machine
+    a recorder's idle use can exceed any fixed threshold, and the wait would run into its timeout.
     """
     deadline = time.monotonic() + timeout_s
     last, quiet = cpu_seconds(pid), 0
@@ -270,12 +272,19 @@ def _record(
     for (name, step), row in sent.items():
         topics_here = DEFAULT_SET if name == 'default' else (FLOOD,)
         stored = min(counts.get((t, step), 0) for t in topics_here)
-        out.rows.append({
-            'set': name, 'step': step, 'rate': row['rate'], 'offered_hz': row['sent_per_topic'] / row['seconds'],
-            'sent': row['sent_per_topic'], 'stored_min': stored, 'lossless': stored >= row['sent_per_topic'],
-            'topics': len(topics_here),
-            'cpu_us_per_msg': 1e6 * row['recorder_cpu_s'] / max(1, stored * len(topics_here)),
-        })  # fmt: skip
+        out.rows.append(
+            {
+                'set': name,
+                'step': step,
+                'rate': row['rate'],
+                'offered_hz': row['sent_per_topic'] / row['seconds'],
+                'sent': row['sent_per_topic'],
+                'stored_min': stored,
+                'lossless': stored >= row['sent_per_topic'],
+                'topics': len(topics_here),
+                'cpu_us_per_msg': 1e6 * row['recorder_cpu_s'] / max(1, stored * len(topics_here)),
+            }
+        )
     return out
 
 
@@ -312,8 +321,10 @@ def _raw_writer_rate(bag: Path, root: Path, n_messages: int) -> float:
     path = Path(tempfile.mkdtemp(dir=root)) / 'raw'
     writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
     writer.open()
-    wconn = {cid: writer.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data, rihs01=c.digest)
-             for cid, c in conns.items()}  # fmt: skip
+    wconn = {
+        cid: writer.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data, rihs01=c.digest)
+        for cid, c in conns.items()
+    }
     t0 = time.perf_counter()
     for cid, t, data in msgs:
         writer.write(wconn[cid], t, data)
@@ -364,15 +375,22 @@ def _figures(main: _Steps, zstd: _Steps, plain: _Steps, base: Sample) -> list[Fi
         note = f'{label} steps — {lines}'
         if capped:
             note += '; the top step was still loss-free: the bound is the step list'
-        figs.append(Figure(f'recorder, highest loss-free rate, {label}', best, 'rosbags Writer (MCAP), no DDS', base,
-                           note=note))  # fmt: skip
+        figs.append(
+            Figure(f'recorder, highest loss-free rate, {label}', best, 'rosbags Writer (MCAP), no DDS', base, note=note)
+        )
     bpm_z = zstd.bag_bytes / max(1, zstd.bag_total)
     bpm_n = plain.bag_bytes / max(1, plain.bag_total)
     loss = ', '.join(f'{r["rate"]:g} Hz {"loss-free" if r["lossless"] else "LOSS"}' for r in zstd.rows)
-    figs.append(Figure('recorder, bytes per message, zstd', Sample((bpm_z,), 'B/msg'), 'compression none',
-                       Sample((bpm_n,), 'B/msg'),
-                       note=f'zstd run ({zstd.bag_total} messages, {zstd.bag_bytes} B): {loss}; none run: '
-                            f'{plain.bag_total} messages, {plain.bag_bytes} B'))  # fmt: skip
+    figs.append(
+        Figure(
+            'recorder, bytes per message, zstd',
+            Sample((bpm_z,), 'B/msg'),
+            'compression none',
+            Sample((bpm_n,), 'B/msg'),
+            note=f'zstd run ({zstd.bag_total} messages, {zstd.bag_bytes} B): {loss}; none run: '
+            f'{plain.bag_total} messages, {plain.bag_bytes} B',
+        )
+    )
     return figs
 
 

@@ -181,8 +181,9 @@ def _loop(args: argparse.Namespace, work: Path) -> Run:
                 out.intrusion_end_ns = time.time_ns()
             if now >= next_sample:
                 pids = {name: c.proc.pid for name, c in children.items()}
-                out.samples.append(Sample(now - t0, {n: rss_kb(p) for n, p in pids.items()},
-                                          {n: cpu_s(p) for n, p in pids.items()}))  # fmt: skip
+                out.samples.append(
+                    Sample(now - t0, {n: rss_kb(p) for n, p in pids.items()}, {n: cpu_s(p) for n, p in pids.items()})
+                )
                 next_sample += args.sample_s
                 if now >= next_progress:  # a line a minute: where it is, and each process's RSS
                     rss = ', '.join(f'{n} {kb / 1024:.1f}' for n, kb in out.samples[-1].rss_kb.items())
@@ -239,15 +240,17 @@ class BagCheck:
     @property
     def ok(self) -> bool:
         return (
-            'none detected' in self.dropped_line and self.reported_lost == 0
-            and not any(self.unmatched.values()) and self.counts == self.reported
-        )  # fmt: skip
+            'none detected' in self.dropped_line
+            and self.reported_lost == 0
+            and not any(self.unmatched.values())
+            and self.counts == self.reported
+        )
 
 
 def check_bag(bag: Path, recorder_log: str, exit_ns: int = 0) -> BagCheck:
     from mcap.reader import make_reader
 
-    from unicycle_abc_ros.analysis.bag_reader import open_run
+    from unicycle_abc_ros.bags import open_run
     from unicycle_abc_ros.core import integrate_unicycle, tracking_error
 
     m = _CLOSED.search(recorder_log)
@@ -362,8 +365,10 @@ def figures(run: Run, check: BagCheck | None, args: argparse.Namespace) -> list[
     warm = min(max(args.settle_s, args.sample_s), 0.5 * end_s)  # a short run: its second half
     steady = [s for s in run.samples if s.t_s >= warm] or run.samples
     if steady:
-        lines += ['| process | RSS after warm-up [MB] | RSS at the end [MB] | growth, fitted [MB/h] | CPU [% of a core] |',
-                  '|---|---|---|---|---|']  # fmt: skip
+        lines += [
+            '| process | RSS after warm-up [MB] | RSS at the end [MB] | growth, fitted [MB/h] | CPU [% of a core] |',
+            '|---|---|---|---|---|',
+        ]
         first, last = steady[0], steady[-1]
         span = max(last.t_s - first.t_s, 1e-9)
         for name in ('plant', 'reference', 'controller', 'recorder'):
@@ -376,9 +381,12 @@ def figures(run: Run, check: BagCheck | None, args: argparse.Namespace) -> list[
         growth = {n: (last.rss_kb[n] - first.rss_kb[n]) / 1024 for n in ('plant', 'controller') if n in first.rss_kb}
         verdict = ', '.join(f'{n} {g:+.2f} MB' for n, g in growth.items())
         met = all(g < 1.0 for g in growth.values())
-        lines += ['', f'RSS sampled every {args.sample_s:g} s from {warm:g} s on; growth is the least-squares slope. '
-                  f'Target, plant and controller grow by less than 1 MB over the run: {verdict} '
-                  f'({"met" if met else "NOT met"}).']  # fmt: skip
+        lines += [
+            '',
+            f'RSS sampled every {args.sample_s:g} s from {warm:g} s on; growth is the least-squares slope. '
+            f'Target, plant and controller grow by less than 1 MB over the run: {verdict} '
+            f'({"met" if met else "NOT met"}).',
+        ]
         if check is not None and check.chunks:
             rec = [s.rss_kb['recorder'] / 1024 for s in steady]
             per_h = _slope_per_h([s.t_s for s in steady], rec)
@@ -404,9 +412,11 @@ def figures(run: Run, check: BagCheck | None, args: argparse.Namespace) -> list[
         found = ', '.join(f'{k} {v}' for k, v in check.unmatched.items())
         lines += ['', f"From the bag's own contents: {found}."]
         if check.at_exit:
-            lines.append(f'Apart: {check.at_exit} controller_state/wheel_speeds of the second controller\'s last '
-                         'step without its pair (it exited before delivering the whole step; no subscriber can '
-                         'see a loss after a publisher\'s last received message).')  # fmt: skip
+            lines.append(
+                f"Apart: {check.at_exit} controller_state/wheel_speeds of the second controller's last "
+                'step without its pair (it exited before delivering the whole step; no subscriber can '
+                "see a loss after a publisher's last received message)."
+            )
         lines.append('')
         lines += _error_lines(run, check, args)
     return lines

@@ -26,7 +26,7 @@ _POPSIZE, _STARTS, _PLANTS = 12, 6, 4  # tune's defaults
 
 
 def bench_tune(smoke: bool = False) -> list[Figure]:
-    from unicycle_abc_ros.tuning.cli import main as tune_main
+    from unicycle_abc_ros.cli.tune import main as tune_main
 
     budget, duration = (24, 5.0) if smoke else (600, 30.0)
     argv = ['--scenario', 'paper', '--budget', str(budget), '--duration', str(duration)]
@@ -44,8 +44,15 @@ def bench_tune(smoke: bool = False) -> list[Figure]:
     starts = 2 if smoke else _STARTS
     n = _POPSIZE * starts * _PLANTS
     plants = [pc for _ in range(_POPSIZE) for _, pc in plant_variations(PlantConfig()) for _ in range(starts)]
-    spec = BatchSpec(np.full(n, 1.25), np.full(n, 3.5), np.tile([0.5, 0.4, 0.5], (n, 1)), np.full(n, 0.5),
-                     np.full(n, 0.6), duration_s=duration, plant=plants)  # fmt: skip
+    spec = BatchSpec(
+        np.full(n, 1.25),
+        np.full(n, 3.5),
+        np.tile([0.5, 0.4, 0.5], (n, 1)),
+        np.full(n, 0.5),
+        np.full(n, 0.6),
+        duration_s=duration,
+        plant=plants,
+    )
     t0 = time.perf_counter()
     simulate_batch(spec)
     floor = (time.perf_counter() - t0) * generations

@@ -6,7 +6,7 @@ This is the single code path that the simulator and the controller node both run
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 from unicycle_abc_ros.core.kinematics import saturate
@@ -17,6 +17,7 @@ from unicycle_abc_ros.core.laws import (
     KanayamaLaw,
     LawOutput,
 )
+from unicycle_abc_ros.core.schema import check_ranges, group, param
 from unicycle_abc_ros.core.types import (
     EstimatorConfig,
     Gains,
@@ -46,22 +47,34 @@ class ControllerConfig:
     - ``kanayama``: the baseline, which is given the reference twist.
     """
 
-    law: str = 'adaptive'
-    gains: Gains = field(default_factory=Gains)
-    kanayama: KanayamaGains = field(default_factory=KanayamaGains)
-    singularity_threshold: float = 0.1  # [rad/s], |w_bar| below which phi is regularised
-    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
-    limits: Limits = field(default_factory=Limits)
-    geometry: WheelGeometry = field(default_factory=WheelGeometry)
+    law: str = param(
+        'adaptive',
+        choices=LAW_NAMES,
+        doc='Control law. adaptive: the derived law, singularity-safe (default). adaptive_unguarded: exact 1/w_bar, '
+        "raises at w_bar = 0 and the node brakes. kanayama: baseline that reads the reference's twist, so it needs "
+        'v_r and omega_r on the reference topic. paper_printed: Eq. 10 as printed, for comparison only; it violates '
+        'the Lyapunov identity.',
+    )
+    gains: Gains = group(Gains, doc='adaptive laws, paper Eqs. 6, 7, 10, 11')
+    kanayama: KanayamaGains = group(KanayamaGains, doc='law: kanayama only')
+    singularity_threshold: float = param(
+        0.1,
+        unit='rad/s',
+        range='[1e-6, 10]',
+        note='keep below |omega_r|',
+        doc='|w_bar| [rad/s] below which 1/w_bar is replaced by a bounded C^1 cubic (law=adaptive). Above '
+        "|omega_r|: the law never becomes the paper's law and the Lyapunov identity gains an extra term; too small: "
+        'huge transient commands while w_bar crosses zero.',
+    )
+    estimator: EstimatorConfig = group(EstimatorConfig)
+    limits: Limits = group(Limits)
+    geometry: WheelGeometry = group(WheelGeometry, doc='TurtleBot3 Burger')
 
     def __post_init__(self) -> None:
         if self.law not in LAW_NAMES:
             msg = f'law must be one of {", ".join(LAW_NAMES)}; got {self.law!r}'
             raise ConfigError(msg)
-        thr = self.singularity_threshold
-        if not (isinstance(thr, (int, float)) and math.isfinite(thr) and thr > 0.0):
-            msg = f'singularity_threshold must be a finite number > 0, got {thr!r}'
-            raise ConfigError(msg)
+        check_ranges(self)
 
 
 def make_law(config: ControllerConfig) -> AdaptiveBacksteppingLaw | KanayamaLaw:

@@ -7,7 +7,9 @@ pure: the estimates live in :class:`~unicycle_abc_ros.core.controller.TrackingCo
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol, overload
+
+import numpy as np
 
 from unicycle_abc_ros.core.types import Gains, KanayamaGains, TrackingError, Twist2D
 from unicycle_abc_ros.errors import ConfigError, SingularityError
@@ -19,6 +21,7 @@ __all__ = [
     'KanayamaLaw',
     'LawOutput',
     'adaptive_terms',
+    'kanayama_terms',
     'safe_inverse',
 ]
 
@@ -43,7 +46,11 @@ class LawOutput(NamedTuple):
     lyapunov: float  # the controller-computable part of V: (theta_e^2 + y_e^2 + z^2) / 2
 
 
-def safe_inverse(w: float, threshold: float) -> tuple[float, float]:
+@overload
+def safe_inverse(w: float, threshold: float) -> tuple[float, float]: ...
+@overload
+def safe_inverse(w: np.ndarray, threshold: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+def safe_inverse(w: Any, threshold: Any) -> tuple[Any, Any]:
     r"""Return ``(psi(w), psi'(w))``, a bounded stand-in for ``(1/w, -1/w^2)``.
 
     .. math::
@@ -55,7 +62,21 @@ def safe_inverse(w: float, threshold: float) -> tuple[float, float]:
     ``|w| = eps``, so psi is C^1. It passes through zero at ``w = 0`` and is bounded by
     ``|psi| <= 1.09/eps`` and ``|psi'| <= 2/eps^2``. ``threshold = 0`` is the exact inverse
     and raises :class:`SingularityError` at ``w = 0``.
+
+    For a numpy array ``w`` (``threshold`` a float or one per element) each element gets the
+    float form's value; where that raises, the element is ``(inf, -inf)``, for the caller to flag
+    (numpy warns of that division unless the caller's ``np.errstate`` says otherwise).
     """
+    inv: Any
+    if type(w) is not float and isinstance(w, np.ndarray):  # type() first: a float skips the slower call
+        inside = np.abs(w) < threshold
+        if not inside.any():  # outside the band everywhere (always, for threshold 0)
+            inv = 1.0 / w
+            return inv, -inv * inv
+        inv = 1.0 / np.where(inside, 1.0, w)  # no 1/0 inside the band, where the float form has none
+        e2 = 1.0 / (threshold * threshold)
+        w2e2 = w * w * e2
+        return np.where(inside, w * e2 * (2.0 - w2e2), inv), np.where(inside, e2 * (2.0 - 3.0 * w2e2), -inv * inv)
     aw = abs(w)
     if aw >= threshold:
         if w == 0.0:
@@ -149,10 +170,19 @@ class AdaptiveBacksteppingLaw:
         psi, dpsi = safe_inverse(w, self.singularity_threshold)
         return LawOutput(
             *adaptive_terms(
-                error.x_e, error.y_e, theta_e, est.v_hat, est.omega_hat,
-                math.sin(theta_e), math.cos(theta_e), psi, dpsi, self.gains, printed=self._printed,
+                error.x_e,
+                error.y_e,
+                theta_e,
+                est.v_hat,
+                est.omega_hat,
+                math.sin(theta_e),
+                math.cos(theta_e),
+                psi,
+                dpsi,
+                self.gains,
+                printed=self._printed,
             )
-        )  # fmt: skip
+        )
 
 
 class GainsLike(Protocol):
@@ -170,9 +200,19 @@ class GainsLike(Protocol):
 
 # Floats or numpy arrays alike: Any, as numpy's arithmetic has no common protocol with float's.
 def adaptive_terms(
-    x_e: Any, y_e: Any, theta_e: Any, v_hat: Any, omega_hat: Any, s: Any, c: Any, psi: Any, dpsi: Any,
-    gains: GainsLike, *, printed: bool = False,
-) -> tuple[Any, ...]:  # fmt: skip
+    x_e: Any,
+    y_e: Any,
+    theta_e: Any,
+    v_hat: Any,
+    omega_hat: Any,
+    s: Any,
+    c: Any,
+    psi: Any,
+    dpsi: Any,
+    gains: GainsLike,
+    *,
+    printed: bool = False,
+) -> tuple[Any, ...]:
     """The arithmetic of Eqs. 6, 7, 10-12, for floats or numpy arrays alike.
 
     The caller supplies ``s = sin(theta_e)``, ``c = cos(theta_e)`` and ``psi, dpsi`` (the
@@ -196,6 +236,13 @@ def adaptive_terms(
     u1 = v_hat * c - v_hat * w * s + w * w * x_e - dphi_dtheta * (omega_hat - w) - rate_terms + gains.k2 * z  # Eq. 10
     lyap = 0.5 * (theta_e * theta_e + y_e * y_e + z * z)
     return u1, w, v_hat_dot, omega_hat_dot, z, w, phi, lyap
+
+
+def kanayama_terms(
+    x_e: Any, y_e: Any, s: Any, c: Any, v_r: Any, omega_r: Any, kx: Any, ky: Any, ktheta: Any
+) -> tuple[Any, Any]:
+    """Kanayama's ``(v, omega)`` for floats or numpy arrays alike; ``s, c`` = sin, cos of theta_e."""
+    return v_r * c + kx * x_e, omega_r + v_r * (ky * y_e + ktheta * s)
 
 
 class KanayamaLaw:
@@ -223,8 +270,7 @@ class KanayamaLaw:
         g = self.gains
         v_r, omega_r = reference
         s = math.sin(theta_e)
-        v = v_r * math.cos(theta_e) + g.kx * x_e
-        omega = omega_r + v_r * (g.ky * y_e + g.ktheta * s)
+        v, omega = kanayama_terms(x_e, y_e, s, math.cos(theta_e), v_r, omega_r, g.kx, g.ky, g.ktheta)
         lyap = 0.5 * (x_e * x_e + y_e * y_e) + (1.0 - math.cos(theta_e)) / g.ky
         return LawOutput(v, omega, 0.0, 0.0, 0.0, omega, 0.0, lyap)
 

@@ -39,41 +39,57 @@ from typing import Any
 
 import numpy as np
 
-from unicycle_abc_ros.errors import ConfigError
+from unicycle_abc_ros.core.schema import check_ranges, param
 
 __all__ = ['SpeedLimits', 'limit_acceleration', 'limit_jerk', 'limit_speed', 'limit_velocity']
 
 
+_EFFECT = {
+    'velocity': 'the base never exceeds it, so the law sees a smaller twist than it asked',
+    'acceleration': 'the base answers a step in the command over several steps',
+    'jerk': 'the acceleration itself ramps (as diff_drive_controller: the per-step bound is 2 dt^2 jerk)',
+}
+
+
+def _limit(side: str, kind: str, unit: str, rule: str) -> Any:
+    """One bound of one axis; ``{u}`` (m or rad) and ``{what}`` (v or omega) are the axis's."""
+    upper = side == 'max'
+    closed = kind == 'velocity'  # a velocity bound may be 0 (the base stands still), the others not
+    return param(
+        math.inf if upper else -math.inf,
+        unit=unit,
+        range=('[0, inf]' if closed else '(0, inf]') if upper else ('[-inf, 0]' if closed else '[-inf, 0)'),
+        note=rule,
+        doc=f"{side.capitalize()} {kind} of {{what}} [{{unit}}] in the base's speed limiter, applied to {{what}} "
+        f'alone (the curvature changes when only one axis is limited); {"" if upper else "-"}.inf = no limit. '
+        f'Set: {_EFFECT[kind]}. Wrong: the simulated base is more or less agile than the real one.',
+    )
+
+
+_STAND = 'min_velocity <= 0 <= max_velocity: the base can stand still'
+_START = 'min_acceleration < 0 < max_acceleration: the base can start and stop'
+_RAMP = 'min_jerk < 0 < max_jerk: the base can start and stop'
+
+
 @dataclass(frozen=True)
 class SpeedLimits:
-    """Limits of one axis (linear x [m/s...] or angular z [rad/s...]); ``+-inf`` = no limit.
+    """Limits of one axis (linear x or angular z); ``+-inf`` = no limit.
 
     Units: velocity [m/s] or [rad/s], acceleration [m/s^2] or [rad/s^2], jerk [m/s^3] or
     [rad/s^3]. ``min_velocity <= 0 <= max_velocity`` (the base must be able to stand still),
-    ``min_* < 0 < max_*`` for acceleration and jerk (it must be able to start and stop).
+    ``min_* < 0 < max_*`` for acceleration and jerk (it must be able to start and stop): the
+    declared ranges say so, one bound at a time.
     """
 
-    max_velocity: float = math.inf
-    min_velocity: float = -math.inf
-    max_acceleration: float = math.inf
-    min_acceleration: float = -math.inf
-    max_jerk: float = math.inf
-    min_jerk: float = -math.inf
+    max_velocity: float = _limit('max', 'velocity', '{u}/s', _STAND)
+    min_velocity: float = _limit('min', 'velocity', '{u}/s', _STAND)
+    max_acceleration: float = _limit('max', 'acceleration', '{u}/s^2', _START)
+    min_acceleration: float = _limit('min', 'acceleration', '{u}/s^2', _START)
+    max_jerk: float = _limit('max', 'jerk', '{u}/s^3', _RAMP)
+    min_jerk: float = _limit('min', 'jerk', '{u}/s^3', _RAMP)
 
     def __post_init__(self) -> None:
-        for name in ('max_velocity', 'min_velocity', 'max_acceleration', 'min_acceleration', 'max_jerk', 'min_jerk'):
-            val = getattr(self, name)
-            if not (isinstance(val, (int, float)) and not isinstance(val, bool) and not math.isnan(val)):
-                msg = f'{name} must be a number (inf: no limit), got {val!r}'
-                raise ConfigError(msg)
-        if not self.min_velocity <= 0.0 <= self.max_velocity:
-            msg = f'need min_velocity <= 0 <= max_velocity, got {self.min_velocity!r}, {self.max_velocity!r}'
-            raise ConfigError(msg)
-        for kind in ('acceleration', 'jerk'):
-            lo, hi = getattr(self, f'min_{kind}'), getattr(self, f'max_{kind}')
-            if not lo < 0.0 < hi:
-                msg = f'need min_{kind} < 0 < max_{kind}, got {lo!r}, {hi!r}'
-                raise ConfigError(msg)
+        check_ranges(self)
 
     @property
     def active(self) -> bool:

@@ -95,14 +95,23 @@ def controller_state(
     if step is not None:
         law = step.law
         values.update(
-            z=law.z, w_bar=law.w_bar, phi=law.phi, lyapunov=law.lyapunov, u1_raw=law.v, u2_raw=law.omega,
-            saturation_scale=step.scale, adapting=float(step.adapted), inputs_fresh=1.0,
-        )  # fmt: skip
+            z=law.z,
+            w_bar=law.w_bar,
+            phi=law.phi,
+            lyapunov=law.lyapunov,
+            u1_raw=law.v,
+            u2_raw=law.omega,
+            saturation_scale=step.scale,
+            adapting=float(step.adapted),
+            inputs_fresh=1.0,
+        )
     if prediction is not None:
         values.update(
-            odom_age=prediction.odom_age_s, reference_age=prediction.reference_age_s,
-            odom_prediction=prediction.odom_shift_m, reference_prediction=prediction.reference_shift_m,
-        )  # fmt: skip
+            odom_age=prediction.odom_age_s,
+            reference_age=prediction.reference_age_s,
+            odom_prediction=prediction.odom_shift_m,
+            reference_prediction=prediction.reference_shift_m,
+        )
     if odom is not None:
         values['odom_stamp'] = odom.stamp_ns * 1e-9
     if reference is not None:

@@ -6,11 +6,12 @@ The reference node and the simulator sample the same generators.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import NamedTuple, Protocol
+from dataclasses import dataclass
+from typing import Any, NamedTuple, Protocol
 
 from unicycle_abc_ros.core.geometry import wrap_angle
 from unicycle_abc_ros.core.kinematics import integrate_unicycle
+from unicycle_abc_ros.core.schema import check_ranges, group, param, part
 from unicycle_abc_ros.core.types import Pose2D, Twist2D
 from unicycle_abc_ros.errors import ConfigError
 
@@ -34,26 +35,51 @@ class Reference(Protocol):
         """The reference at time ``t`` [s]. Before ``start_time`` it rests at ``start`` with zero twist."""
 
 
-def _finite(name: str, val: float) -> None:
-    if not (isinstance(val, (int, float)) and math.isfinite(val)):
-        msg = f'{name} must be a finite number, got {val!r}'
-        raise ConfigError(msg)
+def _start() -> Any:
+    # Both generators start the same way: one declaration, a fresh field for each.
+    return group(
+        Pose2D(0.0, 0.0, 0.0),
+        doc='start pose in odom',
+        x=part(0.0, unit='m', range='[-1e6, 1e6]', doc='Start x of the reference in odom [m].'),
+        y=part(0.0, unit='m', range='[-1e6, 1e6]', doc='Start y of the reference in odom [m].'),
+        theta=part(0.0, unit='rad', range='[-pi, pi]', doc='Start yaw of the reference [rad].'),
+    )
+
+
+def _start_time() -> Any:
+    return param(
+        0.0,
+        unit='s',
+        range='[0, 1e6]',
+        note='after t = 0 during which the reference rests at its start pose',
+        doc='Seconds after the first clock reading during which the reference rests at its start pose with zero '
+        'twist [s].',
+    )
 
 
 @dataclass(frozen=True)
 class CircleReference:
     """Constant (v_r, omega_r): a circle, or a straight line when omega_r = 0 (Eq. 2, exact)."""
 
-    v_r: float = 0.5  # [m/s]
-    omega_r: float = 0.6  # [rad/s]
-    start: Pose2D = field(default_factory=lambda: Pose2D(0.0, 0.0, 0.0))
-    start_time: float = 0.0  # [s]
+    v_r: float = param(
+        0.5,
+        unit='m/s',
+        range='[-10, 10]',
+        note='circle and line',
+        doc='Reference speed [m/s] (circle, line). 0 breaks Assumption 1.',
+    )
+    omega_r: float = param(
+        0.6,
+        unit='rad/s',
+        range='[-10, 10]',
+        note='circle (line forces 0)',
+        doc='Reference turn rate [rad/s] (circle). 0 breaks Assumption 1.',
+    )
+    start: Pose2D = _start()
+    start_time: float = _start_time()
 
     def __post_init__(self) -> None:
-        for name in ('v_r', 'omega_r', 'start_time'):
-            _finite(name, getattr(self, name))
-        for name, val in zip(('x', 'y', 'theta'), self.start):
-            _finite(f'start.{name}', val)
+        check_ranges(self)
 
     def sample(self, t: float) -> ReferenceSample:
         tau = t - self.start_time
@@ -71,17 +97,21 @@ class FigureEightReference:
     The curve is drawn in the frame of ``start`` and starts there heading 45 degrees left of it.
     """
 
-    amplitude: float = 2.0  # [m]
-    period: float = 40.0  # [s]
-    start: Pose2D = field(default_factory=lambda: Pose2D(0.0, 0.0, 0.0))
-    start_time: float = 0.0  # [s]
+    amplitude: float = param(
+        2.0, unit='m', range='(0, 1e3]', note='figure_eight', doc='Figure-eight half-width [m] (figure_eight only).'
+    )
+    period: float = param(
+        40.0,
+        unit='s',
+        range='(0, 1e4]',
+        note='figure_eight',
+        doc='Figure-eight period [s] (figure_eight only). Short periods exceed any limits.',
+    )
+    start: Pose2D = _start()
+    start_time: float = _start_time()
 
     def __post_init__(self) -> None:
-        for name in ('amplitude', 'period', 'start_time'):
-            _finite(name, getattr(self, name))
-        if self.amplitude <= 0.0 or self.period <= 0.0:
-            msg = f'amplitude and period must be > 0, got {self.amplitude!r}, {self.period!r}'
-            raise ConfigError(msg)
+        check_ranges(self)
 
     def sample(self, t: float) -> ReferenceSample:
         tau = max(t - self.start_time, 0.0)

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from unicycle_abc_ros.core.kinematics import integrate_unicycle
+from unicycle_abc_ros.core.schema import check_ranges, param
 from unicycle_abc_ros.core.types import Pose2D, Twist2D
 from unicycle_abc_ros.errors import ConfigError
 
@@ -62,18 +63,54 @@ class InputSample(NamedTuple):
 class TimingConfig:
     """How a controller treats time. ``step_s`` is the nominal period ``1 / rate_hz``."""
 
-    step_s: float = 0.01  # [s]
-    input_timeout_s: float = 0.5  # [s], no input received for this long, or stamped this long ago: stale
-    latency_compensation: bool = True  # predict both inputs to the step's instant
-    max_prediction_s: float = 0.5  # [s], with compensation, an input stamped longer ago is stale
-    trigger: str = 'timer'  # timer | odom
+    step_s: float = param(
+        0.01,
+        unit='s',
+        range='(0, inf)',
+        doc='Nominal period of a step [s]; the controller node sets it to 1 / rate_hz, so it is no parameter.',
+    )
+    input_timeout_s: float = param(
+        0.5,
+        unit='s',
+        range='(0, 60]',
+        note='older odom or reference brakes to zero',
+        doc='odom or reference older than this on the node clock [s], by receipt or by header stamp, brakes to '
+        'zero and freezes adaptation; also the wall-clock time without a control step (a stalled clock) after '
+        'which zeros are published. Too short: braking on normal jitter; too long: driving blind after a sensor '
+        "dies. Stamp ages need the publishers' clocks in sync.",
+    )
+    latency_compensation: bool = param(
+        True,
+        note='carry odom (by the commands sent) and reference (by the estimates) to the step time',
+        doc='Compare robot and reference at one instant, the step time: the odom pose is carried from its stamp '
+        'by the commands this controller sent since, the reference pose by the estimates (v_hat, omega_hat; the '
+        "baseline uses the reference's twist). false: both are used as if current, which biases tracking by "
+        "about v_r x age (a 0.2 s old odom: about 0.1 m). Needs the publishers' clocks in sync with this node "
+        '(chrony, PTP); turn it off when they are not.',
+    )
+    max_prediction_s: float = param(
+        0.5,
+        unit='s',
+        range='(0, 60]',
+        note='with compensation, an input stamped longer ago brakes; capped at input_timeout_s',
+        doc='With latency_compensation, an odom or reference stamped longer ago than this [s] is not predicted '
+        'but stale: the controller brakes to zero. Capped at input_timeout_s. Too short: braking on a slow '
+        'odometry or a late reference; too long: driving on a long dead-reckoning.',
+    )
+    trigger: str = param(
+        'timer',
+        choices=TRIGGERS,
+        read_only=True,
+        note='timer (a step every 1/rate_hz) | odom (a step per odom message, sent at once)',
+        doc='What runs a control step. timer: a timer at rate_hz, dt = 1/rate_hz. odom: each accepted odom '
+        'message, publishing at once (no wait for the next tick: lowest latency) and integrating the estimates '
+        'over the interval between odometry stamps; the rate_hz timer then only brakes when an input goes stale. '
+        'With odom, commands come at the odometry rate: a slow or bursty odometry gives a slow or bursty command '
+        'stream.',
+    )
 
     def __post_init__(self) -> None:
-        for name in ('step_s', 'input_timeout_s', 'max_prediction_s'):
-            val = getattr(self, name)
-            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0.0):
-                msg = f'{name} must be a finite number > 0, got {val!r}'
-                raise ConfigError(msg)
+        check_ranges(self)
         if self.trigger not in TRIGGERS:
             msg = f'trigger must be one of {", ".join(TRIGGERS)}; got {self.trigger!r}'
             raise ConfigError(msg)

@@ -9,6 +9,7 @@ import math
 from dataclasses import dataclass, fields
 from typing import NamedTuple
 
+from unicycle_abc_ros.core.schema import check_ranges, param
 from unicycle_abc_ros.errors import ConfigError
 
 __all__ = [
@@ -59,54 +60,70 @@ def _require(cond: bool, msg: str) -> None:
         raise ConfigError(msg)
 
 
-def _positive_finite(obj: object, *names: str) -> None:
-    for name in names:
-        val = getattr(obj, name)
-        _require(
-            isinstance(val, (int, float)) and math.isfinite(val) and val > 0,
-            f'{name} must be a finite number > 0, got {val!r}',
-        )
-
-
-def _positive_or_inf(obj: object, *names: str) -> None:
-    for name in names:
-        val = getattr(obj, name)
-        _require(
-            isinstance(val, (int, float)) and not math.isnan(val) and val > 0,
-            f'{name} must be > 0 (inf means unlimited), got {val!r}',
-        )
-
-
 @dataclass(frozen=True)
 class Gains:
     """Gains of the adaptive backstepping law (paper Eqs. 6, 7, 10, 11).
 
     The paper uses unit adaptation gains; ``gamma_*`` generalise Eqs. 7 and 11 to
-    ``d(omega_hat)/dt = gamma_omega * theta_e`` and ``d(v_hat)/dt = gamma_v * (...)``.
+    ``d(omega_hat)/dt = gamma_omega * theta_e`` and ``d(v_hat)/dt = gamma_v * (...)``. The lower
+    bound 1e-6 (not 0) is also where the tuner's log10 search starts.
     """
 
-    k1: float = 1.25  # [1/s], orientation gain, Eq. 6
-    k2: float = 3.5  # [1/s], backstepping gain, Eq. 10
-    gamma_omega: float = 1.0  # [1/s^2], omega_hat adaptation gain, Eq. 7
-    gamma_v: float = 1.0  # [1/s^2 per m], v_hat adaptation gain, Eq. 11
+    k1: float = param(
+        1.25,
+        unit='1/s',
+        range='[1e-6, 100]',
+        doc='Orientation gain k1 [1/s], Eq. 6. Too low: theta_e decays slowly; too high: large turn rates and '
+        'early saturation.',
+    )
+    k2: float = param(
+        3.5,
+        unit='1/s',
+        range='[1e-6, 100]',
+        doc='Backstepping gain k2 [1/s], Eq. 10. Too low: z = x_e - phi decays slowly; too high: large, '
+        'noise-sensitive forward commands.',
+    )
+    gamma_omega: float = param(
+        1.0,
+        unit='1/s^2',
+        range='[1e-6, 100]',
+        doc='Adaptation gain of omega_hat [1/s^2], Eq. 7. Too high: omega_hat overshoots and oscillates; too low: '
+        'omega_hat converges slowly.',
+    )
+    gamma_v: float = param(
+        1.0,
+        unit='1/(s^2 m)',
+        range='[1e-6, 100]',
+        doc='Adaptation gain of v_hat [1/(s^2 m)], Eq. 11. Too high: v_hat oscillates; too low: v_hat converges '
+        'slowly and x_e lingers.',
+    )
 
     def __post_init__(self) -> None:
-        _positive_finite(self, 'k1', 'k2', 'gamma_omega', 'gamma_v')
+        check_ranges(self)
 
 
 @dataclass(frozen=True)
 class KanayamaGains:
-    """Gains of Kanayama et al. (1990). kx [1/s], ky [1/m^2], ktheta [1/m].
+    """Gains of Kanayama et al. (1990). Defaults follow the critical-damping rule ``ktheta = 2 sqrt(ky)``."""
 
-    Defaults follow Kanayama's critical-damping rule ``ktheta = 2 sqrt(ky)``.
-    """
-
-    kx: float = 1.0
-    ky: float = 4.0
-    ktheta: float = 4.0
+    kx: float = param(
+        1.0, unit='1/s', range='[1e-6, 100]', doc='Kanayama kx [1/s]. Too low: x_e decays slowly (law=kanayama only).'
+    )
+    ky: float = param(
+        4.0,
+        unit='1/m^2',
+        range='[1e-6, 100]',
+        doc='Kanayama ky [1/m^2]. Too high: the robot weaves onto the path (law=kanayama only).',
+    )
+    ktheta: float = param(
+        4.0,
+        unit='1/m',
+        range='[1e-6, 100]',
+        doc='Kanayama ktheta [1/m]. Below 2 sqrt(ky): under-damped heading (law=kanayama only).',
+    )
 
     def __post_init__(self) -> None:
-        _positive_finite(self, 'kx', 'ky', 'ktheta')
+        check_ranges(self)
 
 
 @dataclass(frozen=True)
@@ -118,24 +135,58 @@ class EstimatorConfig:
     and would wind up. They are held instead (see README, "Saturation and adaptation").
     """
 
-    v_hat0: float = 0.0  # [m/s]
-    omega_hat0: float = 0.0  # [rad/s]
-    v_hat_min: float = -math.inf  # [m/s]
-    v_hat_max: float = math.inf  # [m/s]
-    omega_hat_min: float = -math.inf  # [rad/s]
-    omega_hat_max: float = math.inf  # [rad/s]
-    freeze_when_saturated: bool = True
+    v_hat0: float = param(
+        0.0,
+        unit='m/s',
+        range='[-100, 100]',
+        note='initial v_hat and the value reset restores',
+        doc='Initial estimate of v_r [m/s], also the value the reset service restores. Far off: a larger '
+        'transient. Must lie within [v_hat_min, v_hat_max].',
+    )
+    omega_hat0: float = param(
+        0.0,
+        unit='rad/s',
+        range='[-100, 100]',
+        doc='Initial estimate of omega_r [rad/s], also restored by reset. Starting at 0 puts w_bar near zero, '
+        'into the singularity band. Must lie within [omega_hat_min, omega_hat_max].',
+    )
+    v_hat_min: float = param(
+        -math.inf,
+        unit='m/s',
+        range='[-inf, inf]',
+        doc='Lower bound of v_hat [m/s]; -.inf = unbounded. Above the true v_r: v_hat can never converge.',
+    )
+    v_hat_max: float = param(
+        math.inf,
+        unit='m/s',
+        range='[-inf, inf]',
+        doc='Upper bound of v_hat [m/s]; .inf = unbounded. Below the true v_r: v_hat can never converge.',
+    )
+    omega_hat_min: float = param(
+        -math.inf,
+        unit='rad/s',
+        range='[-inf, inf]',
+        doc='Lower bound of omega_hat [rad/s]; -.inf = unbounded. Above the true omega_r: no convergence.',
+    )
+    omega_hat_max: float = param(
+        math.inf,
+        unit='rad/s',
+        range='[-inf, inf]',
+        doc='Upper bound of omega_hat [rad/s]; .inf = unbounded. Below the true omega_r: no convergence.',
+    )
+    freeze_when_saturated: bool = param(
+        True,
+        doc='Hold the estimates while the command is scaled down by the limits. false: the estimates wind up '
+        'while the base cannot follow, and overshoot when it can again.',
+    )
 
     def __post_init__(self) -> None:
-        for name in ('v_hat0', 'omega_hat0'):
-            val = getattr(self, name)
-            _require(math.isfinite(val), f'{name} must be finite, got {val!r}')
+        check_ranges(self)
         for lo, hi, init in (
             ('v_hat_min', 'v_hat_max', 'v_hat0'),
             ('omega_hat_min', 'omega_hat_max', 'omega_hat0'),
         ):
             a, b, x0 = getattr(self, lo), getattr(self, hi), getattr(self, init)
-            _require(not (math.isnan(a) or math.isnan(b)), f'{lo}/{hi} must not be NaN')
             _require(a < b, f'{lo} must be < {hi}, got {a!r} >= {b!r}')
             _require(a <= x0 <= b, f'{init}={x0!r} must lie in [{lo}, {hi}] = [{a!r}, {b!r}]')
 
@@ -144,23 +195,57 @@ class EstimatorConfig:
 class Limits:
     """Body and per-wheel speed limits. ``inf`` disables a limit."""
 
-    max_linear: float = math.inf  # [m/s]
-    max_angular: float = math.inf  # [rad/s]
-    max_wheel: float = math.inf  # [rad/s], per wheel
+    max_linear: float = param(
+        math.inf,
+        unit='m/s',
+        range='(0, inf]',
+        doc='Body speed limit |v| [m/s]; .inf = unlimited. Too high: the command exceeds what the base can do and '
+        'the base clips it, which bends the path. Too low: tracking lags and, while saturated, adaptation freezes.',
+    )
+    max_angular: float = param(
+        math.inf,
+        unit='rad/s',
+        range='(0, inf]',
+        doc='Body turn-rate limit |omega| [rad/s]; .inf = unlimited. Wrong for the same reasons as max_linear; '
+        'both wheels are scaled by one factor so the commanded curvature is kept.',
+    )
+    max_wheel: float = param(
+        math.inf,
+        unit='rad/s',
+        range='(0, inf]',
+        note='per wheel',
+        doc='Per-wheel speed limit [rad/s]; .inf = unlimited. Too high: a real wheel saturates on its own and the '
+        'robot leaves the commanded arc.',
+    )
 
     def __post_init__(self) -> None:
-        _positive_or_inf(self, 'max_linear', 'max_angular', 'max_wheel')
+        check_ranges(self)
 
 
 @dataclass(frozen=True)
 class WheelGeometry:
-    """Differential-drive geometry. Defaults are a TurtleBot3 Burger."""
+    """Differential-drive geometry. Defaults are a TurtleBot3 Burger.
 
-    wheel_radius: float = 0.033  # [m]
-    wheel_separation: float = 0.160  # [m], between the wheel contact points
+    Any finite positive size is valid: the kinematics are scale-free (the property tests use up to 100 m).
+    """
+
+    wheel_radius: float = param(
+        0.033,
+        unit='m',
+        range='(0, inf)',
+        doc='Wheel radius [m]. Wrong: wheel_speeds (and the wheel limit) are off by the same factor, so a real '
+        'base drives too fast or too slow.',
+    )
+    wheel_separation: float = param(
+        0.160,
+        unit='m',
+        range='(0, inf)',
+        doc='Distance between the wheel contact points [m]. Wrong: every turn is under- or over-steered in '
+        'wheel_speeds, and the wheel limit binds at the wrong turn rate.',
+    )
 
     def __post_init__(self) -> None:
-        _positive_finite(self, 'wheel_radius', 'wheel_separation')
+        check_ranges(self)
 
 
 def dataclass_field_names(cls: type) -> tuple[str, ...]:

@@ -4,8 +4,9 @@ No mathematics lives here. :mod:`.conversions` is the only module that converts 
 from core types; :mod:`.params` generates every parameter declaration from the core dataclasses.
 Each node module has one node class, importable so that tests and a composed executor can host
 several nodes in one process, and a ``main(args=None)`` that only wires things together.
-:mod:`.demo` is the one module here that is not a node: ``make demo``, which starts the nodes as
-processes and observes them over DDS.
+The modules without ``_node`` are their parts: the controller's input checks, paths and
+diagnostics (``controller_*.py``), :mod:`.launch_support` (what ``launch/`` and the demo share) and
+:mod:`.demo` (``make demo``: the nodes as processes, observed over DDS).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from collections.abc import Callable
 
 from unicycle_abc_ros.dds import EXIT_WITH_PARENT
 
-__all__ = ['flush_publications', 'make_executor', 'spin_node']
+__all__ = ['flush_publications', 'make_executor', 'spin_node', 'spin_until']
 
 #: How long a stopping node waits, in all, for its reliable subscribers to acknowledge what it sent [s].
 FLUSH_TIMEOUT_S = 1.0
@@ -32,11 +33,23 @@ def make_executor(kind: str):
     return SingleThreadedExecutor()
 
 
+def spin_until(executor, stop: Callable[[], bool], timeout_sec: float = 0.1) -> None:
+    """``executor.spin_once`` until ``stop()`` or the context shuts down: what ``rclpy.spin`` does.
+
+    The one spin loop of the package, for both executors: in rclpy 7.1.5 ``EventsExecutor.spin()``
+    runs no callback at all (it busy-waits and ignores SIGINT), while its ``spin_once`` works.
+    """
+    import rclpy
+
+    while not stop() and rclpy.ok():
+        executor.spin_once(timeout_sec=timeout_sec)
+
+
 def flush_publications(node, timeout_s: float = FLUSH_TIMEOUT_S) -> bool:
     """Wait until every reliable subscriber has acknowledged what ``node`` published, or ``timeout_s`` in all.
 
-    A writer destroyed with samples still in flight takes them with it: a recorder lost the last
-    odom or cmd_vel of a loop stopped in order (`make demo` replayed INCOMPLETE 1 run in 7). An
+    A writer destroyed with samples still in flight takes them with it, so a recorder would lose the
+    last odom or cmd_vel of a loop stopped in order and its replay would be incomplete. An
     acknowledged sample is in the reader's history and survives the writer. A subscriber that died
     without leaving the graph never acknowledges; the bound keeps the exit prompt then. Returns
     whether everything was acknowledged.
@@ -84,8 +97,7 @@ def spin_node(
     loop early (the player at the end of its bag); ``on_stop`` is logged after a signal.
 
     ``executor_kind(node)`` names the executor (see :func:`make_executor`); default single_threaded.
-    It is spun with ``spin_once`` in a loop, which is what ``rclpy.spin`` does: in rclpy 7.1.5
-    ``EventsExecutor.spin()`` runs no callback at all, while its ``spin_once`` works.
+    It is spun by :func:`spin_until`.
 
     In Jazzy (rclpy 7.1) ``rclpy.init()`` returns ``None``, so ``with rclpy.init(args=args):``
     from newer ros2/examples cannot be used; this is the equivalent try/finally, written once.
@@ -126,11 +138,13 @@ def spin_node(
             executor = make_executor(executor_kind(node) if executor_kind is not None else 'single_threaded')
             executor.add_node(node)
             orphaned = False
-            while stop_requested() is None and rclpy.ok() and not (finished is not None and finished(node)):
-                executor.spin_once(timeout_sec=0.1)
-                if parent is not None and os.getppid() != parent:
-                    orphaned = True
-                    break
+
+            def stop() -> bool:
+                nonlocal orphaned
+                orphaned = parent is not None and os.getppid() != parent
+                return orphaned or stop_requested() is not None or (finished is not None and finished(node))
+
+            spin_until(executor, stop)
             stopped = stop_requested()
             if stopped is not None:
                 node.get_logger().info(f'{stopped.name}: {on_stop}')

@@ -32,16 +32,18 @@ configure, each named with its nearest declared name. For RViz and Foxglove it p
 nav_msgs/Path topics (the contract's VISUALISATION_TOPIC_TYPES) at ``path_rate_hz``, from bounded
 histories that the input callbacks fill. :mod:`.managed_controller_node` is this class on
 rclpy.lifecycle.
+
+The node holds the stages of its life, the control step and the parameter callbacks; its parts live
+beside it: :mod:`.controller_inputs` (the input checks and the warning throttle),
+:mod:`.controller_paths` (the path histories and messages), :mod:`.controller_diagnostics`.
 """
 
 from __future__ import annotations
 
 import math
-import time
-from collections import Counter, deque
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -56,39 +58,29 @@ from std_srvs.srv import Trigger
 from unicycle_abc_ros.contract import (
     CHILD_FRAME,
     ODOM_FRAME,
-    PATH_FUTURE_S,
-    PATH_HISTORY_S,
-    PATH_SPACING_S,
     TOPIC_CMD_VEL,
     TOPIC_CONTROLLER_CONFIG,
     TOPIC_CONTROLLER_STATE,
     TOPIC_ODOM,
-    TOPIC_PREDICTED_REFERENCE,
-    TOPIC_PREDICTED_ROBOT,
     TOPIC_REFERENCE,
-    TOPIC_REFERENCE_FUTURE,
-    TOPIC_REFERENCE_PATH,
-    TOPIC_ROBOT_PATH,
     TOPIC_WHEEL_SPEEDS,
     VISUALISATION_TOPIC_TYPES,
 )
 from unicycle_abc_ros.core.controller import ControllerConfig, ControlStep, TrackingController
 from unicycle_abc_ros.core.geometry import tracking_error
-from unicycle_abc_ros.core.kinematics import integrate_unicycle, motion_residual
 from unicycle_abc_ros.core.loop import ControllerState, ControlLoop, controller_state
-from unicycle_abc_ros.core.timing import InputSample, InputTiming, Prediction, timing_record
-from unicycle_abc_ros.core.types import Pose2D, TrackingError, Twist2D, WheelSpeeds
+from unicycle_abc_ros.core.timing import InputTiming, Prediction, timing_record
+from unicycle_abc_ros.core.types import TrackingError, Twist2D, WheelSpeeds
 from unicycle_abc_ros.errors import ConfigError
 from unicycle_abc_ros.ros import params, spin_node
+from unicycle_abc_ros.ros.controller_diagnostics import DIAGNOSTICS_PERIOD_S, StepCounters, diagnostics_msg
+from unicycle_abc_ros.ros.controller_inputs import INPUT_QOS, FaultWarnings, InputChecks, InputGate, seconds_to_ns
+from unicycle_abc_ros.ros.controller_paths import LastStep, PathHistory, path_messages
 from unicycle_abc_ros.ros.conversions import (
     config_msg,
     controller_state_msg,
     float64_array_msg,
     ns_to_time_msg,
-    odometry_problem,
-    odometry_sample,
-    path_msg,
-    pose_stamped_msg,
     twist_msg,
     twist_stamped_msg,
     wheel_joint_state,
@@ -96,91 +88,12 @@ from unicycle_abc_ros.ros.conversions import (
 
 __all__ = ['ControllerNode', 'main']
 
-#: Subscriptions are best effort so that they match reliable and best-effort publishers alike
-#: (a best-effort reader accepts both; a reliable one refuses best-effort writers).
-INPUT_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
 #: Late joiners (a recorder, replay) get the configuration in force.
 CONFIG_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-_DIAGNOSTICS_PERIOD_S = 1.0  # [s, node clock]
 _WATCHDOG_PERIOD_S = 0.1  # how often the stalled-clock watchdog looks [s, wall clock]
 _ZERO = Twist2D(0.0, 0.0)
 _ZERO_WHEELS = WheelSpeeds(0.0, 0.0)
-
-
-class _Counters:
-    """What happened since the last diagnostics message."""
-
-    def __init__(self) -> None:
-        self.steps = 0
-        self.braking = 0
-        self.saturated = 0
-        self.in_band = 0
-        self.singular = 0
-        self.rejected = {TOPIC_ODOM: Counter(), TOPIC_REFERENCE: Counter()}  # topic -> fault -> messages
-        self.ages: dict[str, list[float]] = {TOPIC_ODOM: [], TOPIC_REFERENCE: []}  # [s], per tracking step
-
-
-class _FaultWarnings:
-    """Warnings throttled per fault, so that one fault cannot hide another; each says how often it recurred."""
-
-    def __init__(self, logger, period_s: float) -> None:
-        self._logger = logger
-        self.period_s = period_s
-        self._last: dict[str, float] = {}  # fault -> monotonic time of its last warning [s]
-        self._held: Counter = Counter()  # fault -> occurrences since its last warning
-
-    def warn(self, fault: str, text: str) -> None:
-        self._held[fault] += 1
-        now = time.monotonic()
-        if now - self._last.get(fault, -math.inf) < self.period_s:
-            return
-        n, self._held[fault] = self._held[fault], 0
-        self._last[fault] = now
-        self._logger.warning(text if n == 1 else f'{text} [{n} times since the last warning]')
-
-
-class _PathHistory:
-    """Poses of one input for a nav_msgs/Path: one per PATH_SPACING_S of stamps, the last PATH_HISTORY_S.
-
-    Bounded, and O(1) per message: a kept pose is converted to its PoseStamped once, when kept (10
-    a second), so that publishing a path costs the executor about a millisecond, not one conversion
-    per pose. The newest pose is kept apart and ends the path, so that it does not lag by up to one
-    spacing.
-    """
-
-    def __init__(self, history_s: float = PATH_HISTORY_S, spacing_s: float = PATH_SPACING_S) -> None:
-        self._spacing_ns = _seconds_to_ns(spacing_s)
-        self._kept: deque[tuple[int, Pose2D]] = deque(maxlen=int(round(history_s / spacing_s)))
-        self._msgs: deque[PoseStamped] = deque(maxlen=self._kept.maxlen)
-        self._frame = ''
-        self._newest: tuple[int, Pose2D] | None = None
-
-    def add(self, stamp_ns: int, pose: Pose2D, frame_id: str = ODOM_FRAME) -> None:
-        if (self._newest is not None and stamp_ns < self._newest[0]) or frame_id != self._frame:
-            self.clear()  # a clock jumped back (the old time line would draw a false segment), or a new frame
-            self._frame = frame_id
-        self._newest = (stamp_ns, pose)
-        if not self._kept or stamp_ns - self._kept[-1][0] >= self._spacing_ns:
-            self._kept.append(self._newest)
-            self._msgs.append(pose_stamped_msg(stamp_ns, pose, frame_id))
-
-    def clear(self) -> None:
-        self._kept.clear()
-        self._msgs.clear()
-        self._newest = None
-
-    def poses(self) -> list[tuple[int, Pose2D]]:
-        out = list(self._kept)
-        if self._newest is not None and (not out or out[-1] is not self._newest):
-            out.append(self._newest)
-        return out
-
-    def messages(self) -> list[PoseStamped]:
-        out = list(self._msgs)
-        if self._newest is not None and (not self._kept or self._kept[-1] is not self._newest):
-            out.append(pose_stamped_msg(*self._newest, self._frame))
-        return out
 
 
 class ControllerNode(Node):
@@ -212,8 +125,8 @@ class ControllerNode(Node):
         self._active = False
         self._entities: list = []  # publishers, subscriptions and services of configure
         self._timers: list = []  # of activate
-        self._robot_path, self._reference_path = _PathHistory(), _PathHistory()
-        self._last_prediction: tuple | None = None
+        self._robot_path, self._reference_path = PathHistory(), PathHistory()
+        self._last_prediction: LastStep | None = None
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         if not self.managed:
@@ -236,10 +149,11 @@ class ControllerNode(Node):
         self._rate_hz = float(values['rate_hz'])
         self._dt = 1.0 / self._rate_hz
         self._path_rate_hz = float(values['path_rate_hz'])
-        self._warnings = _FaultWarnings(self.get_logger(), float(values['warning_period_s']))
+        self._warnings = FaultWarnings(self.get_logger(), float(values['warning_period_s']))
         self._timing = InputTiming(params.timing_config_from_values(values))
         self._loop = ControlLoop(self._controller, self._timing)  # the control step (core.loop)
         self._trigger = self._timing.config.trigger
+        self._inputs = InputGate(self._timing, self._warnings, InputChecks.from_values(values))
         self._read_input_checks(values)
         self._stamped = bool(values['stamped_cmd_vel'])
 
@@ -255,12 +169,21 @@ class ControllerNode(Node):
         if self._path_rate_hz > 0.0:
             self._path_pubs = {topic: pub(Path, topic, 1) for topic in VISUALISATION_TOPIC_TYPES}
         self._entities = [
-            p for p in (self._cmd_pub, self._wheel_pub, self._group_pub, self._state_pub, self._config_pub,
-                        self._diag_pub, *self._path_pubs.values()) if p is not None
-        ]  # fmt: skip
+            p
+            for p in (
+                self._cmd_pub,
+                self._wheel_pub,
+                self._group_pub,
+                self._state_pub,
+                self._config_pub,
+                self._diag_pub,
+                *self._path_pubs.values(),
+            )
+            if p is not None
+        ]
 
         self._was_fresh = False
-        self._counters = _Counters()
+        self._counters = StepCounters()
         self._last_reasons: list[str] = []
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._last_step_wall_ns: int | None = None
@@ -276,7 +199,7 @@ class ControllerNode(Node):
         self._last_step_wall_ns = None  # the watchdog counts from the first step of this activation
         self._timers = [
             self.create_timer(self._dt, self._on_timer),
-            self.create_timer(_DIAGNOSTICS_PERIOD_S, self._publish_diagnostics),
+            self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics),
             self.create_timer(_WATCHDOG_PERIOD_S, self._on_watchdog, clock=self._wall),
         ]
         if self._path_pubs:
@@ -347,10 +270,7 @@ class ControllerNode(Node):
     def _read_input_checks(self, values: dict[str, object]) -> None:
         self._timing.reconfigure(params.timing_config_from_values(values))
         self._warnings.period_s = float(values['warning_period_s'])
-        self._frame_id = str(values['expected_frame_id'])
-        self._quaternion_tolerance = float(values['quaternion_tolerance'])
-        self._jump_distance_m = float(values['jump_warn_distance_m'])
-        self._jump_angle_rad = float(values['jump_warn_angle_rad'])
+        self._inputs.checks = InputChecks.from_values(values)
 
     def _now(self) -> Time:
         """The node clock; a backward jump drops the inputs, which belong to the old time line."""
@@ -375,29 +295,9 @@ class ControllerNode(Node):
             self._accept(msg, TOPIC_REFERENCE, self._now().nanoseconds)
 
     def _accept(self, msg: Odometry, topic: str, now_ns: int) -> bool:
-        problem = odometry_problem(msg, self._quaternion_tolerance)
-        if problem is None and self._frame_id and msg.header.frame_id != self._frame_id:
-            problem = 'wrong frame', f'frame_id {msg.header.frame_id!r}, expected {self._frame_id!r}'
-        last = self._timing.last(topic)
-        sample = None
-        if problem is None:
-            sample = InputSample(*odometry_sample(msg))
-            problem = self._timing.accept(topic, sample, now_ns)
-        if problem is not None:
-            fault, detail = problem
-            self._counters.rejected[topic][fault] += 1
-            self._warnings.warn(f'{topic}: {fault}', f'rejected {topic}: {fault}: {detail}')
+        sample = self._inputs.accept(msg, topic, now_ns, self._counters.rejected[topic])
+        if sample is None:
             return False
-        if last is not None and sample.stamp_ns - last.stamp_ns <= _seconds_to_ns(self._timing.config.input_timeout_s):
-            # Between consecutive fresh messages only: after a gap the robot may have done anything.
-            dt_s = (sample.stamp_ns - last.stamp_ns) * 1e-9
-            distance, angle = motion_residual(last.pose, last.twist, dt_s, sample.pose)
-            if distance > self._jump_distance_m or angle > self._jump_angle_rad:
-                self._warnings.warn(
-                    f'{topic} jumped',
-                    f'{topic} jumped by {distance:.3f} m and {angle:.3f} rad in {dt_s:.3f} s beyond what its '
-                    'twist explains (a teleport or relocalisation?); using it',
-                )
         history = self._robot_path if topic == TOPIC_ODOM else self._reference_path
         history.add(sample.stamp_ns, sample.pose, msg.header.frame_id or ODOM_FRAME)
         return True
@@ -444,7 +344,7 @@ class ControllerNode(Node):
         # Kept for the path timer: a reference to what the step computed anyway, nothing more.
         reference = self._timing.last(TOPIC_REFERENCE)
         carry = reference.twist if self._controller.needs_reference_twist else Twist2D(*step.estimates)
-        self._last_prediction = (t_ns, self._timing.last(TOPIC_ODOM), pred, reference, carry)
+        self._last_prediction = LastStep(t_ns, self._timing.last(TOPIC_ODOM), pred, reference, carry)
         self._publish(t_ns, step.command, step.wheels, self._state_values(error, step, pred, dt), tracking=True)
 
     def _brake(
@@ -476,7 +376,7 @@ class ControllerNode(Node):
         if self._last_step_wall_ns is None:
             return  # under use_sim_time, no /clock yet: nothing was ever commanded
         idle_ns = self._wall.now().nanoseconds - self._last_step_wall_ns
-        if idle_ns <= _seconds_to_ns(self._timing.config.input_timeout_s):
+        if idle_ns <= seconds_to_ns(self._timing.config.input_timeout_s):
             return
         source = '/clock has not advanced' if self.get_parameter('use_sim_time').value else 'the control timer stopped'
         self._warnings.warn(
@@ -553,31 +453,12 @@ class ControllerNode(Node):
     # --- paths for RViz and Foxglove ----------------------------------------------------------
 
     def _publish_paths(self) -> None:
-        """robot_path, reference_path, reference_future and the last step's prediction, as nav_msgs/Path."""
-        frame = self._frame_id or ODOM_FRAME
+        """The contract's nav_msgs/Path topics, from the input histories and the last tracking step."""
+        frame = self._inputs.checks.expected_frame_id or ODOM_FRAME
         stamp = self.get_clock().now().to_msg()
-        robot, reference, future = [], [], []
-        if self._last_prediction is not None:
-            t_ns, odom, pred, ref, carry = self._last_prediction
-            robot = [(odom.stamp_ns, odom.pose), (t_ns, pred.robot)]
-            reference = [(ref.stamp_ns, ref.pose), (t_ns, pred.reference)]
-            n = int(round(PATH_FUTURE_S / PATH_SPACING_S))
-            future = [
-                (
-                    t_ns + _seconds_to_ns(k * PATH_SPACING_S),
-                    integrate_unicycle(pred.reference, carry, k * PATH_SPACING_S),
-                )
-                for k in range(n + 1)
-            ]
-        paths = {
-            TOPIC_ROBOT_PATH: self._robot_path.messages(),
-            TOPIC_REFERENCE_PATH: self._reference_path.messages(),
-            TOPIC_REFERENCE_FUTURE: future,
-            TOPIC_PREDICTED_ROBOT: robot,
-            TOPIC_PREDICTED_REFERENCE: reference,
-        }
-        for topic, poses in paths.items():
-            self._path_pubs[topic].publish(path_msg(poses, stamp, frame))
+        paths = path_messages(self._robot_path, self._reference_path, self._last_prediction, stamp, frame)
+        for topic, msg in paths.items():
+            self._path_pubs[topic].publish(msg)
 
     # --- services and diagnostics ------------------------------------------------------------
 
@@ -590,61 +471,10 @@ class ControllerNode(Node):
         return response
 
     def _publish_diagnostics(self) -> None:
-        c, self._counters = self._counters, _Counters()
-        level, problems = DiagnosticStatus.OK, []
-        if c.braking:
-            problems.append(f'braking in {c.braking} steps: {"; ".join(self._last_reasons) or "law"}')
-        if c.singular:
-            problems.append(f'w_bar = 0 in {c.singular} steps (adaptive_unguarded)')
-        if c.in_band:
-            problems.append(f'w_bar inside the singularity band in {c.in_band} steps')
-        if c.saturated:
-            problems.append(f'saturated in {c.saturated} steps')
-        for topic, faults in c.rejected.items():
-            if faults:
-                kinds = ', '.join(f'{n} {fault}' for fault, n in faults.most_common())
-                problems.append(f'rejected {sum(faults.values())} {topic} messages ({kinds})')
-        if problems:
-            level = DiagnosticStatus.WARN
-        est = self._controller.estimates
-        ages = [
-            KeyValue(key=f'{topic}_age_{stat}_ms', value=f'{value * 1e3:.3f}' if math.isfinite(value) else 'nan')
-            for topic, values in c.ages.items()
-            for stat, value in zip(('p50', 'max'), _median_and_max(values), strict=True)
-        ]
-        status = DiagnosticStatus(
-            level=level,
-            name=f'{self.get_fully_qualified_name()}: tracking',
-            message='; '.join(problems) or f'tracking ({self.config.law})',
-            hardware_id='',
-            values=[
-                KeyValue(key='law', value=self.config.law),
-                KeyValue(key='steps_tracking', value=str(c.steps)),
-                KeyValue(key='steps_braking', value=str(c.braking)),
-                KeyValue(key='steps_saturated', value=str(c.saturated)),
-                KeyValue(key='steps_in_singularity_band', value=str(c.in_band)),
-                KeyValue(key='rejected_odom', value=str(sum(c.rejected[TOPIC_ODOM].values()))),
-                KeyValue(key='rejected_reference', value=str(sum(c.rejected[TOPIC_REFERENCE].values()))),
-                KeyValue(key='v_hat', value=f'{est.v_hat:.6g}'),
-                KeyValue(key='omega_hat', value=f'{est.omega_hat:.6g}'),
-                *ages,
-            ],
-        )
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(msg)
-
-
-def _seconds_to_ns(seconds: float) -> int:
-    return int(round(float(seconds) * 1e9))
-
-
-def _median_and_max(values: list[float]) -> tuple[float, float]:
-    """p50 and max of the input ages of one diagnostics period (NaN when it had no tracking step)."""
-    if not values:
-        return math.nan, math.nan
-    ordered = sorted(values)
-    return ordered[len(ordered) // 2], ordered[-1]
+        c, self._counters = self._counters, StepCounters()
+        estimates, stamp = self._controller.estimates, self.get_clock().now().to_msg()
+        name = self.get_fully_qualified_name()
+        self._diag_pub.publish(diagnostics_msg(c, name, self.config.law, estimates, self._last_reasons, stamp))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -21,7 +21,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
-from unicycle_abc_ros.contract import CONTROLLER_STATE_FIELDS
+from unicycle_abc_ros.contract import CONTROLLER_STATE_FIELDS, pose_covariance, twist_covariance
 from unicycle_abc_ros.core.controller import ControllerConfig, config_to_dict
 from unicycle_abc_ros.core.geometry import quaternion_from_yaw, yaw_from_quaternion
 from unicycle_abc_ros.core.loop import ControllerState
@@ -56,11 +56,6 @@ __all__ = [
 ]
 
 _NS = 1_000_000_000
-# Variance reported for the three axes a planar robot does not measure (z, roll, pitch): large, so
-# that a fusing filter such as robot_localization ignores them.
-_UNMEASURED_VARIANCE = 1.0e6
-# Floor on the variances the plant does measure: exactly zero makes some filters singular.
-_MIN_VARIANCE = 1.0e-9
 
 
 class OdometrySample(NamedTuple):
@@ -158,27 +153,6 @@ def odometry_from_record(record: OdomRecord, template: Odometry) -> Odometry:
     msg.twist.twist.linear.x = float(record.v)
     msg.twist.twist.angular.z = float(record.omega)
     return msg
-
-
-def pose_covariance(position_std: float, heading_std: float) -> list[float]:
-    """Row-major 6x6 covariance of (x, y, z, roll, pitch, yaw) for planar odometry."""
-    pos = max(position_std * position_std, _MIN_VARIANCE)
-    yaw = max(heading_std * heading_std, _MIN_VARIANCE)
-    return _diagonal((pos, pos, _UNMEASURED_VARIANCE, _UNMEASURED_VARIANCE, _UNMEASURED_VARIANCE, yaw))
-
-
-def twist_covariance(linear_std: float, angular_std: float) -> list[float]:
-    """Row-major 6x6 covariance of (vx, vy, vz, wx, wy, wz); vy is zero by construction."""
-    lin = max(linear_std * linear_std, _MIN_VARIANCE)
-    ang = max(angular_std * angular_std, _MIN_VARIANCE)
-    return _diagonal((lin, _MIN_VARIANCE, _UNMEASURED_VARIANCE, _UNMEASURED_VARIANCE, _UNMEASURED_VARIANCE, ang))
-
-
-def _diagonal(diag: Sequence[float]) -> list[float]:
-    out = [0.0] * 36
-    for i, val in enumerate(diag):
-        out[7 * i] = float(val)
-    return out
 
 
 def odometry_msg(

@@ -347,8 +347,10 @@ def parser() -> argparse.ArgumentParser:
         description="Run a scenario (default: the paper's) as a live closed loop: plant, reference and "
         'controller as separate node processes over DDS, then print the converged errors and estimates.',
     )
-    p.add_argument('--scenario', help="scenario name or YAML path (default: paper; with --base B: B's "
-                   "scenario_<B>_circle if there is one)")  # fmt: skip
+    p.add_argument(
+        '--scenario',
+        help="scenario name or YAML path (default: paper; with --base B: B's scenario_<B>_circle if there is one)",
+    )
     p.add_argument(
         '--base', help='base profile of the simulated plant (config/base_<name>.yaml), e.g. turtlebot3_burger'
     )
@@ -400,8 +402,12 @@ def _changed(obj: object, default: object, prefix: str = '') -> list[str]:
         if dataclasses.is_dataclass(val):
             out += _changed(val, ref, name + '.')
         elif isinstance(val, tuple) and hasattr(val, '_fields'):
-            out += [a for sub, v, r in zip(val._fields, val, ref, strict=True) if v != r
-                    for a in ('-p', f'{name}.{sub}:={_ros_value(v)}')]  # fmt: skip
+            out += [
+                a
+                for sub, v, r in zip(val._fields, val, ref, strict=True)
+                if v != r
+                for a in ('-p', f'{name}.{sub}:={_ros_value(v)}')
+            ]
         elif val != ref:
             out += ['-p', f'{name}:={_ros_value(val)}']
     return out
@@ -613,10 +619,10 @@ def _analyse_bag(bag: Path) -> int:
     """``analyze`` the bag into ``<bag>_report/`` and ``replay`` it; print where everything is."""
     import contextlib
     import io
-    import json
 
-    from unicycle_abc_ros.analysis.cli import main as analyze_main
+    from unicycle_abc_ros.analysis.metrics import read_metrics
     from unicycle_abc_ros.analysis.replay import replay_bag
+    from unicycle_abc_ros.cli.analyze import main as analyze_main
 
     out = bag.parent / f'{bag.name}_report'
     print(f'\nanalysing {bag} ...', flush=True)
@@ -626,7 +632,7 @@ def _analyse_bag(bag: Path) -> int:
     if code != 0:
         print(table.getvalue(), end='', flush=True)
         return 1
-    steady = json.loads((out / 'metrics.json').read_text())['runs'][0]['errors']['steady_position_rms_m']
+    steady = read_metrics(out / 'metrics.json').runs[0].errors.steady_position_rms_m
     try:
         result = replay_bag(bag)
     except UnicycleAbcError as err:

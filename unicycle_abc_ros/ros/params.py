@@ -1,5 +1,9 @@
 """The parameter schema (:mod:`unicycle_abc_ros.parameters`) declared on rclpy nodes: descriptors
-with ranges, declaration, and the overrides a node does not declare (typos)."""
+with ranges, declaration, and the overrides a node does not declare (typos).
+
+A descriptor's range is the closed one rclpy can hold; where the declared range excludes a bound
+(``(0, 1]``), ``additional_constraints`` says so and the node's whole-set check rejects the bound.
+"""
 
 from __future__ import annotations
 
@@ -15,24 +19,22 @@ from unicycle_abc_ros.parameters import (  # the schema, re-exported for the nod
     ParamSpec,
     build_config,
     controller_config_from_values,
-    controller_shell_specs,
     controller_specs,
     flatten_defaults,
     plant_config_from_values,
-    plant_shell_specs,
     plant_specs,
     reference_from_values,
-    reference_shell_specs,
     reference_specs,
+    specs_of,
     timing_config_from_values,
     unknown_parameters_message,
 )
 
 __all__ = [
-    'EXECUTORS', 'ParamSpec', 'build_config', 'controller_config_from_values', 'controller_shell_specs',
-    'controller_specs', 'declare', 'descriptor', 'flatten_defaults', 'plant_config_from_values', 'plant_shell_specs',
-    'plant_specs', 'reference_from_values', 'reference_shell_specs', 'reference_specs', 'timing_config_from_values',
-    'unknown_parameters', 'unknown_parameters_message', 'values_of',
+    'EXECUTORS', 'ParamSpec', 'build_config', 'controller_config_from_values', 'controller_specs', 'declare',
+    'descriptor', 'flatten_defaults', 'plant_config_from_values', 'plant_specs', 'reference_from_values',
+    'reference_specs', 'specs_of', 'timing_config_from_values', 'unknown_parameters', 'unknown_parameters_message',
+    'values_of',
 ]  # fmt: skip
 
 

@@ -30,7 +30,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from unicycle_abc_ros.analysis.bag_reader import iter_raw_messages
+from unicycle_abc_ros.bags import iter_raw_messages
 from unicycle_abc_ros.errors import ConfigError
 from unicycle_abc_ros.ros import params, spin_node
 from unicycle_abc_ros.ros.recorder_node import message_class, qos_to_rclpy

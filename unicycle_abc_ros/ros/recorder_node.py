@@ -433,18 +433,26 @@ class RecorderNode(Node):
         dropped = {t: n for t, n in self.dropped.items() if n}
         self.get_logger().info(f'closed {self.path}: {total} messages ({per_topic})')
         if dropped:
-            self.get_logger().warning('dropped: ' + ', '.join(
-                f'{t} {n} (sequence gaps {self.streams[t].lost}, message_lost events {self.lost_events[t]})'
-                for t, n in dropped.items()
-            ))  # fmt: skip
+            self.get_logger().warning(
+                'dropped: '
+                + ', '.join(
+                    f'{t} {n} (sequence gaps {self.streams[t].lost}, message_lost events {self.lost_events[t]})'
+                    for t, n in dropped.items()
+                )
+            )
         else:
             self.get_logger().info('dropped: none detected')
-        self.get_logger().info('publishers: ' + '; '.join(
-            f'{t}: ' + ', '.join(
-                f'{s.label()} received {s.received}, lost {s.lost} of {s.numbered}' for s in streams.streams
+        self.get_logger().info(
+            'publishers: '
+            + '; '.join(
+                f'{t}: '
+                + ', '.join(
+                    f'{s.label()} received {s.received}, lost {s.lost} of {s.numbered}' for s in streams.streams
+                )
+                for t, streams in self.streams.items()
+                if streams.streams
             )
-            for t, streams in self.streams.items() if streams.streams
-        ))  # fmt: skip
+        )
         never = [t for t in self._wanted if t not in self._subs]
         if never:
             self.get_logger().warning(f'never recorded (no publisher): {", ".join(never)}')

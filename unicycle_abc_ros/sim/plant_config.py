@@ -7,14 +7,14 @@ build it from parameters and YAML.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from unicycle_abc_ros.core.limiter import SpeedLimits
+from unicycle_abc_ros.core.schema import check_ranges, group, param, part
 from unicycle_abc_ros.core.types import Limits, Pose2D, WheelGeometry
 from unicycle_abc_ros.errors import ConfigError
 
@@ -29,19 +29,8 @@ __all__ = [
 ]
 
 
-def _number(name: str, val: Any, *, lo: float = 0.0, hi: float = math.inf, lo_open: bool = False) -> None:
-    ok = isinstance(val, (int, float)) and not isinstance(val, bool) and math.isfinite(val)
-    ok = ok and (val > lo if lo_open else val >= lo) and val <= hi
-    if not ok:
-        bound = f'{"> " if lo_open else ">= "}{lo:g}' + (f' and <= {hi:g}' if math.isfinite(hi) else '')
-        msg = f'{name} must be a finite number {bound}, got {val!r}'
-        raise ConfigError(msg)
-
-
-def _integer(name: str, val: Any, lo: int, hi: int) -> None:
-    if not (isinstance(val, int) and not isinstance(val, bool) and lo <= val <= hi):
-        msg = f'{name} must be an integer in [{lo}, {hi}], got {val!r}'
-        raise ConfigError(msg)
+def _fraction(doc: str) -> Any:
+    return param(0.0, unit='1', range='[-0.5, 0.5]', doc=doc)
 
 
 @dataclass(frozen=True)
@@ -53,13 +42,22 @@ class CalibrationError:
     nominal geometry; the robot moves with the true one, so odometry drifts from the truth.
     """
 
-    left_radius: float = 0.0  # [1]
-    right_radius: float = 0.0  # [1]
-    separation: float = 0.0  # [1]
+    left_radius: float = _fraction(
+        'Relative error of the nominal left wheel radius: the true radius is geometry.wheel_radius * (1 + this). '
+        'Nonzero: the base drives a different speed and arc than commanded and its odometry drifts from the truth '
+        '(ground_truth shows by how much).',
+    )
+    right_radius: float = _fraction(
+        'Relative error of the nominal right wheel radius (as left_radius). Unequal left and right errors: a '
+        'straight command drives an arc while odometry reports a line.',
+    )
+    separation: float = _fraction(
+        'Relative error of the nominal wheel separation: the true one is geometry.wheel_separation * (1 + this). '
+        'Nonzero: the base turns slower (> 0) or faster (< 0) than commanded and odometry heading drifts.',
+    )
 
     def __post_init__(self) -> None:
-        for name in ('left_radius', 'right_radius', 'separation'):
-            _number(f'calibration_error.{name}', getattr(self, name), lo=-0.5, hi=0.5)
+        check_ranges(self, 'calibration_error.')  # the name PlantConfig gives it
 
     @property
     def zero(self) -> bool:
@@ -70,50 +68,110 @@ class CalibrationError:
 class OdometryConfig:
     """The base's wheel odometry: encoders, publication rate and latency."""
 
-    ticks_per_rev: int = 0  # [1/rev], encoder resolution per wheel revolution; 0 = continuous
-    rate_hz: float = 0.0  # [Hz], odometry publication rate; 0 = every plant step
-    latency: float = 0.0  # [s], a reading is delivered this long after its stamp
+    ticks_per_rev: int = param(
+        0,
+        unit='1/rev',
+        range='[0, 2147483647]',
+        note='encoder ticks per wheel revolution, 0 = continuous',
+        doc='Encoder ticks per wheel revolution; 0 = continuous. Odometry integrates whole ticks, so the pose is '
+        'off by up to one tick of wheel travel and the twist estimate is noisy at low speed; too high a value '
+        'hides the quantisation a real base has.',
+    )
+    rate_hz: float = param(
+        0.0,
+        unit='Hz',
+        range='[0, 1e4]',
+        note='publication rate, 0 = every plant step',
+        doc='Odometry publication rate [Hz] (diff_drive_controller publish_rate); 0 = every plant step. Below the '
+        'controller rate the controller reuses old poses, as on a real base.',
+    )
+    latency: float = param(
+        0.0,
+        unit='s',
+        range='[0, 10]',
+        note='odom is published this long after its stamp',
+        doc='Odometry reaches the controller this long after the instant it describes [s]. Large: the loop acts '
+        'on old poses and may oscillate; keep it well below input_timeout_s.',
+    )
 
     def __post_init__(self) -> None:
-        _integer('odometry.ticks_per_rev', self.ticks_per_rev, 0, 2**31 - 1)
-        _number('odometry.rate_hz', self.rate_hz, hi=1e4)
-        _number('odometry.latency', self.latency, hi=10.0)
+        check_ranges(self, 'odometry.')  # the name PlantConfig gives it
 
 
 @dataclass(frozen=True)
 class PlantConfig:
     """Everything that makes the simulated base differ from an ideal unicycle; defaults are ideal."""
 
-    initial_pose: Pose2D = field(default_factory=lambda: Pose2D(0.0, 0.0, 0.0))
-    command_timeout: float = 0.5  # [s], the robot stops when the last command is older
-    limits: Limits = field(default_factory=Limits)
-    geometry: WheelGeometry = field(default_factory=WheelGeometry)  # nominal: what the base assumes
-    command_delay: float = 0.0  # [s], commands take effect this late
-    noise_position_std: float = 0.0  # [m], Gaussian noise on reported x and y
-    noise_heading_std: float = 0.0  # [rad], Gaussian noise on reported yaw
-    noise_seed: int = 0
-    linear_limiter: SpeedLimits = field(default_factory=SpeedLimits)  # v: [m/s], [m/s^2], [m/s^3]
-    angular_limiter: SpeedLimits = field(default_factory=SpeedLimits)  # omega: [rad/s], [rad/s^2], [rad/s^3]
-    motor_time_constant: float = 0.0  # [s], first-order lag of each wheel; 0 = ideal
-    motor_substeps: int = 4  # [1], arcs per step while the wheel speeds change (motor lag only)
-    calibration_error: CalibrationError = field(default_factory=CalibrationError)
-    odometry: OdometryConfig = field(default_factory=OdometryConfig)
+    initial_pose: Pose2D = group(
+        Pose2D(0.0, 0.0, 0.0),
+        doc='in odom',
+        x=part(0.0, unit='m', range='[-1e6, 1e6]', doc='Start x of the simulated robot in odom [m].'),
+        y=part(0.0, unit='m', range='[-1e6, 1e6]', doc='Start y of the simulated robot in odom [m].'),
+        theta=part(0.0, unit='rad', range='[-pi, pi]', doc='Start yaw of the simulated robot [rad].'),
+    )
+    command_timeout: float = param(
+        0.5,
+        unit='s',
+        range='(0, 60]',
+        note='the robot stops when the last command is older',
+        doc='The robot stops when the last command is older than this [s]. Too short: the robot stutters on a '
+        'late command; too long: it drives on blind after the controller dies.',
+    )
+    limits: Limits = group(Limits, doc='what the simulated base can do; it clips beyond them, keeping the curvature')
+    geometry: WheelGeometry = group(WheelGeometry, doc="nominal: what the base's kinematics and odometry assume")
+    command_delay: float = param(
+        0.0,
+        unit='s',
+        range='[0, 10]',
+        note='commands take effect this late',
+        doc='Commands take effect this late [s], to model a slow base. Large delays can destabilise the loop; keep '
+        'it below command_timeout.',
+    )
+    noise_position_std: float = param(
+        0.0,
+        unit='m',
+        range='[0, 10]',
+        note='Gaussian noise on reported x, y (sets the pose covariance)',
+        doc='Gaussian noise on the reported x and y [m] (the true pose is integrated without it). It also sets the '
+        'reported pose covariance.',
+    )
+    noise_heading_std: float = param(
+        0.0,
+        unit='rad',
+        range='[0, 3.2]',
+        note='Gaussian noise on reported yaw',
+        doc='Gaussian noise on the reported yaw [rad]; sets the yaw covariance.',
+    )
+    noise_seed: int = param(
+        0,
+        range='[0, 2147483647]',
+        doc='Seed of the noise generator; the same seed gives the same noise sequence.',
+    )
+    linear_limiter: SpeedLimits = group(SpeedLimits, subs={'u': 'm', 'what': 'v'})
+    angular_limiter: SpeedLimits = group(SpeedLimits, subs={'u': 'rad', 'what': 'omega'})
+    motor_time_constant: float = param(
+        0.0,
+        unit='s',
+        range='[0, 10]',
+        note='first-order lag per wheel, 0 = ideal',
+        doc='First-order lag of each wheel motor [s] (63 % of a speed step after one time constant); 0 = the '
+        'wheels follow at once. Too small: the simulated base answers faster than the real one and the loop looks '
+        'better damped than it is; too large: lag the real base does not have.',
+    )
+    motor_substeps: int = param(
+        4,
+        range='[1, 1000]',
+        note='arcs per step while the wheel speeds change',
+        doc='Arcs per plant step while a motor lag changes the wheel speeds. Too few: the true pose drifts by up '
+        'to (|dv/dt| |omega| + |v| |domega/dt|) h^3 / 12 per arc of length h; more costs time.',
+    )
+    calibration_error: CalibrationError = group(
+        CalibrationError, doc='true = nominal * (1 + error); the odometry uses the nominal geometry'
+    )
+    odometry: OdometryConfig = group(OdometryConfig)
 
     def __post_init__(self) -> None:
-        for name in ('command_timeout', 'command_delay', 'noise_position_std', 'noise_heading_std'):
-            val = getattr(self, name)
-            if not (isinstance(val, (int, float)) and math.isfinite(val) and val >= 0.0):
-                msg = f'{name} must be a finite number >= 0, got {val!r}'
-                raise ConfigError(msg)
-        if not self.command_timeout > 0.0:
-            msg = f'command_timeout must be > 0, got {self.command_timeout!r}'
-            raise ConfigError(msg)
-        if not all(math.isfinite(v) for v in self.initial_pose):
-            msg = f'initial_pose must be finite, got {self.initial_pose!r}'
-            raise ConfigError(msg)
-        _number('motor_time_constant', self.motor_time_constant, hi=10.0)
-        _integer('motor_substeps', self.motor_substeps, 1, 1000)
-        _integer('noise_seed', self.noise_seed, 0, 2**63 - 1)
+        check_ranges(self)
 
 
 def plant_config_from_mapping(

@@ -28,14 +28,15 @@ import numpy as np
 from unicycle_abc_ros.core.controller import TrackingController, config_to_dict
 from unicycle_abc_ros.core.geometry import tracking_error
 from unicycle_abc_ros.core.kinematics import integrate_unicycle, saturate
-from unicycle_abc_ros.core.loop import ControllerState, ControlLoop
+from unicycle_abc_ros.core.loop import ControllerState, ControlLoop, controller_state
 from unicycle_abc_ros.core.timing import INPUTS, ODOM, REFERENCE, InputSample, InputTiming, timing_record
-from unicycle_abc_ros.core.types import TrackingError, Twist2D, WheelSpeeds
+from unicycle_abc_ros.core.types import Pose2D, Twist2D, WheelSpeeds
 from unicycle_abc_ros.errors import SingularityError
 from unicycle_abc_ros.sim.plant import OdometryReading, UnicyclePlant, is_exact_base, stamps_fall_on_ticks
 from unicycle_abc_ros.sim.scenario import Scenario
 
 __all__ = [
+    'LOOP_SIGNALS',
     'MESSAGE_COLUMNS',
     'SIGNALS',
     'STEADY_WINDOW_S',
@@ -48,28 +49,24 @@ __all__ = [
     'write_bag',
 ]
 
-#: Columns of :attr:`SimResult.data`, one row per control step.
-SIGNALS = (
-    't', 'x', 'y', 'theta', 'x_r', 'y_r', 'theta_r', 'v_r', 'omega_r',
-    'x_e', 'y_e', 'theta_e', 'v', 'omega', 'wheel_left', 'wheel_right',
-    'u1_raw', 'u2_raw', 'z', 'w_bar', 'phi', 'v_hat', 'omega_hat', 'lyapunov',
-    'scale', 'adapted', 'inputs_fresh', 'odom_stamp', 'reference_stamp', 'odom_age', 'reference_age',
-    'odom_prediction', 'reference_prediction', 'step_dt',
-)  # fmt: skip
+#: The columns of :attr:`SimResult.data` before the controller state: the true robot, the
+#: reference, the command sent and its wheel speeds.
+LOOP_SIGNALS = ('t', 'x', 'y', 'theta', 'x_r', 'y_r', 'theta_r', 'v_r', 'omega_r', 'v', 'omega',
+                'wheel_left', 'wheel_right')  # fmt: skip
+#: Columns of :attr:`SimResult.data`, one row per control step: the loop's, then the controller
+#: state as the node publishes it (:class:`~unicycle_abc_ros.core.loop.ControllerState`, same names
+#: and order), so a field added there is a column here.
+SIGNALS = LOOP_SIGNALS + ControllerState._fields
 _COL = {name: i for i, name in enumerate(SIGNALS)}
-# ControllerState field -> SIGNALS column, for the fields the simulator has as signals.
-_STATE_COLUMNS = {
-    'x_e': 'x_e', 'y_e': 'y_e', 'theta_e': 'theta_e', 'z': 'z', 'w_bar': 'w_bar', 'phi': 'phi',
-    'v_hat': 'v_hat', 'omega_hat': 'omega_hat', 'lyapunov': 'lyapunov', 'u1_raw': 'u1_raw',
-    'u2_raw': 'u2_raw', 'saturation_scale': 'scale', 'adapting': 'adapted', 'inputs_fresh': 'inputs_fresh',
-    'odom_stamp': 'odom_stamp', 'reference_stamp': 'reference_stamp', 'odom_age': 'odom_age',
-    'reference_age': 'reference_age', 'odom_prediction': 'odom_prediction',
-    'reference_prediction': 'reference_prediction', 'step_dt': 'step_dt',
-}  # fmt: skip
+_STATE = slice(len(LOOP_SIGNALS), len(SIGNALS))
+# The fast path's row, before its timing columns (filled afterwards) and the twist applied.
+_FAST_COLUMNS = ('t', 'x', 'y', 'theta', 'x_r', 'y_r', 'theta_r', 'v_r', 'omega_r', 'x_e', 'y_e', 'theta_e',
+                 'v', 'omega', 'wheel_left', 'wheel_right', 'u1_raw', 'u2_raw', 'z', 'w_bar', 'phi', 'v_hat',
+                 'omega_hat', 'lyapunov', 'saturation_scale', 'adapting')  # fmt: skip
 #: Columns of :attr:`SimResult.odometry` and :attr:`SimResult.references`: one row per message.
 MESSAGE_COLUMNS = ('stamp', 'arrival', 'x', 'y', 'theta', 'v', 'omega')
 _ZERO = Twist2D(0.0, 0.0)
-_ZERO_LAW = (0.0,) * 8
+_ZERO_WHEELS = WheelSpeeds(0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -93,11 +90,8 @@ class SimResult:
         The columns ``x_e, y_e, theta_e`` are the error the law used, after prediction; with delays
         the two differ by what the prediction could not know.
         """
-        th = self['theta']
-        dx, dy = self['x_r'] - self['x'], self['y_r'] - self['y']
-        c, s = np.cos(th), np.sin(th)
-        dth = np.remainder(self['theta_r'] - th + np.pi, 2 * np.pi) - np.pi
-        return np.column_stack([c * dx + s * dy, -s * dx + c * dy, dth])
+        robot = Pose2D(self['x'], self['y'], self['theta'])
+        return np.column_stack(tracking_error(robot, Pose2D(self['x_r'], self['y_r'], self['theta_r'])))
 
 
 def takes_fast_path(scenario: Scenario) -> bool:
@@ -152,33 +146,19 @@ def simulate(scenario: Scenario, *, fast_path: bool = True) -> SimResult:
             while in_flight[name] and in_flight[name][0][0] <= t_ns:
                 timing.accept(name, in_flight[name].popleft()[1], t_ns)
         out = loop.step(t_ns)
+        held = timing.last(ODOM), timing.last(REFERENCE)
         if out.tracked is None:  # braking: zero, estimates frozen, as the node does
-            err = TrackingError(0.0, 0.0, 0.0)
-            cmd, wheels, law, est, scale, adapted = (
-                _ZERO,
-                WheelSpeeds(0.0, 0.0),
-                _ZERO_LAW,
-                controller.estimates,
-                1.0,
-                0.0,
-            )
-            timing_row = (0.0,) * 8
+            cmd, wheels = _ZERO, _ZERO_WHEELS
+            state = controller_state(controller.estimates, None, None, None, 0.0, *held)
         else:
             err, pred, step_dt, st, singular = out.tracked
             if st is None:
                 stopped = f't = {t:.2f} s: {singular}'
                 break
-            used = timing.last(REFERENCE)
-            out = st.law
-            cmd, wheels, est, scale, adapted = st.command, st.wheels, st.estimates, st.scale, float(st.adapted)
-            law = (out.v, out.omega, out.z, out.w_bar, out.phi, *est, out.lyapunov)
-            odom_used = timing.last(ODOM)
-            timing_row = (1.0, odom_used.stamp_ns * 1e-9, used.stamp_ns * 1e-9, pred.odom_age_s, pred.reference_age_s,
-                          pred.odom_shift_m, pred.reference_shift_m, step_dt)  # fmt: skip
-        loop.sent(t_ns, cmd, timing_row[0] == 1.0)
-        if timing_row[0] == 0.0:
-            law = (*_ZERO_LAW[:5], *est, 0.0)
-        rows.append((t, *plant.pose, *ref.pose, *ref.twist, *err, *cmd, *wheels, *law, scale, adapted, *timing_row))
+            cmd, wheels = st.command, st.wheels
+            state = controller_state(st.estimates, err, st, pred, step_dt, *held)
+        loop.sent(t_ns, cmd, out.tracked is not None)
+        rows.append((t, *plant.pose, *ref.pose, *ref.twist, *cmd, *wheels, *state))
         truth.append((t, t, *plant.pose, *plant.twist))
         plant.command(cmd, t)
         plant.step(t, dt)
@@ -223,14 +203,33 @@ def _simulate_exact(scenario: Scenario) -> SimResult:
             break
         out, cmd = st.law, st.command
         applied = saturate(cmd, pc.limits, pc.geometry).twist if clips else cmd
-        append((t, *pose, *ref.pose, *ref.twist, *err, *cmd, *st.wheels, out.v, out.omega, out.z, out.w_bar,
-                out.phi, *st.estimates, out.lyapunov, st.scale, float(st.adapted), *applied))  # fmt: skip
+        append(
+            (
+                t,
+                *pose,
+                *ref.pose,
+                *ref.twist,
+                *err,
+                *cmd,
+                *st.wheels,
+                out.v,
+                out.omega,
+                out.z,
+                out.w_bar,
+                out.phi,
+                *st.estimates,
+                out.lyapunov,
+                st.scale,
+                float(st.adapted),
+                *applied,
+            )
+        )
         pose = drive(pose, applied, dt)
     m = len(rows)
     table = np.array(rows, dtype=np.float64).reshape(m, 28)
-    data = np.empty((m, len(SIGNALS)))
-    data[:, :26] = table[:, :26]
+    data = np.zeros((m, len(SIGNALS)))  # a state field not set below stays at its default, 0
     c = _COL
+    data[:, [c[name] for name in _FAST_COLUMNS]] = table[:, :26]
     # The timing columns: fresh, both stamps the tick (in ns, as the general loop stores them),
     # ages zero, the prediction's shift hypot(x - x, y - y) (zero for a finite pose), dt the period.
     t_ns = np.rint(np.arange(m + (last is not None), dtype=np.float64) * dt * 1e9) * 1e-9
@@ -242,6 +241,8 @@ def _simulate_exact(scenario: Scenario) -> SimResult:
     xr, yr = data[:, c['x_r']], data[:, c['y_r']]
     data[:, c['reference_prediction']] = np.hypot(xr - xr, yr - yr)
     data[:, c['step_dt']] = dt
+    state = data[:, _STATE]
+    state[~np.isfinite(state)] = 0.0  # as core.loop.controller_state: the published state is finite
     # Messages: the truth at each tick with the twist of the step before (zero at t = 0), and the
     # reference samples; a step that stopped the run had received both.
     twist = np.vstack([np.zeros((1, 2)), table[:, 26:28]])
@@ -336,11 +337,11 @@ def write_bag(result: SimResult, path: Path | str, *, compress: bool = False) ->
     ``/ground_truth`` the plant's truth at every step (:attr:`SimResult.ground_truth`; not written
     when it is None). On an ideal base the two are equal.
     """
-    from unicycle_abc_ros.core.types import Pose2D
-    from unicycle_abc_ros.rosbag_io import RunBagWriter
+    from unicycle_abc_ros.bags.writer import RunBagWriter
 
     sc = result.scenario
-    writer = RunBagWriter(path, compress=compress)
+    noise = (sc.plant.noise_position_std, sc.plant.noise_heading_std)
+    writer = RunBagWriter(path, compress=compress, odom_noise=noise)
     try:
         cfg = config_to_dict(sc.controller) | {'rate_hz': sc.rate_hz, 'stamped_cmd_vel': False, 'source': 'simulate'}
         cfg |= timing_record(sc.timing.config(1.0 / sc.rate_hz))
@@ -365,9 +366,7 @@ def write_bag(result: SimResult, path: Path | str, *, compress: bool = False) ->
                 writer.ground_truth(_ns(g[0]), Pose2D(g[2], g[3], g[4]), Twist2D(g[5], g[6]), log_ns=_ns(g[1]))
             writer.cmd_vel(t_ns, Twist2D(row[c['v']], row[c['omega']]))
             writer.wheel_speeds(t_ns, WheelSpeeds(row[c['wheel_left']], row[c['wheel_right']]))
-            # A state field the simulator has no column for is written as its default.
-            state = ControllerState(**{name: float(row[c[col]]) for name, col in _STATE_COLUMNS.items()})
-            writer.controller_state(t_ns, list(state))
+            writer.controller_state(t_ns, row[_STATE].tolist())
         messages_until(2**62)
     finally:
         writer.close()

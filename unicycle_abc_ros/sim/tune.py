@@ -69,6 +69,7 @@ __all__ = [
     'TuneProblem',
     'TuneResult',
     'draw_starts',
+    'bounds_of',
     'effort_limits_of_base',
     'minimise',
     'penalised',
@@ -80,7 +81,7 @@ __all__ = [
 
 #: Gains searched per law (``singularity_threshold`` is added for the adaptive law on request).
 LAW_GAINS = {'adaptive': ('k1', 'k2', 'gamma_omega', 'gamma_v'), 'kanayama': ('kx', 'ky', 'ktheta')}
-#: Gain -> the controller parameter that carries it (parameters.py, config/controller.yaml).
+#: Gain -> the controller parameter that carries it (the schema in core, config/controller.yaml).
 PARAMETER_NAMES = {
     'k1': 'gains.k1', 'k2': 'gains.k2', 'gamma_omega': 'gains.gamma_omega', 'gamma_v': 'gains.gamma_v',
     'singularity_threshold': 'singularity_threshold',
@@ -133,9 +134,12 @@ def effort_limits_of_base(plant: PlantConfig) -> EffortLimits:
     if math.isinf(max_wheel) and math.isfinite(max_linear):
         max_wheel = max_linear / plant.geometry.wheel_radius
     return EffortLimits(
-        max_linear, max_angular, max_wheel,
-        sym(lin.max_acceleration, lin.min_acceleration), sym(ang.max_acceleration, ang.min_acceleration),
-    )  # fmt: skip
+        max_linear,
+        max_angular,
+        max_wheel,
+        sym(lin.max_acceleration, lin.min_acceleration),
+        sym(ang.max_acceleration, ang.min_acceleration),
+    )
 
 
 def plant_variations(
@@ -166,7 +170,7 @@ def draw_starts(
     nominal: Sequence[float], n: int, spread: Sequence[float], rng: np.random.Generator, *, include_nominal: bool = True
 ) -> np.ndarray:
     """``n`` initial errors (x_e [m], y_e [m], theta_e [rad]): the nominal one first (if asked),
-    then uniform draws in ``nominal +- spread``."""  # fmt: skip
+    then uniform draws in ``nominal +- spread``."""
     nominal = np.asarray(nominal, dtype=float)
     k = n - 1 if include_nominal else n
     draws = nominal + rng.uniform(-1.0, 1.0, (max(k, 0), 3)) * np.asarray(spread, dtype=float)
@@ -180,7 +184,7 @@ class TuneProblem:
     law: str  # adaptive | kanayama
     names: tuple[str, ...]  # the searched gains, in the order of a candidate vector
     x0: np.ndarray  # log10 of the start gains
-    lower: np.ndarray  # log10 bounds, from parameters.py ranges
+    lower: np.ndarray  # log10 bounds, from the declared parameter ranges
     upper: np.ndarray
     controller: ControllerConfig  # everything not searched (estimator, fixed gains, geometry)
     v_r: float  # [m/s]
@@ -217,10 +221,13 @@ class TuneProblem:
         g = {k: v for k, v in gains.items() if k in ('k1', 'k2', 'gamma_omega', 'gamma_v')}
         kg = {k: v for k, v in gains.items() if k in ('kx', 'ky', 'ktheta')}
         return dataclasses.replace(
-            c, law=self.law, gains=dataclasses.replace(c.gains, **g), kanayama=dataclasses.replace(c.kanayama, **kg),
+            c,
+            law=self.law,
+            gains=dataclasses.replace(c.gains, **g),
+            kanayama=dataclasses.replace(c.kanayama, **kg),
             singularity_threshold=gains.get('singularity_threshold', c.singularity_threshold),
             limits=self.limits.controller_limits(),
-        )  # fmt: skip
+        )
 
 
 class Scores(NamedTuple):
@@ -249,21 +256,37 @@ def score(problem: TuneProblem, x: np.ndarray, starts: np.ndarray | None = None)
     n = p * per
     g = {k: arrays.get(k, np.full(n, val)) for k, val in fixed.items()}
     spec = BatchSpec(
-        g['k1'], g['k2'], np.tile(starts, (p * v, 1)), np.full(n, problem.v_r), np.full(n, problem.omega_r),
-        law=problem.law, singularity_threshold=g['singularity_threshold'], rate_hz=problem.rate_hz,
-        duration_s=problem.duration_s, settle_from_s=problem.settle_from_s, gamma_omega=g['gamma_omega'],
-        gamma_v=g['gamma_v'], estimator=cfg.estimator, limits=Limits(), geometry=cfg.geometry,
-        kx=g['kx'], ky=g['ky'], ktheta=g['ktheta'],
+        g['k1'],
+        g['k2'],
+        np.tile(starts, (p * v, 1)),
+        np.full(n, problem.v_r),
+        np.full(n, problem.omega_r),
+        law=problem.law,
+        singularity_threshold=g['singularity_threshold'],
+        rate_hz=problem.rate_hz,
+        duration_s=problem.duration_s,
+        settle_from_s=problem.settle_from_s,
+        gamma_omega=g['gamma_omega'],
+        gamma_v=g['gamma_v'],
+        estimator=cfg.estimator,
+        limits=Limits(),
+        geometry=cfg.geometry,
+        kx=g['kx'],
+        ky=g['ky'],
+        ktheta=g['ktheta'],
         plant=[pc for _ in range(p) for _, pc in problem.plants for _ in range(s)],
-    )  # fmt: skip
+    )
     res = simulate_batch(spec)
     fig = getattr(res, OBJECTIVES[problem.objective]).reshape(p, per)
     finite = res.finite.reshape(p, per).all(axis=1)
     objective = np.where(finite, fig.mean(axis=1), np.inf)
-    peaks = np.column_stack([
-        res.peak_abs_v.reshape(p, per).max(axis=1), res.peak_abs_omega.reshape(p, per).max(axis=1),
-        res.peak_abs_wheel.reshape(p, per).max(axis=1),
-    ])  # fmt: skip
+    peaks = np.column_stack(
+        [
+            res.peak_abs_v.reshape(p, per).max(axis=1),
+            res.peak_abs_omega.reshape(p, per).max(axis=1),
+            res.peak_abs_wheel.reshape(p, per).max(axis=1),
+        ]
+    )
     excess = np.maximum(peaks / problem.limits.peaks() - 1.0, 0.0)
     violation = np.where(finite, np.nan_to_num(excess, nan=np.inf).sum(axis=1), np.inf)
     return Scores(objective, violation, peaks)
@@ -366,9 +389,16 @@ def tune(
     evaluate = evaluate or (lambda x: score(problem, x))
     start = score(problem, problem.x0[None, :])
     search = minimise(
-        evaluate, problem.x0, problem.lower, problem.upper, sigma0=sigma0, budget=budget, popsize=popsize,
-        seed=seed, progress=progress,
-    )  # fmt: skip
+        evaluate,
+        problem.x0,
+        problem.lower,
+        problem.upper,
+        sigma0=sigma0,
+        budget=budget,
+        popsize=popsize,
+        seed=seed,
+        progress=progress,
+    )
     gains = None if search.x is None else problem.gains_of(search.x)
     holdout = start_holdout = None
     if len(problem.holdout):
@@ -381,7 +411,18 @@ def tune(
 
 def start_gains(config: ControllerConfig, names: Sequence[str]) -> np.ndarray:
     values = {
-        **dataclasses.asdict(config.gains), **dataclasses.asdict(config.kanayama),
+        **dataclasses.asdict(config.gains),
+        **dataclasses.asdict(config.kanayama),
         'singularity_threshold': config.singularity_threshold,
-    }  # fmt: skip
+    }
     return np.log10(np.array([values[n] for n in names], dtype=float))
+
+
+def bounds_of(names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """log10 bounds of the gains: the ranges the controller declares (core.schema, unicycle_abc_ros.parameters)."""
+    from unicycle_abc_ros import parameters as params  # lazy: the schema imports the plant
+
+    ranges = {s.name: s.range for s in params.controller_specs()}
+    lo = np.array([math.log10(ranges[PARAMETER_NAMES[n]][0]) for n in names])
+    hi = np.array([math.log10(ranges[PARAMETER_NAMES[n]][1]) for n in names])
+    return lo, hi

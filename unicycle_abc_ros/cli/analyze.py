@@ -19,21 +19,26 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
-from unicycle_abc_ros.analysis.bag_reader import TopicNames, open_run, read_configs
 from unicycle_abc_ros.analysis.figures import write_paper_figures
-from unicycle_abc_ros.analysis.metrics import AnalysisOptions, RunAnalyzer, RunResult
+from unicycle_abc_ros.analysis.metrics import AnalysisOptions, analyze_bag
 from unicycle_abc_ros.analysis.report import summary_table, write_csv, write_json, write_report
+from unicycle_abc_ros.bags import TopicNames
 from unicycle_abc_ros.errors import ConfigError, UnicycleAbcError
 
-__all__ = ['Progress', 'add_topic_arguments', 'analyze_bag', 'main', 'parser', 'run', 'topic_names']
+__all__ = ['Progress', 'add_topic_arguments', 'main', 'parser', 'run', 'topic_names']
 
 
 def add_topic_arguments(p: argparse.ArgumentParser) -> None:
     """``--odom-topic`` and friends, shared with ``replay``."""
     g = p.add_argument_group('topics (relative names also match a namespaced recording)')
     for role, default in TopicNames().items():
-        g.add_argument(f'--{role.replace("_", "-")}-topic', dest=f'{role}_topic', default=default, metavar='NAME',
-                       help=f'topic of {role} (default: {default})')  # fmt: skip
+        g.add_argument(
+            f'--{role.replace("_", "-")}-topic',
+            dest=f'{role}_topic',
+            default=default,
+            metavar='NAME',
+            help=f'topic of {role} (default: {default})',
+        )
 
 
 def topic_names(args: argparse.Namespace) -> TopicNames:
@@ -83,22 +88,6 @@ class Progress:
         if decile != self._last_decile:
             self._last_decile = decile
             print(f'{self.name}: {100 * frac:3.0f}% ({done}/{total} messages)', file=sys.stderr, flush=True)
-
-
-def analyze_bag(path: Path, label: str, names: TopicNames, options: AnalysisOptions, progress=None) -> RunResult:
-    """Open, stream and analyse one bag."""
-    require = ['odom', 'reference']
-    if names.ground_truth != TopicNames().ground_truth:  # named on purpose: then it must be there
-        require.append('ground_truth')
-    with open_run(path, names, require) as run:
-        configs = read_configs(run) if 'controller_config' in run.topics else []
-        roles = [r for r in ('odom', 'reference', 'cmd_vel', 'wheel_speeds', 'controller_state', 'ground_truth')
-                 if r in run.topics]  # fmt: skip
-        expected = {r: run.count([r]) for r in roles}
-        analyzer = RunAnalyzer(label, expected=expected, configs=configs, options=options)
-        for role, rec in run.records(roles, progress=progress):
-            analyzer.feed(role, rec)
-        return analyzer.finish(bag=str(path), duration_s=run.summary.duration_s)
 
 
 def run(args: argparse.Namespace) -> int:

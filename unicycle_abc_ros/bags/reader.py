@@ -6,17 +6,15 @@ It reads rosbag2 directories (``metadata.yaml`` plus MCAP or SQLite storage) thr
 :class:`~unicycle_abc_ros.errors.BagError` whose message says what is wrong and what to do.
 
 Records are streamed in log-time order, one at a time, so memory does not grow with the bag.
+The records themselves are defined in :mod:`.records`.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import struct
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import NamedTuple
 
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import Qos
@@ -24,147 +22,26 @@ from rosbags.rosbag2 import ReaderError
 from rosbags.typesys import Stores, get_typestore
 
 from unicycle_abc_ros import contract
-from unicycle_abc_ros.core.controller import ControllerConfig, config_from_dict
+from unicycle_abc_ros.bags.records import (
+    ROLES,
+    TWIST_STAMPED,
+    BagSummary,
+    CommandRecord,
+    ConfigRecord,
+    OdomRecord,
+    RawMessage,
+    StateRecord,
+    TopicNames,
+    TopicSummary,
+    WheelRecord,
+    parse_config,
+)
 from unicycle_abc_ros.core.geometry import yaw_from_quaternion
 from unicycle_abc_ros.core.loop import ControllerState
 from unicycle_abc_ros.core.types import Pose2D, Twist2D, WheelSpeeds
-from unicycle_abc_ros.errors import BagError, UnicycleAbcError
+from unicycle_abc_ros.errors import BagError
 
-__all__ = [
-    'ROLES',
-    'BagSummary',
-    'CommandRecord',
-    'ConfigRecord',
-    'ControllerState',
-    'McapSalvage',
-    'OdomRecord',
-    'RawMessage',
-    'RunReader',
-    'SalvagedChannel',
-    'StateRecord',
-    'TopicNames',
-    'TopicSummary',
-    'WheelRecord',
-    'iter_raw_messages',
-    'open_run',
-    'parse_config',
-    'read_configs',
-    'resolve_topic',
-    'summarize_bag',
-    'yaw_from_quaternion',
-]
-
-_ODOMETRY = 'nav_msgs/msg/Odometry'
-_TWIST = 'geometry_msgs/msg/Twist'
-_TWIST_STAMPED = 'geometry_msgs/msg/TwistStamped'
-_JOINT_STATE = 'sensor_msgs/msg/JointState'
-_STRING = 'std_msgs/msg/String'
-
-#: The signals a run is made of, and the message types each may have.
-ROLES = {
-    'odom': (_ODOMETRY,),
-    'reference': (_ODOMETRY,),
-    'cmd_vel': (_TWIST, _TWIST_STAMPED),
-    'wheel_speeds': (_JOINT_STATE,),
-    'controller_state': (_JOINT_STATE,),
-    'controller_config': (_STRING,),
-    'ground_truth': (_ODOMETRY,),
-}
-
-#: One controller_state sample, by field name (see :data:`contract.CONTROLLER_STATE_FIELDS`
-#: for units). A field missing from a message reads as NaN.
-_NAN_STATE = ControllerState(*([math.nan] * len(contract.CONTROLLER_STATE_FIELDS)))
-
-
-@dataclass(frozen=True)
-class TopicNames:
-    """Which bag topic holds which signal.
-
-    A name with a leading ``/`` must match exactly. A relative name matches ``/name`` (or
-    ``name`` stored without the slash), or else the one topic that ends in ``/name`` (a
-    namespaced recording), and fails if several do.
-    """
-
-    odom: str = contract.TOPIC_ODOM
-    reference: str = contract.TOPIC_REFERENCE
-    cmd_vel: str = contract.TOPIC_CMD_VEL
-    wheel_speeds: str = contract.TOPIC_WHEEL_SPEEDS
-    controller_state: str = contract.TOPIC_CONTROLLER_STATE
-    controller_config: str = contract.TOPIC_CONTROLLER_CONFIG
-    ground_truth: str = contract.TOPIC_GROUND_TRUTH  # optional: only a simulated plant publishes it
-
-    def items(self) -> list[tuple[str, str]]:
-        return [(f.name, getattr(self, f.name)) for f in fields(self)]
-
-
-class OdomRecord(NamedTuple):
-    """A nav_msgs/Odometry sample: the robot as odometry sees it (role ``odom``), the reference
-    (``reference``), or the robot's true pose and twist (``ground_truth``)."""
-
-    log_ns: int  # [ns], bag timestamp (receive time)
-    stamp_ns: int  # [ns], header stamp
-    pose: Pose2D
-    twist: Twist2D  # body frame (linear.x, angular.z)
-
-
-class CommandRecord(NamedTuple):
-    """A velocity command, from geometry_msgs/Twist or TwistStamped."""
-
-    log_ns: int  # [ns]
-    stamp_ns: int | None  # [ns], header stamp of a TwistStamped, None for a Twist
-    command: Twist2D
-
-
-class WheelRecord(NamedTuple):
-    """Wheel speeds from a sensor_msgs/JointState (velocity [rad/s])."""
-
-    log_ns: int  # [ns]
-    stamp_ns: int  # [ns]
-    wheels: WheelSpeeds
-
-
-class StateRecord(NamedTuple):
-    """One controller_state diagnostics message."""
-
-    log_ns: int  # [ns]
-    stamp_ns: int  # [ns]
-    state: ControllerState
-
-
-class ConfigRecord(NamedTuple):
-    """One controller_config message: the controller's parameters as core values."""
-
-    log_ns: int  # [ns]
-    config: ControllerConfig
-    rate_hz: float  # [Hz], control rate; the law's dt is 1 / rate_hz
-    extra: dict  # the JSON keys that are neither a ControllerConfig field nor rate_hz
-
-
-class RawMessage(NamedTuple):
-    """A message as stored: for re-publishing it byte for byte."""
-
-    topic: str
-    msgtype: str
-    log_ns: int  # [ns]
-    data: bytes  # CDR, as recorded
-
-
-class TopicSummary(NamedTuple):
-    msgtype: str
-    count: int
-    qos: tuple[Qos, ...]  # offered QoS profiles recorded with the topic
-
-
-class BagSummary(NamedTuple):
-    path: Path
-    start_ns: int  # [ns], first log time
-    end_ns: int  # [ns], last log time
-    message_count: int
-    topics: dict[str, TopicSummary]
-
-    @property
-    def duration_s(self) -> float:
-        return max(0, self.end_ns - self.start_ns) * 1e-9
+__all__ = ['RunReader', 'iter_raw_messages', 'open_run', 'read_configs', 'resolve_topic', 'summarize_bag']
 
 
 def _stamp_ns(header) -> int:
@@ -383,7 +260,7 @@ class RunReader:
 
     @staticmethod
     def _command(msg, log_ns: int, msgtype: str) -> CommandRecord:
-        if msgtype == _TWIST_STAMPED:
+        if msgtype == TWIST_STAMPED:
             tw = msg.twist
             return CommandRecord(log_ns, _stamp_ns(msg.header), Twist2D(tw.linear.x, tw.angular.z))
         return CommandRecord(log_ns, None, Twist2D(msg.linear.x, msg.angular.z))
@@ -415,25 +292,6 @@ class RunReader:
 
     def _config(self, msg, log_ns: int, msgtype: str) -> ConfigRecord:
         return parse_config(msg.data, log_ns, self.path)
-
-
-_CONFIG_FIELDS = tuple(f.name for f in fields(ControllerConfig))
-
-
-def parse_config(text: str, log_ns: int, path: Path | str = '') -> ConfigRecord:
-    """A controller_config JSON document as a :class:`ConfigRecord`."""
-    try:
-        data = json.loads(text)
-        if not isinstance(data, dict):
-            msg = 'not a JSON object'
-            raise ValueError(msg)  # noqa: TRY301 - turned into a BagError below
-        rate_hz = float(data.get('rate_hz', math.nan))
-        config = config_from_dict({k: v for k, v in data.items() if k in _CONFIG_FIELDS})
-    except (ValueError, TypeError, UnicycleAbcError) as err:
-        msg = f'{path}: controller_config is not a valid controller configuration ({err})'
-        raise BagError(msg) from err
-    extra = {k: v for k, v in data.items() if k not in _CONFIG_FIELDS and k != 'rate_hz'}
-    return ConfigRecord(log_ns, config, rate_hz, extra)
 
 
 def open_run(
@@ -484,105 +342,3 @@ def iter_raw_messages(path: Path | str, topics: Sequence[str] | None = None) -> 
             bag.close()
 
     return summary, gen()
-
-
-class SalvagedChannel(NamedTuple):
-    """A channel found in a damaged MCAP file, with what a writer needs to re-create it."""
-
-    topic: str
-    msgtype: str
-    msgdef: str  # the schema text
-    schema_encoding: str  # 'ros2msg' or 'ros2idl'
-    message_encoding: str  # 'cdr'
-    qos: tuple[Qos, ...]  # parsed from the channel's offered_qos_profiles metadata, if any
-
-
-class McapSalvage:
-    """Stream-reads the complete records of MCAP files that a crash cut off.
-
-    MCAP writes schemas, channels and messages inside chunks, each followed by its message
-    index; only the summary and footer at the end are missing after a kill. This reads records
-    in file order (mcap's stream reader, which is what ``iter_messages(log_time_order=False)``
-    does on a non-seekable stream) and stops cleanly at the first incomplete record.
-
-    After iterating :meth:`messages`, ``stop_reason`` says where and why each file ended, and
-    ``compressed`` whether any chunk was compressed.
-    """
-
-    def __init__(self, path: Path | str) -> None:
-        path = Path(path)
-        if not path.exists():
-            msg = f'{path}: no such file or directory'
-            raise BagError(msg)
-        files = sorted(path.glob('*.mcap')) if path.is_dir() else [path]
-        if not files:
-            msg = f'{path}: no .mcap file in this directory'
-            raise BagError(msg)
-        self.path = path
-        self.files = files
-        self.channels: dict[tuple[int, int], SalvagedChannel] = {}  # (file index, channel id) -> channel
-        self.stop_reason: list[str] = []
-        self.compressed = False
-        self.skipped = 0  # messages whose channel or schema never appeared
-
-    def messages(self) -> Iterator[tuple[SalvagedChannel, int, bytes]]:
-        """Yield ``(channel, log_time_ns, data)`` for every message in a complete chunk."""
-        from mcap.exceptions import EndOfFile, McapError
-        from mcap.records import Channel, Chunk, Footer, Message, Schema
-        from mcap.stream_reader import StreamReader, breakup_chunk
-
-        for fi, file in enumerate(self.files):
-            schemas: dict[int, Schema] = {}
-            ended = 'ended in the middle of a record (the recording was cut off)'
-            with file.open('rb') as f:
-                reader = StreamReader(f, emit_chunks=True, record_size_limit=1 << 31)
-                records = reader.records
-                while True:
-                    try:
-                        record = next(records)
-                        inner = breakup_chunk(record) if isinstance(record, Chunk) else [record]
-                    except StopIteration:
-                        ended = 'is complete (footer found)'
-                        break
-                    except (EndOfFile, EOFError, struct.error):
-                        break  # torn off in the middle of a record: the normal end of a killed recording
-                    except (McapError, ValueError, MemoryError) as err:
-                        ended = f'has a damaged record ({type(err).__name__}: {err}); reading stopped there'
-                        break
-                    except Exception as err:  # noqa: BLE001 - a decompressor's own error on a torn chunk
-                        ended = f'has a damaged chunk ({type(err).__name__}: {err}); reading stopped there'
-                        break
-                    if isinstance(record, Chunk) and record.compression:
-                        self.compressed = True
-                    for rec in inner:
-                        if isinstance(rec, Schema):
-                            schemas[rec.id] = rec
-                        elif isinstance(rec, Channel):
-                            self._add_channel(fi, rec, schemas)
-                        elif isinstance(rec, Message):
-                            ch = self.channels.get((fi, rec.channel_id))
-                            if ch is None:
-                                self.skipped += 1
-                                continue
-                            yield ch, rec.log_time, rec.data
-                    if isinstance(record, Footer):
-                        ended = 'is complete (footer found)'
-                        break
-            self.stop_reason.append(f'{file.name} {ended}')
-
-    def _add_channel(self, fi: int, rec, schemas: dict) -> None:
-        from rosbags.rosbag2.metadata import parse_qos
-
-        schema = schemas.get(rec.schema_id)
-        if schema is None:
-            return
-        qos: tuple[Qos, ...] = ()
-        text = rec.metadata.get('offered_qos_profiles', '')
-        if text:
-            try:
-                qos = tuple(parse_qos(text))
-            except Exception:  # noqa: BLE001 - unparsable QoS metadata is dropped, not fatal
-                qos = ()
-        self.channels[(fi, rec.id)] = SalvagedChannel(
-            rec.topic, schema.name, schema.data.decode(), schema.encoding, rec.message_encoding, qos
-        )

@@ -1,7 +1,8 @@
 """Writing runs of core values into rosbag2 directories with MCAP storage, without rclpy.
 
 The simulator writes the same topics and types as a live run (see :mod:`contract`), so one
-analysis serves both. Messages are built and serialised with rosbags' Jazzy typestore.
+analysis serves both, and :mod:`.reader` reads back exactly what this writes. Messages are built
+and serialised with rosbags' Jazzy typestore.
 """
 
 from __future__ import annotations
@@ -49,8 +50,10 @@ def _header(t_ns: int, frame_id: str):
     return _T['std_msgs/msg/Header'](stamp=_stamp(t_ns), frame_id=frame_id)
 
 
-_COV_POSE = np.diag([1e-6, 1e-6, 1e12, 1e12, 1e12, 1e-6]).ravel()  # planar: z, roll, pitch unknown
-_COV_TWIST = np.diag([1e-6, 1e12, 1e12, 1e12, 1e12, 1e-6]).ravel()
+# As the plant node reports them (contract): the truth and the applied twist are known exactly.
+_COV_EXACT_POSE = np.array(contract.pose_covariance(0.0, 0.0))
+_COV_TWIST = np.array(contract.twist_covariance(0.0, 0.0))
+_COV_NONE = np.zeros(36)  # the reference node reports none
 
 
 class RunBagWriter:
@@ -61,8 +64,17 @@ class RunBagWriter:
     are never overwritten.
     """
 
-    def __init__(self, path: Path | str, *, compress: bool = False, wheel_joints=contract.WHEEL_JOINTS) -> None:
+    def __init__(
+        self,
+        path: Path | str,
+        *,
+        compress: bool = False,
+        wheel_joints=contract.WHEEL_JOINTS,
+        odom_noise: tuple[float, float] = (0.0, 0.0),
+    ) -> None:
+        # odom_noise: the base's odometry noise (position [m], heading [rad] std), for odom's covariance.
         self.path = Path(path)
+        self._odom_cov = np.array(contract.pose_covariance(*odom_noise))
         if self.path.exists():
             msg = f'refusing to overwrite existing bag {self.path}'
             raise BagError(msg)
@@ -87,7 +99,7 @@ class RunBagWriter:
         self._writer.write(self._conn[topic], t_ns, TYPESTORE.serialize_cdr(msg, msgtype))
         self.counts[topic] += 1
 
-    def _odometry(self, t_ns: int, pose: Pose2D, twist: Twist2D, child: str):
+    def _odometry(self, t_ns: int, pose: Pose2D, twist: Twist2D, child: str, pose_cov, twist_cov):
         geo = 'geometry_msgs/msg/'
         half = 0.5 * pose.theta
         return _T['nav_msgs/msg/Odometry'](
@@ -98,29 +110,29 @@ class RunBagWriter:
                     position=_T[geo + 'Point'](x=pose.x, y=pose.y, z=0.0),
                     orientation=_T[geo + 'Quaternion'](x=0.0, y=0.0, z=math.sin(half), w=math.cos(half)),
                 ),
-                covariance=_COV_POSE,
+                covariance=pose_cov,
             ),
             twist=_T[geo + 'TwistWithCovariance'](
                 twist=_T[geo + 'Twist'](
                     linear=_T[geo + 'Vector3'](x=twist.v, y=0.0, z=0.0),
                     angular=_T[geo + 'Vector3'](x=0.0, y=0.0, z=twist.omega),
                 ),
-                covariance=_COV_TWIST,
+                covariance=twist_cov,
             ),
         )
 
     def odom(self, t_ns: int, pose: Pose2D, twist: Twist2D, log_ns: int | None = None) -> None:
         """Odometry stamped ``t_ns``, logged at ``log_ns`` (its arrival; default: the stamp)."""
-        msg = self._odometry(t_ns, pose, twist, contract.CHILD_FRAME)
+        msg = self._odometry(t_ns, pose, twist, contract.CHILD_FRAME, self._odom_cov, _COV_TWIST)
         self._write(contract.TOPIC_ODOM, t_ns if log_ns is None else log_ns, msg, 'nav_msgs/msg/Odometry')
 
     def ground_truth(self, t_ns: int, pose: Pose2D, twist: Twist2D, log_ns: int | None = None) -> None:
         """The true pose and body twist stamped ``t_ns`` (the odom layout, child ``base_link``)."""
-        msg = self._odometry(t_ns, pose, twist, contract.CHILD_FRAME)
+        msg = self._odometry(t_ns, pose, twist, contract.CHILD_FRAME, _COV_EXACT_POSE, _COV_TWIST)
         self._write(contract.TOPIC_GROUND_TRUTH, t_ns if log_ns is None else log_ns, msg, 'nav_msgs/msg/Odometry')
 
     def reference(self, t_ns: int, pose: Pose2D, twist: Twist2D, log_ns: int | None = None) -> None:
-        msg = self._odometry(t_ns, pose, twist, contract.REFERENCE_CHILD_FRAME)
+        msg = self._odometry(t_ns, pose, twist, contract.REFERENCE_CHILD_FRAME, _COV_NONE, _COV_NONE)
         self._write(contract.TOPIC_REFERENCE, t_ns if log_ns is None else log_ns, msg, 'nav_msgs/msg/Odometry')
 
     def cmd_vel(self, t_ns: int, twist: Twist2D) -> None:
