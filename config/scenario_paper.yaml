@@ -12,3 +12,11 @@ controller:
   singularity_threshold: 0.1
   gains: {k1: 1.25, k2: 3.5}
   estimator: {v_hat0: 0.0, omega_hat0: 0.0}
+# Effort limits for `tune` (the ideal base has none): this run's own peaks, rounded up to 2
+# significant digits. Measured: `simulate --scenario paper --batch 1 --error-spread 0 0 0 --csv p.csv`
+# gives peak_abs_v 0.925 m/s, peak_abs_omega 0.846 rad/s, peak_abs_wheel 29.5 rad/s (u1 and u2 as
+# the plain `simulate --scenario paper` prints them; test_scenario_effort_limits.py rechecks).
+# Keys: sim.tune.EffortLimits' fields, as tune's --max-* options: max_linear [m/s], max_angular
+# [rad/s], max_wheel [rad/s], max_accel_linear [m/s^2], max_accel_angular [rad/s^2]; absent or
+# .inf: no limit. A --max-* option, then a base with limits (--base), take precedence.
+effort_limits: {max_linear: 0.93, max_angular: 0.85, max_wheel: 30.0}

@@ -116,12 +116,19 @@ def _wall(stream, stamp: float) -> float:
     return next(m.wall for m in stream if m.record.stamp_ns * 1e-9 >= stamp)
 
 
+REPORT_MARGIN_S = 0.5  # [s], longer than any delivery of a message to the controller
+
+
 def _rejected(mon: Monitor, topic: str, fault: str, t0: float, t1: float) -> int:
     """Messages that the controller's diagnostics report as rejected for ``fault`` from ``t0`` to ``t1``.
 
-    Diagnostics summarise each second, so this waits for the first report after ``t1``.
+    Diagnostics summarise each second. A message stamped just before ``t1`` can reach the controller
+    after the first report that follows ``t1`` (CI: 49 of 50 duplicates counted), so this waits for
+    the first report after ``t1 + REPORT_MARGIN_S``; the fault is over by then, and later reports
+    add no rejection of its kind.
     """
-    assert mon.spin_until(lambda: mon.diagnostics and mon.diagnostics[-1][0] > t1, 20.0), 'no diagnostics'
+    until = t1 + REPORT_MARGIN_S
+    assert mon.spin_until(lambda: mon.diagnostics and mon.diagnostics[-1][0] > until, 20.0), 'no diagnostics'
     pattern = re.compile(rf'rejected \d+ {topic} messages \(([^)]*)\)')
     total = 0
     for t, text in mon.diagnostics:

@@ -24,6 +24,8 @@ from unicycle_abc_ros.sim.tune_report import PARAMS_FILE
 # A short, cheap tuning run of the paper scenario (5 s, 2 starts, 2 plants).
 FAST = ['--scenario', 'paper', '--duration', '5', '--starts', '2', '--holdout', '2', '--latency', '0',
         '--radius-error', '0.01', '--popsize', '6', '--budget', '48', '--seed', '3']  # fmt: skip
+# Limits that no candidate of a short search reaches (tune refuses to run without any): the search as unconstrained.
+LOOSE = ['--max-linear', '1e3', '--max-angular', '1e3', '--max-wheel', '1e5']
 
 
 def _quadratic(center, bound=None):
@@ -208,7 +210,7 @@ def test_ctrl_c_keeps_the_best_so_far_and_still_writes_the_outputs(tmp_path, mon
 
     monkeypatch.setattr(tune_mod, 'score', interrupting)
     out = tmp_path / 'o'
-    assert cli.main([*FAST, '--budget', '600', '--out', str(out)]) == 0
+    assert cli.main([*FAST, *LOOSE, '--budget', '600', '--out', str(out)]) == 0
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['interrupted'] and summary['generations'] == 2 and summary['evaluations'] == 12
     history = np.loadtxt(out / 'history.csv', delimiter=',', skiprows=1)
@@ -228,3 +230,109 @@ def test_best_is_the_best_feasible_candidate_of_the_real_problem(limited_run):
     assert s.objective[0] == pytest.approx(summary['objective_value'], rel=1e-9)
     assert s.violation[0] == 0.0
     assert dataclasses.asdict(problem.limits)['max_linear'] == 0.9
+
+
+# --- Where the limits come from (issue 17): the options, the base, the scenario's effort_limits, else refusal.
+
+PAPER_LIMITS = (0.93, 0.85, 30.0)  # config/scenario_paper.yaml effort_limits: the paper run's own peaks
+
+
+def _limits_of(argv):
+    problem, _ = cli.build_problem(cli.parser().parse_args(argv))
+    return problem.limits, problem.limit_sources
+
+
+@pytest.mark.parametrize(
+    ('argv', 'where'),
+    [
+        (['--scenario', 'line'], "scenario 'line' runs on the ideal base"),
+        (['--scenario', 'line', '--base', 'ideal'], "runs on base 'ideal'"),
+        (['--scenario', 'line', '--max-accel', '1.0'], 'the ideal base'),  # accelerations are only checked
+        (['--scenario', 'paper', '--max-linear', 'inf', '--max-angular', 'inf', '--max-wheel', 'inf'], 'ideal'),
+    ],
+    ids=['no-limits', 'ideal-base-profile', 'accel-only', 'all-inf'],
+)
+def test_no_limit_on_any_peak_is_refused_in_one_line_and_writes_nothing(argv, where, capsys, tmp_path):
+    out = tmp_path / 'o'
+    assert cli.main([*argv, '--duration', '5', '--out', str(out)]) == 1
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and err.startswith('tune: error: ') and 'Traceback' not in err
+    assert where in err and 'no limits on |u1|, |u2| or wheel speed' in err
+    assert '--base' in err and '--max-linear/--max-angular/--max-wheel' in err and 'effort_limits' in err
+    assert not out.exists()
+
+
+def test_a_max_option_overrides_the_scenario_value_and_the_rest_stay_the_scenarios():
+    limits, sources = _limits_of([*FAST, '--max-angular', '1.0'])
+    assert (limits.max_linear, limits.max_angular, limits.max_wheel) == (0.93, 1.0, 30.0)
+    assert sources['max_angular'] == 'option' and sources['max_linear'] == sources['max_wheel'] == 'scenario'
+    limits, sources = _limits_of([*FAST, '--max-accel-linear', '2.0', '--max-angular-accel', '3.0'])
+    assert (limits.max_accel_linear, limits.max_accel_angular) == (2.0, 3.0)  # old and new spellings
+    assert (limits.max_linear, limits.max_angular, limits.max_wheel) == PAPER_LIMITS
+
+
+def test_a_base_with_limits_takes_precedence_over_the_scenarios_effort_limits():
+    limits, sources = _limits_of([*FAST, '--base', 'turtlebot3_burger'])
+    assert limits.max_linear == 0.22 and limits.max_angular == 2.84  # the Burger's, not the paper's 0.93, 0.85
+    assert sources['max_linear'] == sources['max_angular'] == 'base'
+
+
+def test_an_invalid_effort_limits_entry_is_one_line_and_exit_1(capsys, tmp_path):
+    path = tmp_path / 'bad.yaml'
+    path.write_text(
+        'name: bad\nreference: {kind: circle, v_r: 0.5, omega_r: 0.6}\ninitial_error: [0.5, 0.4, 0.5]\n'
+        'effort_limits: {max_linear: -0.5}\n'
+    )
+    assert cli.main(['--scenario', str(path), '--out', str(tmp_path / 'o')]) == 1
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'effort_limits.max_linear must be a number > 0' in err
+    assert 'Traceback' not in err and not (tmp_path / 'o').exists()
+
+
+@pytest.fixture(scope='module')
+def stated_run(tmp_path_factory):
+    """`tune --scenario paper` with no --max-* option (fast settings): the scenario's stated limits."""
+    out = tmp_path_factory.mktemp('tune_stated')
+    assert cli.main([*FAST, '--out', str(out)]) == 0
+    return out
+
+
+def test_the_paper_scenario_is_tuned_within_its_stated_limits(stated_run):
+    summary = json.loads((stated_run / 'summary.json').read_text())
+    lim = summary['limits']
+    assert (lim['max_linear'], lim['max_angular'], lim['max_wheel']) == PAPER_LIMITS
+    assert {summary['limit_sources'][k] for k in ('max_linear', 'max_angular', 'max_wheel')} == {'scenario'}
+    assert all(p <= m for p, m in zip(summary['peaks'], PAPER_LIMITS, strict=True))  # worst training peak
+    report = (stated_run / 'report.md').read_text()
+    assert "peak |u1| <= 0.93 m/s (scenario's effort_limits)" in report
+    assert "peak |u2| <= 0.85 rad/s (scenario's effort_limits)" in report
+    assert "peak wheel <= 30 rad/s (scenario's effort_limits)" in report
+    tuned = _tuned_values(stated_run / PARAMS_FILE)
+    assert (tuned['limits.max_linear'], tuned['limits.max_angular'], tuned['limits.max_wheel']) == PAPER_LIMITS
+
+
+def test_feasible_means_every_peak_at_or_below_its_limit_exactly():
+    # A peak one ulp over its limit is infeasible, however peak / limit rounds; one at the limit is feasible.
+    lo, hi = tune_mod.bounds_of(('kx',))
+    problem = TuneProblem(
+        law='kanayama', names=('kx',), x0=np.array([0.0]), lower=lo, upper=hi, controller=ControllerConfig(),
+        v_r=0.5, omega_r=0.0, starts=np.array([[0.3, 0.0, 0.0]]), holdout=np.zeros((0, 3)),
+        plants=(('nominal', PlantConfig()),), duration_s=1.0,
+    )  # fmt: skip
+    peak = score(problem, problem.x0[None, :]).peaks[0, 0]
+    at = dataclasses.replace(problem, limits=EffortLimits(max_linear=float(peak)))
+    below = dataclasses.replace(problem, limits=EffortLimits(max_linear=float(np.nextafter(peak, 0.0))))
+    assert score(at, problem.x0[None, :]).violation[0] == 0.0
+    assert score(below, problem.x0[None, :]).violation[0] > 0.0
+
+
+def test_gains_over_an_acceleration_limit_are_rejected_and_no_parameter_file_is_written(tmp_path, capsys):
+    # Accelerations are checked on the result, not searched: a best candidate over the limit is not returned.
+    out = tmp_path / 'o'
+    assert cli.main([*FAST, '--max-accel', '0.01', '--out', str(out)]) == 1
+    err = capsys.readouterr().err.splitlines()[-1]
+    assert err.startswith('tune: best gains rejected, |du1/dt|') and '> 0.01' in err
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['accel'][0] > 0.01 and summary['accel_over']
+    assert not (out / PARAMS_FILE).exists()
+    assert '**Rejected**' in (out / 'report.md').read_text()

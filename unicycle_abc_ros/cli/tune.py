@@ -1,17 +1,21 @@
-"""``tune``: find a law's gains for a scenario and a base, under the base's effort limits.
+"""``tune``: find a law's gains for a scenario and a base, within effort limits.
 
-    tune --scenario paper                                  # adaptive law, the scenario's base
+    tune --scenario paper                                  # adaptive law, the paper's own peaks as limits
     tune --scenario paper --law kanayama --max-linear 0.93 --max-angular 1.0 --max-wheel 30
     tune --scenario turtlebot3_burger_paper --base turtlebot3_burger --budget 300 --out tb3
 
 CMA-ES (pycma) searches log10 of the gains inside the controller's parameter ranges; each
 generation is one batched simulation of population x starts x plant variations robots
 (unicycle_abc_ros.sim.tune explains the method, the aggregate and the constraint handling).
-Limits default to the base profile's (limits, speed limiter, wheel limit from geometry); a
---max-* option overrides one. Writes to --out: controller_params.yaml (for
-`controller --ros-args --params-file`), convergence.png, estimates.png (adaptive law),
-history.csv, summary.json and report.md. Ctrl-C stops the search and still writes the best
-result so far.
+Each limit comes from the first that gives it: its --max-* option; the base profile (limits,
+speed limiter, wheel limit from geometry); the scenario's effort_limits (what a scenario on the
+ideal base states; the paper's are its own peaks). Where none limits |u1|, |u2| or wheel speed,
+tune refuses (exit 1, one line): unlimited, the optimum runs to the edge of the parameter ranges.
+Returned gains keep every training run within every finite peak limit; gains over an
+acceleration limit (checked on one run, not searched) are rejected (exit 1). Writes to --out:
+controller_params.yaml (for `controller --ros-args --params-file`), convergence.png,
+estimates.png (adaptive law), history.csv, summary.json and report.md. Ctrl-C stops the search
+and still writes the best result so far.
 """
 
 from __future__ import annotations
@@ -31,16 +35,18 @@ from unicycle_abc_ros.sim.scenario import Scenario, base_names, load_base, load_
 from unicycle_abc_ros.sim.tune import (
     LAW_GAINS,
     OBJECTIVES,
+    EffortLimits,
     Search,
     TuneProblem,
     bounds_of,
     draw_starts,
     effort_limits_of_base,
     plant_variations,
+    resolve_limits,
     start_gains,
     tune,
 )
-from unicycle_abc_ros.sim.tune_report import SearchSettings, write_outputs
+from unicycle_abc_ros.sim.tune_report import SearchSettings, describe_limits, write_outputs
 
 __all__ = ['build_problem', 'main', 'parser', 'run']
 
@@ -119,13 +125,37 @@ def parser() -> argparse.ArgumentParser:
         default=0.02,
         help='plant copy with this much more odometry latency [s] (default 0.02; 0: none)',
     )
-    c = p.add_argument_group("effort limits (default: the base profile's)")
-    c.add_argument('--max-linear', type=_positive, help='peak |u1| [m/s]')
-    c.add_argument('--max-angular', type=_positive, help='peak |u2| [rad/s]')
-    c.add_argument('--max-wheel', type=_positive, help='peak wheel speed [rad/s]')
-    c.add_argument('--max-accel', type=_positive, help='|du1/dt| [m/s^2]: checked on the result, not searched')
-    c.add_argument('--max-angular-accel', type=_positive, help='|du2/dt| [rad/s^2]: checked on the result')
+    c = p.add_argument_group(
+        "effort limits (default: the base profile's, else the scenario's effort_limits; inf: none)"
+    )
+    for field, flags, text in _LIMIT_OPTIONS:
+        c.add_argument(*flags, dest=field, type=_positive, help=text)
     return p
+
+
+#: The --max-* options: the EffortLimits field (= the scenario's effort_limits key) each one sets.
+_LIMIT_OPTIONS = (
+    ('max_linear', ('--max-linear',), 'peak |u1| [m/s]'),
+    ('max_angular', ('--max-angular',), 'peak |u2| [rad/s]'),
+    ('max_wheel', ('--max-wheel',), 'peak wheel speed [rad/s]'),
+    ('max_accel_linear', ('--max-accel-linear', '--max-accel'), '|du1/dt| [m/s^2]: checked, not searched'),
+    ('max_accel_angular', ('--max-accel-angular', '--max-angular-accel'), '|du2/dt| [rad/s^2]: checked, not searched'),
+)
+
+
+def _limits(args: argparse.Namespace, scenario: Scenario) -> tuple[EffortLimits, dict[str, str]]:
+    """The limits of the options, the base and the scenario (resolve_limits); ConfigError where none limits a peak."""
+    options = {field: getattr(args, field) for field, _, _ in _LIMIT_OPTIONS}
+    limits, sources = resolve_limits(options, effort_limits_of_base(scenario.plant), scenario.effort_limits)
+    if not limits.limits_a_peak():
+        where = f'base {scenario.base!r}' if scenario.base else 'the ideal base'
+        msg = (
+            f'scenario {scenario.name!r} runs on {where}, which has no limits on |u1|, |u2| or wheel speed, and no '
+            '--max-* option or effort_limits gives one: give --base, --max-linear/--max-angular/--max-wheel, '
+            'or effort_limits in the scenario'
+        )
+        raise ConfigError(msg)
+    return limits, sources
 
 
 def build_problem(args: argparse.Namespace) -> tuple[TuneProblem, Scenario]:
@@ -148,12 +178,7 @@ def build_problem(args: argparse.Namespace) -> tuple[TuneProblem, Scenario]:
     if args.latency < 0 or any(s < 0 for s in args.start_spread):
         msg = '--latency and --start-spread must be >= 0'
         raise ConfigError(msg)
-    limits = effort_limits_of_base(scenario.plant)
-    override = {
-        'max_linear': args.max_linear, 'max_angular': args.max_angular, 'max_wheel': args.max_wheel,
-        'max_accel_linear': args.max_accel, 'max_accel_angular': args.max_angular_accel,
-    }  # fmt: skip
-    limits = dataclasses.replace(limits, **{k: v for k, v in override.items() if v is not None})
+    limits, sources = _limits(args, scenario)
     lo, hi = bounds_of(names)
     controller = dataclasses.replace(scenario.controller, law=law, geometry=scenario.plant.geometry)
     x0 = np.clip(start_gains(controller, names), lo, hi)
@@ -174,6 +199,7 @@ def build_problem(args: argparse.Namespace) -> tuple[TuneProblem, Scenario]:
         ),
         plants=tuple(plant_variations(scenario.plant, args.radius_error, args.latency)),
         limits=limits,
+        limit_sources=sources,
         objective=args.objective,
         rate_hz=scenario.rate_hz,
         duration_s=scenario.duration_s,
@@ -201,6 +227,7 @@ def run(args: argparse.Namespace, command: str = '') -> int:
         f'{args.popsize * len(problem.starts) * len(problem.plants)} robots per generation',
         file=sys.stderr,
     )
+    print(f'tune: limits {describe_limits(problem)}', file=sys.stderr)
     result = tune(
         problem, budget=args.budget, popsize=args.popsize, seed=args.seed, sigma0=args.sigma0, progress=_progress
     )
@@ -209,6 +236,9 @@ def run(args: argparse.Namespace, command: str = '') -> int:
     s = result.search
     if result.gains is None:
         print(f'tune: no feasible gains found; report in {out}', file=sys.stderr)
+        return 1
+    if summary['accel_over']:  # checked on the result, not searched: the best gains break a limit
+        print(f'tune: best gains rejected, {", ".join(summary["accel_over"])}; report in {out}', file=sys.stderr)
         return 1
     gains = ', '.join(f'{k}={v:.4g}' for k, v in result.gains.items())
     print(

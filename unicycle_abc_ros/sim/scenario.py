@@ -5,10 +5,15 @@ from the base profile ``config/base_<name>.yaml``, the same file the plant node 
 ``--params-file`` (so a profile has one source of truth); a ``plant:`` section then overrides single
 fields, nested as in the parameter names (``odometry: {rate_hz: 30.0}``). The robot's start pose
 comes from ``initial_error`` / ``initial_pose``, never from the plant section.
+
+``effort_limits`` (optional) states the limits that ``tune`` keeps the closed loop's peaks within
+when the base has none (the ideal base): a :class:`~unicycle_abc_ros.sim.tune.EffortLimits`, with
+its field names as the keys; ``.inf`` or an absent key means no limit.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,12 +28,13 @@ from unicycle_abc_ros.core.types import Pose2D, TrackingError
 from unicycle_abc_ros.errors import ConfigError
 from unicycle_abc_ros.paths import config_dir
 from unicycle_abc_ros.sim.plant import PlantConfig, plant_config_from_mapping
+from unicycle_abc_ros.sim.tune import EffortLimits
 
 __all__ = ['Scenario', 'ScenarioTiming', 'base_names', 'load_base', 'load_scenario', 'scenario_names']
 
 _KNOWN_KEYS = {
     'name', 'description', 'duration_s', 'rate_hz', 'reference', 'initial_error',
-    'initial_pose', 'controller', 'base', 'plant', 'timing',
+    'initial_pose', 'controller', 'base', 'plant', 'timing', 'effort_limits',
 }  # fmt: skip
 
 
@@ -79,6 +85,7 @@ class Scenario:
     description: str = ''
     plant: PlantConfig = field(default_factory=PlantConfig)  # the simulated base; default ideal
     base: str = ''  # the base profile the plant started from ('' = none)
+    effort_limits: EffortLimits = field(default_factory=EffortLimits)  # for tune, where the base has none
 
     def __post_init__(self) -> None:
         for name in ('duration_s', 'rate_hz'):
@@ -99,6 +106,24 @@ class Scenario:
             return self.initial_pose
         ref0 = self.make_reference().sample(0.0).pose
         return robot_pose_from_error(ref0, self.initial_error or TrackingError(0.0, 0.0, 0.0))
+
+
+def _effort_limits(path: Path, section) -> EffortLimits:
+    """The ``effort_limits`` section: known keys only, each a number > 0 (``.inf``: none)."""
+    where = f'{path}: effort_limits'
+    if not isinstance(section, dict):
+        msg = f'{where} must be a mapping of limits, got {section!r}'
+        raise ConfigError(msg)
+    allowed = [f.name for f in dataclasses.fields(EffortLimits)]
+    unknown = set(section) - set(allowed)
+    if unknown:
+        msg = f'{where}: unknown keys {sorted(unknown)}; allowed: {allowed}'
+        raise ConfigError(msg)
+    try:  # a YAML integer (max_wheel: 30) is a float limit
+        return EffortLimits(**{k: float(v) if type(v) is int else v for k, v in section.items()})
+    except ConfigError as err:
+        msg = f'{where}.{err}'
+        raise ConfigError(msg) from err
 
 
 def base_names() -> list[str]:
@@ -176,4 +201,6 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             raise ConfigError(msg)
         plant = plant_config_from_mapping(section, plant, where=f'{path.name}: plant')
     kwargs['plant'] = plant
+    if 'effort_limits' in data:
+        kwargs['effort_limits'] = _effort_limits(path, data['effort_limits'])
     return Scenario(**kwargs)

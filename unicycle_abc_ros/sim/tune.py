@@ -28,10 +28,17 @@ tuning runs the controller *without* its own limits, so a peak is the raw demand
 within the limits never saturates on the training set, and the limits written next to the gains
 then only act on starts outside it. Handling: a **penalty** in the search (``objective +
 PENALTY * sum of relative excesses``, non-finite runs score ``FAIL``) and **rejection** in the
-result (the best is the best *feasible* candidate; an infeasible one is never returned). The
-batch reports no accelerations and no saturated fraction, so neither is constrained in the search
-(the CLI checks the winner's command accelerations on one :func:`~unicycle_abc_ros.sim.simulator.
-simulate` run and reports them).
+result (the best is the best *feasible* candidate, every peak <= its limit exactly; an
+infeasible one is never returned). The batch reports no accelerations and no saturated fraction,
+so neither is constrained in the search (the CLI checks the winner's command accelerations on one
+:func:`~unicycle_abc_ros.sim.simulator.simulate` run, and rejects it, exit 1 and no parameter
+file, where one is over its limit).
+
+Limits (:func:`resolve_limits`): each one from the first that gives it, the ``--max-*`` option,
+the base profile (:func:`effort_limits_of_base`, where finite), the scenario's ``effort_limits``.
+A problem whose limits leave all of ``|u1|``, ``|u2|`` and wheel speed free is refused by the CLI:
+its optimum runs to the edge of the parameter ranges (k2 = 100, a peak |u1| of 257 m/s on the paper
+scenario), gains no base can use.
 
 Overfitting guard: the best gains are re-scored on held-out starts (a separate seeded draw) on
 every plant variation (:func:`score`), and the CLI reports both.
@@ -45,7 +52,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -68,12 +75,13 @@ __all__ = [
     'Search',
     'TuneProblem',
     'TuneResult',
-    'draw_starts',
     'bounds_of',
+    'draw_starts',
     'effort_limits_of_base',
     'minimise',
     'penalised',
     'plant_variations',
+    'resolve_limits',
     'score',
     'start_gains',
     'tune',
@@ -108,12 +116,16 @@ class EffortLimits:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             val = getattr(self, f.name)
-            if not (isinstance(val, (int, float)) and val > 0 and not math.isnan(val)):
-                msg = f'{f.name} must be > 0 (inf: unconstrained), got {val!r}'
+            if isinstance(val, bool) or not (isinstance(val, (int, float)) and val > 0 and not math.isnan(val)):
+                msg = f'{f.name} must be a number > 0 (inf: unconstrained), got {val!r}'
                 raise ConfigError(msg)
 
     def peaks(self) -> np.ndarray:
         return np.array([self.max_linear, self.max_angular, self.max_wheel])
+
+    def limits_a_peak(self) -> bool:
+        """Whether any of peak |u1|, |u2|, wheel speed is limited (accelerations are only checked)."""
+        return bool(np.isfinite(self.peaks()).any())
 
     def controller_limits(self) -> Limits:
         """The limits written next to the tuned gains (they act only outside the training set)."""
@@ -140,6 +152,24 @@ def effort_limits_of_base(plant: PlantConfig) -> EffortLimits:
         sym(lin.max_acceleration, lin.min_acceleration),
         sym(ang.max_acceleration, ang.min_acceleration),
     )
+
+
+def resolve_limits(
+    options: Mapping[str, float | None], base: EffortLimits, scenario: EffortLimits
+) -> tuple[EffortLimits, dict[str, str]]:
+    """Each limit from the first that gives it: ``options`` (the ``--max-*`` values, ``None``: not
+    given), the ``base`` where finite, the ``scenario``'s ``effort_limits``. Returns the limits and,
+    per field, where each came from (``option``, ``base``, ``scenario`` or ``none``)."""
+    values, sources = {}, {}
+    for f in dataclasses.fields(EffortLimits):
+        opt, b, sc = options.get(f.name), getattr(base, f.name), getattr(scenario, f.name)
+        if opt is not None:
+            values[f.name], sources[f.name] = opt, 'option'
+        elif math.isfinite(b):
+            values[f.name], sources[f.name] = b, 'base'
+        else:
+            values[f.name], sources[f.name] = sc, 'scenario' if math.isfinite(sc) else 'none'
+    return EffortLimits(**values), sources
 
 
 def plant_variations(
@@ -193,6 +223,7 @@ class TuneProblem:
     holdout: np.ndarray  # (H, 3) held-out initial errors
     plants: tuple[tuple[str, PlantConfig], ...]
     limits: EffortLimits = field(default_factory=EffortLimits)
+    limit_sources: Mapping[str, str] = field(default_factory=dict)  # per limit: option | base | scenario | none
     objective: str = 'iae_position'
     rate_hz: float = 100.0
     duration_s: float = 30.0
@@ -287,7 +318,10 @@ def score(problem: TuneProblem, x: np.ndarray, starts: np.ndarray | None = None)
             res.peak_abs_wheel.reshape(p, per).max(axis=1),
         ]
     )
-    excess = np.maximum(peaks / problem.limits.peaks() - 1.0, 0.0)
+    lim = problem.limits.peaks()
+    # Relative excess, at least eps where a peak is over its limit (or NaN): feasible (0) means
+    # peak <= limit exactly, even where peak / limit rounds to 1.
+    excess = np.where(peaks <= lim, 0.0, np.maximum(peaks / lim - 1.0, np.finfo(float).eps))
     violation = np.where(finite, np.nan_to_num(excess, nan=np.inf).sum(axis=1), np.inf)
     return Scores(objective, violation, peaks)
 

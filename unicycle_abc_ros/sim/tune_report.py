@@ -23,7 +23,9 @@ from unicycle_abc_ros.sim.tune import FAIL, PARAMETER_NAMES, EffortLimits, TuneP
 __all__ = [
     'PARAMS_FILE',
     'SearchSettings',
+    'accel_over',
     'check_run',
+    'describe_limits',
     'params_document',
     'plot_convergence',
     'plot_estimates',
@@ -136,8 +138,35 @@ def check_run(problem: TuneProblem, scenario: Scenario, gains: dict[str, float])
     return res, accel
 
 
+def accel_over(limits: EffortLimits, accel: tuple[float, float]) -> list[str]:
+    """The checked accelerations (|du1/dt|, |du2/dt|) that are over their limits, as text; empty: none."""
+    pairs = (('|du1/dt|', 'm/s^2', accel[0], limits.max_accel_linear),
+             ('|du2/dt|', 'rad/s^2', accel[1], limits.max_accel_angular))  # fmt: skip
+    return [f'{what} {val:.3g} {unit} > {lim:g}' for what, unit, val, lim in pairs if val > lim]
+
+
 def _fmt_limit(v: float) -> str:
     return 'none' if math.isinf(v) else f'{v:g}'
+
+
+_LIMIT_TEXT = {
+    'max_linear': ('peak |u1|', 'm/s'), 'max_angular': ('peak |u2|', 'rad/s'), 'max_wheel': ('peak wheel', 'rad/s'),
+    'max_accel_linear': ('|du1/dt|', 'm/s^2'), 'max_accel_angular': ('|du2/dt|', 'rad/s^2'),
+}  # fmt: skip
+_SOURCE_TEXT = {'option': '--max-* option', 'base': 'base profile', 'scenario': "scenario's effort_limits"}
+
+
+def describe_limits(problem: TuneProblem) -> str:
+    """One line: each limit, and where it came from (``peak |u1| <= 0.93 m/s (scenario's effort_limits)``)."""
+    parts = []
+    for name, (what, unit) in _LIMIT_TEXT.items():
+        val = getattr(problem.limits, name)
+        if math.isinf(val):
+            parts.append(f'{what} none')
+            continue
+        src = problem.limit_sources.get(name, '')
+        parts.append(f'{what} <= {val:g} {unit}' + (f' ({_SOURCE_TEXT[src]})' if src in _SOURCE_TEXT else ''))
+    return ', '.join(parts)
 
 
 def _margins(peaks: np.ndarray, limits: EffortLimits) -> list[str]:
@@ -164,6 +193,8 @@ def _report(result: TuneResult, summary: dict, command: str) -> str:
         f'({", ".join(label for label, _ in p.plants)}); constraints: **worst** peak over the same runs',
         '- method: CMA-ES (pycma ask/tell), log10 of the gains within the declared parameter ranges; constraints by '
         'penalty in the search and by rejection in the result (only feasible candidates are returned)',
+        f'- limits: {describe_limits(p)}; each from its --max-* option, else the base profile, else the '
+        "scenario's effort_limits",
         f"- starts (x_e, y_e, theta_e): the scenario's {tuple(round(float(v), 3) for v in p.starts[0])} and "
         f'{len(p.starts) - 1} seeded draws around it; {len(p.holdout)} held-out starts from a separate seeded draw',
         '',
@@ -226,9 +257,14 @@ def _report(result: TuneResult, summary: dict, command: str) -> str:
         f'- |du2/dt| max {acc[1]:.3g} rad/s^2 (limit {_fmt_limit(p.limits.max_accel_angular)})'
         + (' **over the limit**' if acc[1] > p.limits.max_accel_angular else ''),
         '', 'The series starts with the law\'s first command; the step from rest to it is not counted.',
-        '', '## Outputs', '', f'- `{PARAMS_FILE}`: `controller --ros-args --params-file {PARAMS_FILE}`',
-        '- `convergence.png`, `history.csv` (evaluations, best feasible, generation best penalised)',
     ]  # fmt: skip
+    if summary['accel_over']:
+        lines += ['', f'**Rejected**: {", ".join(summary["accel_over"])}: over an acceleration limit, so no '
+                  f'`{PARAMS_FILE}` is written. Loosen that limit, or tighten the peak limits (lower gains).']  # fmt: skip
+    lines += ['', '## Outputs', '']
+    if not summary['accel_over']:
+        lines.append(f'- `{PARAMS_FILE}`: `controller --ros-args --params-file {PARAMS_FILE}`')
+    lines.append('- `convergence.png`, `history.csv` (evaluations, best feasible, generation best penalised)')
     if p.law == 'adaptive':
         lines.append('- `estimates.png`: v_hat, omega_hat over time, tuned and start gains (simulate(), nominal start)')
     if s.interrupted:
@@ -264,14 +300,14 @@ def write_outputs(
         'scenario': scenario.name, 'base': scenario.base, 'law': problem.law, 'objective': problem.objective,
         'seed': settings.seed, 'budget': settings.budget, 'popsize': settings.popsize, 'command': settings.command,
         'evaluations': s.evaluations, 'generations': s.generations, 'interrupted': s.interrupted, 'stop': s.stop,
-        'limits': dataclasses.asdict(problem.limits), 'start_gains': problem.gains_of(problem.x0),
+        'limits': dataclasses.asdict(problem.limits), 'limit_sources': dict(problem.limit_sources),
+        'start_gains': problem.gains_of(problem.x0),
         'start_objective': float(result.start_scores.objective[0]), 'gains': result.gains,
         'objective_value': s.objective if result.gains else None,
         'date': datetime.now(UTC).strftime('%Y-%m-%dT%H:%M:%SZ'),
     }  # fmt: skip
     nominal = dataclasses.replace(problem, plants=problem.plants[:1])
     if result.gains is not None:
-        _write_params(out / PARAMS_FILE, problem, result.gains, settings.command)
         both = np.vstack([problem.x0, s.x])
         iae = score(dataclasses.replace(nominal, objective='iae_position'), both, problem.starts[:1])
         summary['nominal_start_iae'], summary['nominal_iae'] = float(iae.objective[0]), float(iae.objective[1])
@@ -279,7 +315,9 @@ def write_outputs(
         summary['holdout_objective'] = float(result.holdout.objective[0]) if result.holdout else None
         summary['peaks'] = s.peaks.tolist()
         res, accel = check_run(problem, scenario, result.gains)
-        summary['accel'] = accel
+        summary['accel'], summary['accel_over'] = accel, accel_over(problem.limits, accel)
+        if not summary['accel_over']:  # gains over a limit are never written as a parameter file
+            _write_params(out / PARAMS_FILE, problem, result.gains, settings.command)
         if problem.law == 'adaptive':
             start_res, _ = check_run(problem, scenario, problem.gains_of(problem.x0))
             fig, (ax_v, ax_w) = _figure(2, 1, figsize=(6.4, 5.0))
