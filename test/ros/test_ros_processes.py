@@ -355,17 +355,17 @@ def test_two_namespaced_loops_on_one_domain_do_not_interfere(spawn, domain_id):
 
 
 def test_demo_summary_reports_an_unconverged_run_honestly_with_exit_1(capsys):
-    from unicycle_abc_ros.ros.demo import Summary, _print_summary
+    from unicycle_abc_ros.ros.demo import Summary, print_summary
 
     # A 9 s run (what the live demo printed for --duration 9): the errors meet the paper's criterion
     # from 8 s on, v_hat (0.487 at 9 s) does not meet the 1 % estimate criterion yet.
-    code = _print_summary(Summary(TrackingError(0.004, 0.003, 0.006), 0.487, 0.598, 9.0, 9.6, 900))
+    code = print_summary(Summary(TrackingError(0.004, 0.003, 0.006), 0.487, 0.598, 9.0, 9.6, 900))
     out = capsys.readouterr().out
     errors_line = next(line for line in out.splitlines() if line.startswith('max error from 8 s on'))
     estimates_line = next(line for line in out.splitlines() if line.startswith('final estimates'))
     assert errors_line.endswith('[ok]') and estimates_line.endswith('[NOT CONVERGED]') and code == 1
     # Shorter than the settling time: no error window at all, which is not convergence either.
-    assert _print_summary(Summary(TrackingError(math.nan, math.nan, math.nan), 0.5, 0.6, 5.0, 5.2, 500)) == 1
+    assert print_summary(Summary(TrackingError(math.nan, math.nan, math.nan), 0.5, 0.6, 5.0, 5.2, 500)) == 1
     assert 'shorter than 8 s [NOT CONVERGED]' in capsys.readouterr().out
 
 

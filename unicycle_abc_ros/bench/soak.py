@@ -6,8 +6,7 @@ plant, reference, controller and recorder run as processes on the wall clock (th
 scenario, 100 Hz), on a free ``ROS_DOMAIN_ID`` with the project's loopback Fast DDS profile, as
 ``make demo --real-time`` starts them. Every ``--sample-s`` the driver reads each process's RSS
 (``/proc/<pid>/status``) and CPU time (``/proc/<pid>/stat``). With ``--intrude-at-s`` a second
-``controller`` process, same node name, runs for ``--intrude-for-s`` on the same domain: the
-case in which the recorder used to report ten times more losses than were sent.
+``controller`` process, same node name, runs for ``--intrude-for-s`` on the same domain.
 
 At the end every process is ended by PID (SIGINT, SIGKILL after a bound) and the bag is checked
 against the recorder's report, from the bag's own contents: the recorder's count per topic equals
@@ -15,20 +14,17 @@ the bag's; every odom stamp has its ground_truth (both come from the plant's ste
 controller_state stamp its wheel_speeds (both from the controller's step), so a message lost on
 one of them shows as an unmatched stamp; and every odom and reference message the controller
 used (``controller_state.odom_stamp``, ``reference_stamp``) is in the bag. The steady-state error
-is the true position error (``ground_truth`` against ``reference``), RMS per window, from
-``--settle-s`` on and outside the intrusion and ``--settle-s`` after it.
+is the true position error (``ground_truth`` against ``reference``), RMS per window, from ``--settle-s``
+on, outside the intrusion and ``--settle-s`` after it. Memory growth is reported, not judged.
 
-The figures replace the text between ``<!-- soak:begin -->`` and ``<!-- soak:end -->`` in
-``--out`` (appended with a heading if absent). The exit code is 1 when a loss was reported or
-found in the bag, or the loop broke; memory growth is reported against its targets, not judged.
-"""
+The figures replace the text between ``<!-- soak:begin -->`` and ``<!-- soak:end -->`` in ``--out``
+(appended if absent). Exit code 1: a loss reported or found in the bag, or the loop broke."""
 
 from __future__ import annotations
 
 import argparse
 import math
 import os
-import re
 import tempfile
 import time
 from collections.abc import Sequence
@@ -38,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from unicycle_abc_ros.bench.soak_check import BagCheck, check_bag
+
 __all__ = ['BEGIN', 'END', 'main', 'parser', 'run', 'write_section']
 
 BEGIN, END = '<!-- soak:begin -->', '<!-- soak:end -->'
@@ -46,7 +44,6 @@ _PAGE = os.sysconf('SC_PAGE_SIZE')
 _TICK = os.sysconf('SC_CLK_TCK')
 _LOOP = ('plant', 'reference', 'controller')
 _WINDOW_S = 60.0  # steady-state RMS windows [s]
-_MATCH_NS = 20_000_000  # a reference sample is compared with ground truth at most 20 ms older [ns]
 
 
 def parser() -> argparse.ArgumentParser:
@@ -95,7 +92,8 @@ def cpu_s(pid: int) -> float:
 class Run:
     samples: list[Sample] = field(default_factory=list)
     intrusion: tuple[float, float] | None = None  # [s] since start
-    intrusion_end_ns: int = 0  # [ns], wall clock (the clock of the stamps) when the second controller stopped
+    intrusion_start_ns: int = 0  # [ns], wall clock (the clock of the stamps) when the second controller started
+    intrusion_end_ns: int = 0  # [ns], the same when it stopped
     wall_s: float = 0.0
     recorder_log: str = ''
     bag: Path | None = None
@@ -158,7 +156,7 @@ def _loop(args: argparse.Namespace, work: Path) -> Run:
             children[spec.name] = demo.ChildProcess(spec, env, work)
         wait(lambda: bool(configs), 'the controller to come up')
         topics = [t for t in DEFAULT_RECORD_TOPICS if t != TOPIC_REFERENCE]
-        wait(lambda: demo._recorder_subscribed(node, topics), 'the recorder to subscribe')
+        wait(lambda: demo.recorder_subscribed(node, topics), 'the recorder to subscribe')
         children['reference'] = demo.ChildProcess(reference, env, work)
         t0 = time.monotonic()
         end = t0 + 60.0 * args.minutes
@@ -174,6 +172,7 @@ def _loop(args: argparse.Namespace, work: Path) -> Run:
             now = time.monotonic()
             if intruder is None and now >= intrude_at:
                 intruder = demo.ChildProcess(controller, env, intruder_dir)  # same node name: `controller`
+                out.intrusion_start_ns = time.time_ns()
                 intrude_until = now + args.intrude_for_s
             if intruder is not None and out.intrusion is None and now >= intrude_until:
                 intruder.stop()
@@ -214,129 +213,6 @@ def _loop(args: argparse.Namespace, work: Path) -> Run:
 
 
 # --- the checks ----------------------------------------------------------------------------------------
-
-
-_CLOSED = re.compile(r'closed \S+: (\d+) messages \((.*)\)')
-_STREAM = re.compile(r'(\S+) \[#(\d+), gid (\w+)\] received (\d+), lost (\d+) of (\d+)')
-
-
-@dataclass
-class BagCheck:
-    counts: dict[str, int]  # per topic, in the bag
-    reported: dict[str, int]  # per topic, the recorder's closing count
-    dropped_line: str  # the recorder's 'dropped: ...'
-    streams: dict[str, list[tuple[str, int, int, int]]]  # topic -> (label, received, lost, numbered)
-    unmatched: dict[str, int]  # content checks -> messages missing
-    at_exit: int  # of those, stamps of the second controller's last second: its last step, not whole
-    chunks: int
-    bag_mb: float
-    errors: list[float]  # true position error per reference sample [m]
-    error_t: list[float]  # its time since the first reference sample [s]
-
-    @property
-    def reported_lost(self) -> int:
-        return sum(lost for s in self.streams.values() for _, _, lost, _ in s)
-
-    @property
-    def ok(self) -> bool:
-        return (
-            'none detected' in self.dropped_line
-            and self.reported_lost == 0
-            and not any(self.unmatched.values())
-            and self.counts == self.reported
-        )
-
-
-def check_bag(bag: Path, recorder_log: str, exit_ns: int = 0) -> BagCheck:
-    from mcap.reader import make_reader
-
-    from unicycle_abc_ros.bags import open_run
-    from unicycle_abc_ros.core import integrate_unicycle, tracking_error
-
-    m = _CLOSED.search(recorder_log)
-    reported = {t: int(n) for t, n in (item.rsplit(' ', 1) for item in m.group(2).split(', '))} if m else {}
-    dropped = next((line for line in recorder_log.splitlines() if 'dropped:' in line), 'no dropped line')
-    streams: dict[str, list] = {}
-    for line in recorder_log.splitlines():
-        if 'publishers:' in line:
-            for part in line.split('publishers: ', 1)[1].split('; '):
-                topic, _, rest = part.partition(': ')
-                streams[topic] = [
-                    (f'{n} #{i}', int(r), int(lo), int(nb)) for n, i, _, r, lo, nb in _STREAM.findall(rest)
-                ]
-    with (bag / 'bag.mcap').open('rb') as f:
-        summary = make_reader(f).get_summary()
-    chunks = len(summary.chunk_indexes) if summary else 0
-
-    odom, truth, used_odom, used_ref, ref_stamps = set(), set(), set(), set(), set()
-    states, wheels = set(), set()
-    gt_t, gt_pose, gt_twist, refs = [], [], [], []
-    with open_run(bag, require=('odom', 'reference', 'ground_truth', 'controller_state')) as run:
-        counts = {topic: s.count for topic, s in run.summary.topics.items()}
-        roles = ('odom', 'reference', 'ground_truth', 'controller_state', 'wheel_speeds')
-        for role, rec in run.records(roles):
-            if role == 'odom':
-                odom.add(rec.stamp_ns // 1000)
-            elif role == 'ground_truth':
-                truth.add(rec.stamp_ns // 1000)
-                gt_t.append(rec.stamp_ns)
-                gt_pose.append(rec.pose)
-                gt_twist.append(rec.twist)
-            elif role == 'reference':
-                ref_stamps.add(rec.stamp_ns // 1000)
-                refs.append(rec)
-            elif role == 'controller_state':
-                states.add(rec.stamp_ns // 1000)
-                for stamp, into in ((rec.state.odom_stamp, used_odom), (rec.state.reference_stamp, used_ref)):
-                    if stamp > 0:
-                        into.add(int(round(stamp * 1e6)))  # [us]: a float of epoch seconds keeps ~0.2 us
-            else:
-                wheels.add(rec.stamp_ns // 1000)
-
-    def between(a: set[int], b: set[int]) -> tuple[int, int]:
-        return (max(min(a), min(b)), min(max(a), max(b))) if a and b else (0, -1)
-
-    def missing(used: set[int], have: set[int]) -> int:
-        lo, hi = (min(have), max(have)) if have else (0, -1)
-        return sum(1 for s in used if lo <= s <= hi and s not in have and s - 1 not in have and s + 1 not in have)
-
-    lo, hi = between(odom, truth)
-    lo2, hi2 = between(states, wheels)
-    # A publisher that exits may take its last step's messages with it, unacknowledged: beyond any
-    # subscriber's sequence numbers. Stamps of the second controller's last second are set apart.
-    exit_us = exit_ns // 1000
-    last_step = {s for s in states ^ wheels if exit_ns and exit_us - 1_500_000 <= s <= exit_us + 500_000}
-    unmatched = {
-        'odom without its ground_truth': sum(1 for s in odom if lo <= s <= hi and s not in truth),
-        'ground_truth without its odom': sum(1 for s in truth if lo <= s <= hi and s not in odom),
-        'controller_state without its wheel_speeds': sum(
-            1 for s in states if lo2 <= s <= hi2 and s not in wheels and s not in last_step
-        ),
-        'wheel_speeds without its controller_state': sum(
-            1 for s in wheels if lo2 <= s <= hi2 and s not in states and s not in last_step
-        ),
-        'odom the controller used, not in the bag': missing(used_odom, odom),
-        'reference the controller used, not in the bag': missing(used_ref, ref_stamps),
-    }
-
-    order = np.argsort(gt_t)
-    gt_ns = np.asarray(gt_t, dtype=np.int64)[order]
-    errors, error_t = [], []
-    t_first = refs[0].stamp_ns if refs else 0
-    for ref in refs:
-        k = int(np.searchsorted(gt_ns, ref.stamp_ns, side='right')) - 1
-        if k < 0 or ref.stamp_ns - gt_ns[k] > _MATCH_NS:
-            continue
-        j = order[k]
-        pose = integrate_unicycle(gt_pose[j], gt_twist[j], (ref.stamp_ns - int(gt_ns[k])) * 1e-9)
-        e = tracking_error(pose, ref.pose)
-        errors.append(math.hypot(e.x_e, e.y_e))
-        error_t.append((ref.stamp_ns - t_first) * 1e-9)
-    size = sum(p.stat().st_size for p in bag.iterdir()) / 2**20
-    return BagCheck(counts, reported, dropped, streams, unmatched, len(last_step), chunks, size, errors, error_t)
-
-
-# --- figures ---------------------------------------------------------------------------------------------
 
 
 def _slope_per_h(t_s: Sequence[float], y: Sequence[float]) -> float:
@@ -413,9 +289,9 @@ def figures(run: Run, check: BagCheck | None, args: argparse.Namespace) -> list[
         lines += ['', f"From the bag's own contents: {found}."]
         if check.at_exit:
             lines.append(
-                f"Apart: {check.at_exit} controller_state/wheel_speeds of the second controller's last "
-                'step without its pair (it exited before delivering the whole step; no subscriber can '
-                "see a loss after a publisher's last received message)."
+                f"Apart: {check.at_exit} controller_state/wheel_speeds of the second controller's first or "
+                'last step without its pair (sent before the recorder matched it, or it exited before '
+                "delivering the whole step: no subscriber sees a loss outside a publisher's received messages)."
             )
         lines.append('')
         lines += _error_lines(run, check, args)
@@ -480,7 +356,7 @@ def run(args: argparse.Namespace) -> int:
     check = None
     if result.bag is not None and (result.bag / 'metadata.yaml').exists():
         print('soak: checking the bag ...', flush=True)
-        check = check_bag(result.bag, result.recorder_log, result.intrusion_end_ns)
+        check = check_bag(result.bag, result.recorder_log, result.intrusion_end_ns, result.intrusion_start_ns)
     lines = figures(result, check, args)
     print('\n'.join(lines), flush=True)
     if args.out is not None:

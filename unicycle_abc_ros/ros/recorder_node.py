@@ -15,16 +15,13 @@ whose messages are ``cdr``, so ``ros2 bag info``/``play`` and Foxglove open it.
 **Never overwrites**: each run gets a new timestamped directory under ``output_root``, or the
 exact ``output`` directory, which must not exist.
 
-**Crash safety.** rosbags' MCAP writer keeps the open chunk in memory until it reaches 1 MiB,
-so a SIGKILL could lose many seconds. Here the chunk is closed, flushed and (with ``fsync``)
-synced to disk every ``flush_interval_s`` (0.5 s by default), so a SIGKILL or a power cut loses
-at most about that much; ``recover`` rebuilds an indexed bag from what is on disk.
+**Crash safety.** rosbags' MCAP writer keeps the open chunk in memory until it reaches 1 MiB; here
+it is closed, flushed and (with ``fsync``) synced every ``flush_interval_s`` (0.5 s by default), so a
+SIGKILL or a power cut loses at most that much; ``recover`` rebuilds an indexed bag from the disk.
 
-**Clean stop.** SIGINT and SIGTERM only set a flag; the spin loop then stops between two
-callbacks, so no message is half written; the messages already queued in the subscriptions are
-then written too, and the bag is closed explicitly (footer, summary, ``metadata.yaml``) and the
-message counts are logged. (rosbags' ``Writer`` context manager
-aborts rather than closes when an exception passes through it, so it is not used.)
+**Clean stop.** SIGINT and SIGTERM only set a flag, so the spin loop stops between callbacks; the
+queued messages are written, the bag is closed explicitly (footer, summary, ``metadata.yaml``: rosbags'
+``Writer`` context manager would abort instead on an exception) and the counts are logged.
 
 **Drops** are counted per publisher and summarised at the end (``dropped: <topic> N (...)``, then
 ``publishers: <topic>: <node> [#k, gid ...] received R, lost L of M; ...``), two ways: gaps in the
