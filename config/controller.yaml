@@ -28,7 +28,7 @@
       v_hat_max: .inf  # [m/s]
       omega_hat_min: -.inf  # [rad/s]
       omega_hat_max: .inf  # [rad/s]
-      freeze_when_saturated: true
+      anti_windup: hedge  # hedge | freeze | off
     # Permissive by default: from the paper's initial error the law asks for about 0.9 m/s and
     # 0.85 rad/s at its peak (and more from worse starts), which a TurtleBot3 cannot do.
     limits:
@@ -38,6 +38,20 @@
     geometry:  # TurtleBot3 Burger
       wheel_radius: 0.033  # [m], (0, inf)
       wheel_separation: 0.16  # [m], (0, inf)
+    linear_limiter:  # the base's, as in its profile; the command is shaped by it
+      max_velocity: .inf  # [m/s], [0, inf]; min_velocity <= 0 <= max_velocity: the base can stand still
+      min_velocity: -.inf  # [m/s], [-inf, 0]; min_velocity <= 0 <= max_velocity: the base can stand still
+      max_acceleration: .inf  # [m/s^2], (0, inf]; min_acceleration < 0 < max_acceleration: the base can start and stop
+      min_acceleration: -.inf  # [m/s^2], [-inf, 0); min_acceleration < 0 < max_acceleration: the base can start and stop
+      max_jerk: .inf  # [m/s^3], (0, inf]; min_jerk < 0 < max_jerk: the base can start and stop
+      min_jerk: -.inf  # [m/s^3], [-inf, 0); min_jerk < 0 < max_jerk: the base can start and stop
+    angular_limiter:
+      max_velocity: .inf  # [rad/s], [0, inf]; min_velocity <= 0 <= max_velocity: the base can stand still
+      min_velocity: -.inf  # [rad/s], [-inf, 0]; min_velocity <= 0 <= max_velocity: the base can stand still
+      max_acceleration: .inf  # [rad/s^2], (0, inf]; min_acceleration < 0 < max_acceleration: the base can start and stop
+      min_acceleration: -.inf  # [rad/s^2], [-inf, 0); min_acceleration < 0 < max_acceleration: the base can start and stop
+      max_jerk: .inf  # [rad/s^3], (0, inf]; min_jerk < 0 < max_jerk: the base can start and stop
+      min_jerk: -.inf  # [rad/s^3], [-inf, 0); min_jerk < 0 < max_jerk: the base can start and stop
     input_timeout_s: 0.5  # [s], (0, 60]; older odom or reference brakes to zero
     latency_compensation: true  # carry odom (by the commands sent) and reference (by the estimates) to the step time
     max_prediction_s: 0.5  # [s], (0, 60]; with compensation, an input stamped longer ago brakes; capped at input_timeout_s

@@ -1,8 +1,9 @@
 # The paper's circle (v_r = 0.5 m/s, omega_r = 0.6 rad/s, initial error (0.5, 0.4, 0.5)) on a
 # TurtleBot3 Burger. It does not fit: v_r alone is more than twice the Burger's 0.22 m/s, so the
-# controller scales every command down by its limits and freezes the estimates while it does
-# (freeze_when_saturated), and the base's speed limiter clamps whatever gets through. The robot
-# falls behind the reference for good; the scenario shows how.
+# controller scales every command down by its limits, and the robot falls behind the reference for
+# good; the scenario shows how. The estimates do not wind up: they adapt on the errors less what
+# the limits caused (estimator.anti_windup: hedge), omega_hat still learns omega_r, and v_hat
+# stops at the base's top speed, its default bound.
 name: turtlebot3_burger_paper
 description: Paper scenario on a TurtleBot3 Burger (does not fit its 0.22 m/s)
 duration_s: 30.0

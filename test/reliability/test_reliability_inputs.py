@@ -645,49 +645,50 @@ def _excursion(states) -> tuple[float, float]:
     return v, max(abs(s.values['omega_hat'] - OMEGA_R) for s in states)
 
 
-def test_long_saturation_freezes_the_estimates_and_without_freezing_they_wind_up(loop, request):
+def test_long_saturation_hedges_the_estimates_and_without_anti_windup_they_wind_up(loop, request):
     ps, mon, wall0 = _start(loop)
     seconds = 4.0
-    # Frozen (the default): the robot falls 1.2 m behind, and the estimates do not move while saturated.
-    t_on, t_off, frozen_states = _saturate(ps, mon, seconds)
-    saturated = [s for s in frozen_states if s.values['saturation_scale'] < 1.0]
-    assert all(s.values['adapting'] == 0.0 for s in saturated)
-    frozen = _excursion(frozen_states)
-    assert max(frozen) < 0.2
+    # Hedged (the default): the robot falls 1.2 m behind; v_hat is held within the 0.2 m/s the base can
+    # now drive (its default bound), and omega_hat keeps what it knew: it adapts on the errors less what
+    # the limit caused, so the saturated steps adapt and still do not wind up.
+    t_on, t_off, hedged_states = _saturate(ps, mon, seconds)
+    saturated = [s for s in hedged_states if s.values['saturation_scale'] < 1.0]
+    assert all(s.values['adapting'] == 1.0 for s in saturated)
+    assert all(abs(s.values['v_hat']) <= 0.2 for s in hedged_states)
+    hedged = _excursion(hedged_states)[1]
+    assert hedged < 0.2
     assert mon.set_parameters('controller', {'limits.max_linear': MAX_LINEAR})[0].successful
     t_relaxed = mon.now_s()
-    recovered_frozen = mon.recover(t_relaxed, ps.alive())
+    recovered_hedged = mon.recover(t_relaxed, ps.alive())
     safe = mon.safety(t_on, mon.now_s())
-    # Not frozen: the same saturation winds the estimates up (the comparison the freeze is for).
-    t_free, _, free_states = _saturate(ps, mon, seconds, **{'estimator.freeze_when_saturated': False})
-    wound = _excursion(free_states)
-    assert max(wound) > 5 * max(max(frozen), 0.1), (frozen, wound)
+    # No anti-windup: the same saturation winds omega_hat up (the comparison the hedge is for).
+    t_free, _, free_states = _saturate(ps, mon, seconds, **{'estimator.anti_windup': 'off'})
+    wound = _excursion(free_states)[1]
+    assert wound > 5 * max(hedged, 0.1), (hedged, wound)
     # Back to the default, from the initial estimates: wound-up estimates take tens of seconds to
-    # unwind (headless: > 20 s), which the README's freeze exists to prevent.
-    r = mon.set_parameters_atomically(
-        'controller', {'limits.max_linear': MAX_LINEAR, 'estimator.freeze_when_saturated': True}
-    )
+    # unwind (headless: > 20 s), which the README's anti-windup exists to prevent.
+    r = mon.set_parameters_atomically('controller', {'limits.max_linear': MAX_LINEAR, 'estimator.anti_windup': 'hedge'})
     assert r.successful, r.reason
     mon.reset_controller()
     t_reset = mon.now_s()
-    # The deliberate wind-up, from the freeze off to the reset: without the freeze the estimates grow
-    # without bound, the faster the further behind the robot falls (4.6 once; 774 in a run whose loaded
-    # machine let the robot fall further), so there they need only be finite (commands: every check).
+    # The deliberate wind-up, from the anti-windup off to the reset: the estimates grow without bound,
+    # the faster the further behind the robot falls, so there they need only be finite (commands:
+    # every check).
     mon.windup.append((t_free, t_reset + STEP_S))
     recovered_reset = mon.recover(t_reset, ps.alive())
     mon.safety(t_on, mon.now_s())
     record(
         'saturation_windup',
         fault='saturation for a long time',
-        injected=f'max_linear 0.2 m/s (v_r = 0.5) for {seconds:g} s, with freeze_when_saturated true, then false',
-        asserted='|v| <= 0.2 while tight; frozen: no adaptation in saturated steps, excursion < 0.2; '
-        'not frozen: excursion > 5x; recovers after relaxing (frozen) and after reset (not frozen)',
+        injected=f'max_linear 0.2 m/s (v_r = 0.5) for {seconds:g} s, with anti_windup hedge, then off',
+        asserted='|v| <= 0.2 while tight; hedged: adapting, |v_hat| <= 0.2, omega_hat excursion < 0.2; '
+        'off: omega_hat excursion > 5x; recovers after relaxing (hedged) and after reset (off)',
         request=request,
         figures={
-            'estimate_excursion_frozen': list(frozen),
-            'estimate_excursion_not_frozen': list(wound),
-            'time_to_recover_frozen_s': recovered_frozen,
-            'time_to_recover_not_frozen_after_reset_s': recovered_reset,
+            'omega_hat_excursion_hedged': hedged,
+            'omega_hat_excursion_off': wound,
+            'time_to_recover_hedged_s': recovered_hedged,
+            'time_to_recover_off_after_reset_s': recovered_reset,
             **safe,
         },
     )

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from unicycle_abc_ros.cli.robustness import main
+from unicycle_abc_ros.core.types import EstimatorConfig
 from unicycle_abc_ros.sim.batch import BatchSpec, simulate_batch
 from unicycle_abc_ros.sim.plant import PlantConfig
 from unicycle_abc_ros.sim.robustness import EFFECTS, ROBUSTNESS_COLUMNS, run_study
@@ -161,15 +162,35 @@ def test_a_plus_two_percent_radius_error_drifts_the_truth_unseen_by_odometry():
     assert res.final_estimates[0] == pytest.approx([0.5, 0.6], abs=0.01)  # the estimates are right
 
 
-def test_a_low_acceleration_limit_winds_up_the_adaptive_estimates_but_not_the_baseline():
-    # The speed limiter is in the base, so the controller's freeze-when-saturated never sees it: at
-    # 0.2 m/s^2 the robot needs ~5 s to reach the 0.93 m/s the law first asks for, the errors the law
-    # integrates into v_hat meanwhile are not parameter error, and v_hat runs away. Kanayama has no
-    # integrator to wind up and recovers once the base catches up (at 0.5 m/s^2).
-    rows = _rows('acceleration_limit', [0.2, 0.5], duration=30.0)
-    wound = rows[('adaptive', 0.2)]
-    assert wound['broken'] and abs(wound['v_hat_bias_m_s']) > 1.0
-    assert not rows[('kanayama', 0.5)]['broken']
+def test_a_controller_that_knows_the_base_limiter_holds_where_the_unaware_one_broke():
+    # The study's controller shapes with its base's limiter and hedges its estimates: at 0.5 m/s^2
+    # (the robot needs ~2 s to reach the 0.93 m/s the law first asks for; unaware, v_hat ran to
+    # -4.5e7 m/s here) the adaptive law converges with unbiased estimates.
+    rows = _rows('acceleration_limit', [0.5], duration=40.0)
+    held = rows[('adaptive', 0.5)]
+    assert not held['broken'], held['reason']
+    assert abs(held['v_hat_bias_m_s']) < 0.01 and abs(held['omega_hat_bias_rad_s']) < 0.01
+
+
+def test_a_limiter_the_controller_does_not_know_winds_the_estimates_up():
+    # The limiter only in the base, the estimates adapting on the raw errors: the errors the law
+    # integrates while the base accelerates are not parameter error, and v_hat runs away. The
+    # hedge alone, with the base's limiter unknown to the controller, cannot see it either.
+    plant = _BY_NAME['acceleration_limit'].apply(PlantConfig(), 0.25)
+    for anti_windup in ('off', 'hedge'):
+        res = simulate_batch(
+            BatchSpec(
+                np.full(1, 1.25),
+                np.full(1, 3.5),
+                np.array([[0.5, 0.4, 0.5]]),
+                np.full(1, 0.5),
+                np.full(1, 0.6),
+                duration_s=30.0,
+                plant=plant,
+                estimator=EstimatorConfig(anti_windup=anti_windup),
+            )
+        )
+        assert not (res.finite[0] and abs(res.final_estimates[0, 0] - 0.5) < 1.0), anti_windup
 
 
 def test_a_motor_lag_of_a_fifth_of_a_second_leaves_the_steady_state_alone():

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from unicycle_abc_ros.errors import ConfigError, UnicycleAbcError
-from unicycle_abc_ros.sim.scenario import Scenario, base_names, load_base, load_scenario, scenario_names
+from unicycle_abc_ros.sim.scenario import Scenario, base_names, load_scenario, on_base, scenario_names
 from unicycle_abc_ros.sim.tune import (
     LAW_GAINS,
     OBJECTIVES,
@@ -164,7 +164,7 @@ def build_problem(args: argparse.Namespace) -> tuple[TuneProblem, Scenario]:
     if args.duration is not None:
         scenario = dataclasses.replace(scenario, duration_s=args.duration)
     if args.base:
-        scenario = dataclasses.replace(scenario, plant=load_base(args.base), base=str(args.base))
+        scenario = on_base(scenario, args.base)
     ref = dict(scenario.reference)
     kind = ref.get('kind', 'circle')
     if kind not in ('circle', 'line') or scenario.initial_pose is not None:

@@ -9,14 +9,19 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from unicycle_abc_ros.core.kinematics import saturate
+from unicycle_abc_ros.core.kinematics import saturate, wheel_speeds
 from unicycle_abc_ros.core.laws import (
     LAW_NAMES,
+    NO_HEDGE,
     AdaptiveBacksteppingLaw,
     Estimates,
+    Hedge,
     KanayamaLaw,
     LawOutput,
+    hedge_rates,
+    safe_inverse,
 )
+from unicycle_abc_ros.core.limiter import CONTROLLER_LIMITER, SpeedLimits, limit_speed
 from unicycle_abc_ros.core.schema import check_ranges, group, param
 from unicycle_abc_ros.core.types import (
     EstimatorConfig,
@@ -32,7 +37,15 @@ from unicycle_abc_ros.errors import ConfigError
 
 _isfinite = math.isfinite
 
-__all__ = ['ControlStep', 'ControllerConfig', 'TrackingController', 'config_from_dict', 'config_to_dict', 'make_law']
+__all__ = [
+    'ControlStep',
+    'ControllerConfig',
+    'TrackingController',
+    'config_from_dict',
+    'config_to_dict',
+    'estimate_bounds',
+    'make_law',
+]
 
 
 @dataclass(frozen=True)
@@ -69,12 +82,38 @@ class ControllerConfig:
     estimator: EstimatorConfig = group(EstimatorConfig)
     limits: Limits = group(Limits)
     geometry: WheelGeometry = group(WheelGeometry, doc='TurtleBot3 Burger')
+    # The base's speed limiter, under the base profile's names: one profile configures both.
+    linear_limiter: SpeedLimits = group(
+        SpeedLimits, subs=CONTROLLER_LIMITER['linear'], doc="the base's, as in its profile; the command is shaped by it"
+    )
+    angular_limiter: SpeedLimits = group(SpeedLimits, subs=CONTROLLER_LIMITER['angular'])
 
     def __post_init__(self) -> None:
         if self.law not in LAW_NAMES:
             msg = f'law must be one of {", ".join(LAW_NAMES)}; got {self.law!r}'
             raise ConfigError(msg)
         check_ranges(self)
+
+
+def estimate_bounds(config: ControllerConfig) -> tuple[float, float, float, float]:
+    """``(v_lo, v_hi, omega_lo, omega_hi)``: the estimator's bounds within what the base can drive.
+
+    An estimate of the reference's speed beyond the base's top speed (the limiter's velocity
+    bounds, the clip's ``max_linear``, ``max_wheel * r``) or top turn rate (``max_angular``,
+    ``2 max_wheel r / b``) could never be driven, so it is never held: the defaults follow the
+    base, and infinite limits leave the estimator's own bounds. The initial estimates are clipped
+    into them too (a limit tightened at run time must not be refused for an ``v_hat0`` above it).
+    """
+    e, lim, g = config.estimator, config.limits, config.geometry
+    lin, ang = config.linear_limiter, config.angular_limiter
+    top_v = min(lim.max_linear, lim.max_wheel * g.wheel_radius)
+    top_w = min(lim.max_angular, 2.0 * lim.max_wheel * g.wheel_radius / g.wheel_separation)
+    return (
+        max(e.v_hat_min, lin.min_velocity, -top_v),
+        min(e.v_hat_max, lin.max_velocity, top_v),
+        max(e.omega_hat_min, ang.min_velocity, -top_w),
+        min(e.omega_hat_max, ang.max_velocity, top_w),
+    )
 
 
 def make_law(config: ControllerConfig) -> AdaptiveBacksteppingLaw | KanayamaLaw:
@@ -94,25 +133,36 @@ class ControlStep(NamedTuple):
     wheels: WheelSpeeds  # [rad/s], wheel speeds of ``command``
     law: LawOutput  # the law's raw output, before limits
     estimates: Estimates  # the estimates the law used in this step
-    scale: float  # saturation factor in [0, 1]
-    saturated: bool
+    scale: float  # the clip's factor in [0, 1]
+    saturated: bool  # a limit acted: the clip, or the speed limiter shaped the command
     adapted: bool  # whether the estimates were integrated in this step
 
 
 class TrackingController:
     """Runs one law at a fixed period with zero-order hold and owns its estimates.
 
-    Each :meth:`step` evaluates the law with the current estimates, limits the command by
-    one common factor (curvature preserved), then integrates the estimates by forward Euler
-    over ``dt``. Integration is skipped while the command is saturated (when
-    ``estimator.freeze_when_saturated``) or the output is not finite, and the estimates are
-    clipped to the estimator's bounds.
+    Each :meth:`step` evaluates the law with the current estimates, limits the command by one
+    common factor (curvature kept, ``limits``), shapes it with the base's speed limiter
+    (``linear_limiter``, ``angular_limiter``, against the commands :meth:`sent` noted), so that
+    the command published is what the base will do, then integrates the estimates by forward
+    Euler over ``dt``. While a limit keeps the command from the base, ``estimator.anti_windup``
+    decides what the estimates do (``hedge``: :func:`~unicycle_abc_ros.core.laws.hedge_rates`);
+    they are clipped to :func:`estimate_bounds`, and held when the output is not finite.
     """
 
     def __init__(self, config: ControllerConfig) -> None:
         self._config = config
         self._law = make_law(config)
-        self._estimates = Estimates(config.estimator.v_hat0, config.estimator.omega_hat0)
+        self._hedge = NO_HEDGE
+        self._sent = (_STILL, _STILL)  # the last two commands sent, newest first (the limiter's queue)
+        self._setup()
+        self.reset()
+
+    def _setup(self) -> None:
+        cfg = self._config
+        self._bounds = estimate_bounds(cfg)
+        self._shapes = cfg.linear_limiter.active or cfg.angular_limiter.active
+        self._hedges = cfg.estimator.anti_windup == 'hedge' and cfg.law != 'kanayama'
 
     @property
     def config(self) -> ControllerConfig:
@@ -123,6 +173,11 @@ class TrackingController:
         return self._estimates
 
     @property
+    def hedge(self) -> Hedge:
+        """The part of the errors the limits caused, taken out of the adaptation (zero if never limited)."""
+        return self._hedge
+
+    @property
     def needs_reference_twist(self) -> bool:
         """Only the baseline may read the reference's twist."""
         return self._config.law == 'kanayama'
@@ -130,43 +185,95 @@ class TrackingController:
     def reconfigure(self, config: ControllerConfig) -> None:
         """Swap in a validated config, keeping the current estimates (clipped to new bounds)."""
         law = make_law(config)
-        est = config.estimator
         v_hat, omega_hat = self._estimates
         self._config, self._law = config, law
-        self._estimates = Estimates(
-            min(max(v_hat, est.v_hat_min), est.v_hat_max),
-            min(max(omega_hat, est.omega_hat_min), est.omega_hat_max),
-        )
+        self._setup()
+        v_lo, v_hi, w_lo, w_hi = self._bounds
+        self._estimates = Estimates(min(max(v_hat, v_lo), v_hi), min(max(omega_hat, w_lo), w_hi))
+        if not self._hedges:
+            self._hedge = NO_HEDGE
 
     def reset(self) -> None:
-        """Return the estimates to their initial values."""
+        """Return the estimates to their initial values (the base's motion, :meth:`sent`, is kept)."""
         est = self._config.estimator
-        self._estimates = Estimates(est.v_hat0, est.omega_hat0)
+        v_lo, v_hi, w_lo, w_hi = self._bounds
+        self._estimates = Estimates(min(max(est.v_hat0, v_lo), v_hi), min(max(est.omega_hat0, w_lo), w_hi))
+        self._hedge = NO_HEDGE
 
-    def step(self, error: TrackingError, dt: float, reference: Twist2D | None = None) -> ControlStep:
-        """One control period of length ``dt`` [s]. Raises SingularityError for the unguarded law at w_bar = 0."""
+    def sent(self, command: Twist2D) -> None:
+        """Note the command published (a brake too): the speed limiter shapes against the last two."""
+        self._sent = (command, self._sent[0])
+
+    def shape(self, command: Twist2D, period: float) -> Twist2D:
+        """``command`` through the base's speed limiter, after the last two commands :meth:`sent`."""
+        if not self._shapes:
+            return command
+        (v0, w0), (v1, w1) = self._sent
+        cfg = self._config
+        return Twist2D(
+            limit_speed(command.v, v0, v1, period, cfg.linear_limiter),
+            limit_speed(command.omega, w0, w1, period, cfg.angular_limiter),
+        )
+
+    def brake(self, period: float) -> tuple[Twist2D, WheelSpeeds]:
+        """The command that stops the robot, as fast as the base's limits allow, and its wheel speeds."""
+        command = self.shape(_STILL, period)
+        if command == _STILL:
+            return _STILL, _STILL_WHEELS
+        return command, wheel_speeds(command, self._config.geometry)
+
+    def step(
+        self, error: TrackingError, dt: float, reference: Twist2D | None = None, period: float | None = None
+    ) -> ControlStep:
+        """One control period: ``dt`` [s] integrates the estimates, ``period`` [s] (default ``dt``) is the
+        speed limiter's update period. Raises SingularityError for the unguarded law at w_bar = 0."""
         if not dt > 0.0:
             msg = f'dt must be > 0, got {dt!r}'
             raise ConfigError(msg)
         cfg = self._config
         est = self._estimates
-        out = self._law.evaluate(error, est, reference)
+        hedge = self._hedge
+        out = self._law.evaluate(error, est, reference, hedge)
         v, omega = out.v, out.omega
         sat = saturate(Twist2D(v, omega), cfg.limits, cfg.geometry)
+        command, wheels, limited = sat.twist, sat.wheels, sat.saturated
+        if self._shapes:
+            command = self.shape(command, dt if period is None else period)
+            if command != sat.twist:
+                wheels, limited = wheel_speeds(command, cfg.geometry), True
         e = cfg.estimator
-        adapt = _isfinite(v) and _isfinite(omega) and not (sat.saturated and e.freeze_when_saturated)
+        adapt = _isfinite(v) and _isfinite(omega) and not (limited and e.anti_windup == 'freeze')
         if adapt:
             v_new = est.v_hat + dt * out.v_hat_dot
             w_new = est.omega_hat + dt * out.omega_hat_dot
             if _isfinite(v_new) and _isfinite(w_new):
                 # min(max(x, lo), hi) with the same comparisons and no builtin calls (every step runs it).
-                v_lo, v_hi, w_lo, w_hi = e.v_hat_min, e.v_hat_max, e.omega_hat_min, e.omega_hat_max
+                v_lo, v_hi, w_lo, w_hi = self._bounds
                 v_new = v_lo if v_lo > v_new else v_new
                 w_new = w_lo if w_lo > w_new else w_new
                 self._estimates = Estimates(v_hi if v_hi < v_new else v_new, w_hi if w_hi < w_new else w_new)
+                if self._hedges and (limited or hedge is not NO_HEDGE):
+                    self._hedge = self._hedged(error, est, out, v - command.v, omega - command.omega, dt)
             else:
                 adapt = False
-        return ControlStep(sat.twist, sat.wheels, out, est, sat.scale, sat.saturated, adapt)
+        return ControlStep(command, wheels, out, est, sat.scale, limited, adapt)
+
+    def _hedged(self, error: TrackingError, est: Estimates, out: LawOutput, d_v: float, d_w: float, dt: float) -> Hedge:
+        """The hedge one Euler step on, driven by the shortfall ``(d_v, d_w)``; NO_HEDGE once it has decayed."""
+        g = self._config.gains
+        th = error.theta_e
+        psi, dpsi = safe_inverse(out.w_bar, self._law.singularity_threshold)
+        h = self._hedge
+        rates = hedge_rates(
+            h, d_v, d_w, error.x_e, error.y_e, math.sin(th), math.cos(th), out.w_bar, est.v_hat, psi, dpsi, g.k1, g.k2
+        )
+        new = Hedge(*(x + dt * r for x, r in zip(h, rates)))
+        # Below a femtometre it is gone: the law is the paper's again, bit for bit.
+        return NO_HEDGE if d_v == 0.0 and d_w == 0.0 and max(map(abs, new)) < 1e-15 else new
+
+
+_STILL = Twist2D(0.0, 0.0)
+_STILL_WHEELS = WheelSpeeds(0.0, 0.0)
 
 
 def config_to_dict(config: ControllerConfig) -> dict:
@@ -186,8 +293,8 @@ def config_to_dict(config: ControllerConfig) -> dict:
 def config_from_dict(data: dict) -> ControllerConfig:
     """Inverse of :func:`config_to_dict`; raises ConfigError on unknown or invalid fields."""
 
-    def num(v):
-        return float(v) if isinstance(v, str) else v
+    def num(v):  # config_to_dict's 'inf' and '-inf'; other strings (anti_windup) are values
+        return float(v) if isinstance(v, str) and v.lstrip('+-') in ('inf', 'infinity') else v
 
     sub = {
         'gains': Gains,
@@ -195,8 +302,16 @@ def config_from_dict(data: dict) -> ControllerConfig:
         'estimator': EstimatorConfig,
         'limits': Limits,
         'geometry': WheelGeometry,
+        'linear_limiter': SpeedLimits,
+        'angular_limiter': SpeedLimits,
     }
     kwargs = {}
+    est = data.get('estimator')
+    if isinstance(est, dict) and 'freeze_when_saturated' in est:
+        # Recorded before anti_windup: that controller froze while saturated, or adapted on.
+        est = {k: v for k, v in est.items() if k != 'freeze_when_saturated'}
+        est.setdefault('anti_windup', 'freeze' if data['estimator']['freeze_when_saturated'] else 'off')
+        data = {**data, 'estimator': est}
     try:
         for key, val in data.items():
             if key in sub:

@@ -19,8 +19,12 @@ __all__ = [
     'AdaptiveBacksteppingLaw',
     'Estimates',
     'KanayamaLaw',
+    'NO_HEDGE',
+    'Hedge',
     'LawOutput',
     'adaptive_terms',
+    'dphi_dtheta',
+    'hedge_rates',
     'kanayama_terms',
     'safe_inverse',
 ]
@@ -31,6 +35,17 @@ class Estimates(NamedTuple):
 
     v_hat: float  # [m/s], estimate of v_r
     omega_hat: float  # [rad/s], estimate of omega_r
+
+
+class Hedge(NamedTuple):
+    """The part of the errors that the limits caused (:func:`hedge_rates`); zero while nothing limits."""
+
+    theta: float = 0.0  # [rad], chi: of theta_e
+    y: float = 0.0  # [m], eta: of y_e
+    z: float = 0.0  # [m], xi: of z = x_e - phi
+
+
+NO_HEDGE = Hedge()
 
 
 class LawOutput(NamedTuple):
@@ -163,8 +178,11 @@ class AdaptiveBacksteppingLaw:
         self.variant = variant
         self._printed = variant == 'paper_printed'
 
-    def evaluate(self, error: TrackingError, est: Estimates, reference: Twist2D | None = None) -> LawOutput:
-        """Evaluate the law. ``reference`` is accepted for a common signature and never read."""
+    def evaluate(
+        self, error: TrackingError, est: Estimates, reference: Twist2D | None = None, hedge: Hedge = NO_HEDGE
+    ) -> LawOutput:
+        """Evaluate the law. ``reference`` is accepted for a common signature and never read; the
+        estimate rates adapt on the errors less ``hedge`` (:func:`hedge_rates`)."""
         theta_e = error.theta_e
         w = self.gains.k1 * theta_e + est.omega_hat
         psi, dpsi = safe_inverse(w, self.singularity_threshold)
@@ -181,6 +199,7 @@ class AdaptiveBacksteppingLaw:
                 dpsi,
                 self.gains,
                 printed=self._printed,
+                hedge=hedge,
             )
         )
 
@@ -212,20 +231,23 @@ def adaptive_terms(
     gains: GainsLike,
     *,
     printed: bool = False,
+    hedge: Any = NO_HEDGE,
 ) -> tuple[Any, ...]:
     """The arithmetic of Eqs. 6, 7, 10-12, for floats or numpy arrays alike.
 
     The caller supplies ``s = sin(theta_e)``, ``c = cos(theta_e)`` and ``psi, dpsi`` (the
     inverse of w_bar and its slope), so that one formula serves the scalar law (``math``)
-    and the batched simulator (numpy). Returns the fields of :class:`LawOutput` in order.
+    and the batched simulator (numpy). ``hedge`` (a :class:`Hedge` of floats or arrays) is taken
+    from the errors in the adaptation laws only (zero: Eqs. 7 and 11 bit for bit). Returns the
+    fields of :class:`LawOutput` in order.
     """
     k1 = gains.k1
     w = k1 * theta_e + omega_hat  # Eq. 6: u2 = w_bar
-    omega_hat_dot = gains.gamma_omega * theta_e  # Eq. 7
+    omega_hat_dot = gains.gamma_omega * (theta_e - hedge.theta)  # Eq. 7
     phi = w * y_e + psi * v_hat * s  # Eq. 12
     z = x_e - phi
-    v_hat_dot = gains.gamma_v * (s * y_e - z * (w * s - c))  # Eq. 11
-    dphi_dtheta = k1 * y_e + psi * v_hat * c + k1 * dpsi * v_hat * s
+    v_hat_dot = gains.gamma_v * (s * (y_e - hedge.y) - (z - hedge.z) * (w * s - c))  # Eq. 11
+    dphi_dth = dphi_dtheta(y_e, s, c, v_hat, psi, dpsi, k1)
     dphi_dvhat = psi * s
     dphi_domega = y_e + dpsi * v_hat * s
     if printed:
@@ -233,9 +255,60 @@ def adaptive_terms(
         rate_terms = dphi_dvhat * v_hat + dphi_domega * omega_hat
     else:
         rate_terms = dphi_dvhat * v_hat_dot + dphi_domega * omega_hat_dot
-    u1 = v_hat * c - v_hat * w * s + w * w * x_e - dphi_dtheta * (omega_hat - w) - rate_terms + gains.k2 * z  # Eq. 10
+    u1 = v_hat * c - v_hat * w * s + w * w * x_e - dphi_dth * (omega_hat - w) - rate_terms + gains.k2 * z  # Eq. 10
     lyap = 0.5 * (theta_e * theta_e + y_e * y_e + z * z)
     return u1, w, v_hat_dot, omega_hat_dot, z, w, phi, lyap
+
+
+def dphi_dtheta(y_e: Any, s: Any, c: Any, v_hat: Any, psi: Any, dpsi: Any, k1: Any) -> Any:
+    """``dphi/dtheta_e`` of Eq. 12 (through ``w_bar = k1 theta_e + omega_hat`` too), floats or arrays."""
+    return k1 * y_e + psi * v_hat * c + k1 * dpsi * v_hat * s
+
+
+def hedge_rates(
+    hedge: Any,
+    shortfall_v: Any,
+    shortfall_omega: Any,
+    x_e: Any,
+    y_e: Any,
+    s: Any,
+    c: Any,
+    w: Any,
+    v_hat: Any,
+    psi: Any,
+    dpsi: Any,
+    k1: Any,
+    k2: Any,
+) -> tuple[Any, Any, Any]:
+    r"""The rates of :class:`Hedge`: the errors that the limits alone cause, for floats or arrays.
+
+    The base drives ``(u1 - d1, u2 - d2)``, where ``d = (d1, d2)`` is the shortfall that the clip and
+    the speed limiter took off the law's command (known: the controller shapes its own command).
+    Along Eq. 3 the shortfall adds ``+d2`` to ``theta_e'``, ``+d2 x_e`` to ``y_e'`` and
+    ``d1 - d2 (y_e + w_bar x_e + dphi/dtheta_e)`` to ``z'`` (``s, c`` = sin, cos theta_e, ``w`` = w_bar,
+    ``psi, dpsi`` as in :func:`adaptive_terms`). The hedge is the linear filter that
+    the shortfall drives through the paper's own closed loop,
+
+    .. math::
+        \dot\chi = -k_1\chi + d_2, \quad
+        \dot\eta = -\bar w^2\eta - \bar w\xi + d_2 x_e, \quad
+        \dot\xi = -k_2\xi + \bar w\eta + d_1 - d_2(y_e + \bar w x_e + \partial\phi/\partial\theta_e),
+
+    so the hedged errors ``theta_e - chi``, ``y_e - eta``, ``z - xi`` obey the unlimited closed
+    loop exactly, whatever ``d``. Adapting on them (Eqs. 7, 11 with the hedged errors) keeps
+    ``V = (theta_bar^2 + y_bar^2 + z_bar^2 + omega_tilde^2/gamma_omega + v_tilde^2/gamma_v)/2``
+    decreasing as the paper proves for the unlimited law: no estimate integrates an error that a
+    limit caused. (This is command-filtered backstepping's compensating signal: Farrell,
+    Polycarpou, Sharma & Dong, IEEE TAC 54(6), 2009.) With ``d = 0`` the hedge decays to zero,
+    so once the limits let go the true errors follow the hedged ones to zero.
+    """
+    chi, eta, xi = hedge
+    coupling = y_e + w * x_e + dphi_dtheta(y_e, s, c, v_hat, psi, dpsi, k1)
+    return (
+        -k1 * chi + shortfall_omega,
+        -w * w * eta - w * xi + shortfall_omega * x_e,
+        -k2 * xi + w * eta + shortfall_v - shortfall_omega * coupling,
+    )
 
 
 def kanayama_terms(
@@ -261,8 +334,10 @@ class KanayamaLaw:
     def __init__(self, gains: KanayamaGains) -> None:
         self.gains = gains
 
-    def evaluate(self, error: TrackingError, est: Estimates, reference: Twist2D | None = None) -> LawOutput:
-        """Evaluate the law; ``reference`` (the true v_r, omega_r) is required."""
+    def evaluate(
+        self, error: TrackingError, est: Estimates, reference: Twist2D | None = None, hedge: Hedge = NO_HEDGE
+    ) -> LawOutput:
+        """Evaluate the law; ``reference`` (the true v_r, omega_r) is required; it has no estimates to hedge."""
         if reference is None:
             msg = 'the Kanayama law needs the reference twist (v_r, omega_r)'
             raise ConfigError(msg)

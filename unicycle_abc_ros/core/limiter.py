@@ -41,7 +41,15 @@ import numpy as np
 
 from unicycle_abc_ros.core.schema import check_ranges, param
 
-__all__ = ['SpeedLimits', 'limit_acceleration', 'limit_jerk', 'limit_speed', 'limit_velocity']
+__all__ = [
+    'CONTROLLER_LIMITER',
+    'PLANT_LIMITER',
+    'SpeedLimits',
+    'limit_acceleration',
+    'limit_jerk',
+    'limit_speed',
+    'limit_velocity',
+]
 
 
 _EFFECT = {
@@ -52,7 +60,8 @@ _EFFECT = {
 
 
 def _limit(side: str, kind: str, unit: str, rule: str) -> Any:
-    """One bound of one axis; ``{u}`` (m or rad) and ``{what}`` (v or omega) are the axis's."""
+    """One bound of one axis; ``{u}`` (m or rad) and ``{what}`` (v or omega) are the axis's, ``{wrong}``
+    what a wrong value does where the group is used (the simulated base, the controller)."""
     upper = side == 'max'
     closed = kind == 'velocity'  # a velocity bound may be 0 (the base stands still), the others not
     return param(
@@ -62,9 +71,23 @@ def _limit(side: str, kind: str, unit: str, rule: str) -> Any:
         note=rule,
         doc=f"{side.capitalize()} {kind} of {{what}} [{{unit}}] in the base's speed limiter, applied to {{what}} "
         f'alone (the curvature changes when only one axis is limited); {"" if upper else "-"}.inf = no limit. '
-        f'Set: {_EFFECT[kind]}. Wrong: the simulated base is more or less agile than the real one.',
+        f'Set: {_EFFECT[kind]}. Wrong: {{wrong}}.',
     )
 
+
+#: The ``subs`` of a SpeedLimits group, per axis, in the plant and in the controller.
+PLANT_LIMITER = {
+    axis: {'u': u, 'what': what, 'wrong': 'the simulated base is more or less agile than the real one'}
+    for axis, u, what in (('linear', 'm', 'v'), ('angular', 'rad', 'omega'))
+}
+CONTROLLER_LIMITER = {
+    axis: {
+        'u': u,
+        'what': what,
+        'wrong': "the command published is not what the base does; set it to the base's own (its profile)",
+    }
+    for axis, u, what in (('linear', 'm', 'v'), ('angular', 'rad', 'omega'))
+}
 
 _STAND = 'min_velocity <= 0 <= max_velocity: the base can stand still'
 _START = 'min_acceleration < 0 < max_acceleration: the base can start and stop'

@@ -31,7 +31,7 @@ from unicycle_abc_ros.core.timing import (
     predict,
     step_dt,
 )
-from unicycle_abc_ros.core.types import TrackingError, Twist2D
+from unicycle_abc_ros.core.types import TrackingError, Twist2D, WheelSpeeds
 from unicycle_abc_ros.errors import SingularityError
 
 __all__ = [
@@ -166,7 +166,7 @@ def track(
     error = tracking_error(pred.robot, pred.reference)
     dt = step_dt(timing, previous_odom_ns, odom.stamp_ns)
     try:
-        step = controller.step(error, dt, reference.twist if told else None)
+        step = controller.step(error, dt, reference.twist if told else None, timing.step_s)
     except SingularityError as exc:
         return Tracked(error, pred, dt, None, str(exc))
     return Tracked(error, pred, dt, step)
@@ -197,3 +197,8 @@ class ControlLoop:
     def sent(self, t_ns: int, command: Twist2D, tracking: bool) -> None:
         """Note the command published at ``t_ns``; ``tracking`` is false for a brake."""
         self.timing.sent(t_ns, command, tracking)
+        self.controller.sent(command)
+
+    def brake(self) -> tuple[Twist2D, WheelSpeeds]:
+        """The braking command of a step: to rest within the base's limits (zero on a base without)."""
+        return self.controller.brake(self.timing.config.step_s)

@@ -13,6 +13,7 @@ from unicycle_abc_ros.core.schema import check_ranges, param
 from unicycle_abc_ros.errors import ConfigError
 
 __all__ = [
+    'ANTI_WINDUP',
     'EstimatorConfig',
     'Gains',
     'KanayamaGains',
@@ -126,13 +127,20 @@ class KanayamaGains:
         check_ranges(self)
 
 
+#: :attr:`EstimatorConfig.anti_windup`'s choices.
+ANTI_WINDUP = ('hedge', 'freeze', 'off')
+
+
 @dataclass(frozen=True)
 class EstimatorConfig:
     """Initial values and optional box bounds of the estimates of v_r and omega_r.
 
-    ``freeze_when_saturated``: while the commanded twist is scaled down by the limits, the
-    plant is not driven by the law's u, so the Lyapunov-derived updates lose their meaning
-    and would wind up. They are held instead (see README, "Saturation and adaptation").
+    ``anti_windup``: what the estimates do while a limit (the velocity and wheel clip, the speed
+    limiter's acceleration and jerk) keeps the law's command from the base. ``hedge`` (default)
+    adapts on the errors with the shortfall's own effect taken out, so the Lyapunov argument holds
+    whatever the limits (:func:`~unicycle_abc_ros.core.laws.hedge_rates`); ``freeze`` holds them
+    while any limit acts; ``off`` lets them wind up, for comparison (see README, "Saturation and
+    adaptation").
     """
 
     v_hat0: float = param(
@@ -174,14 +182,19 @@ class EstimatorConfig:
         range='[-inf, inf]',
         doc='Upper bound of omega_hat [rad/s]; .inf = unbounded. Below the true omega_r: no convergence.',
     )
-    freeze_when_saturated: bool = param(
-        True,
-        doc='Hold the estimates while the command is scaled down by the limits. false: the estimates wind up '
-        'while the base cannot follow, and overshoot when it can again.',
+    anti_windup: str = param(
+        'hedge',
+        choices=ANTI_WINDUP,
+        doc='What the estimates do while a limit (velocity, wheel, acceleration, jerk) keeps the command from the '
+        'base. hedge: adapt on the errors minus what the shortfall itself caused (exact Lyapunov decrease at any '
+        'limit). freeze: hold the estimates while any limit acts (no learning while limited). off: adapt on the raw '
+        'errors; the estimates wind up under limits, for comparison only.',
     )
 
     def __post_init__(self) -> None:
         check_ranges(self)
+        aw = self.anti_windup
+        _require(aw in ANTI_WINDUP, f'anti_windup must be one of {", ".join(ANTI_WINDUP)}; got {aw!r}')
         for lo, hi, init in (
             ('v_hat_min', 'v_hat_max', 'v_hat0'),
             ('omega_hat_min', 'omega_hat_max', 'omega_hat0'),
@@ -200,7 +213,7 @@ class Limits:
         unit='m/s',
         range='(0, inf]',
         doc='Body speed limit |v| [m/s]; .inf = unlimited. Too high: the command exceeds what the base can do and '
-        'the base clips it, which bends the path. Too low: tracking lags and, while saturated, adaptation freezes.',
+        'the base clips it, which bends the path. Too low: tracking lags (the estimates do not wind up: estimator.anti_windup).',
     )
     max_angular: float = param(
         math.inf,

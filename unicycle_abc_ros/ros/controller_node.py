@@ -350,7 +350,8 @@ class ControllerNode(Node):
     def _brake(
         self, t_ns: int, reasons: list[str], error: TrackingError | None = None, pred: Prediction | None = None
     ) -> None:
-        """Publish zero; ``error`` is given when the inputs were fresh and the law itself failed."""
+        """Brake (zero, or to rest within the base's limits); ``error`` is given when the inputs were fresh
+        and the law itself failed."""
         self._counters.braking += 1
         odom, reference = self._timing.last(TOPIC_ODOM), self._timing.last(TOPIC_REFERENCE)
         never = odom is None or reference is None
@@ -369,7 +370,8 @@ class ControllerNode(Node):
         elif not never:  # stale: show the last error the inputs describe, as they are
             e = tracking_error(odom.pose, reference.pose)
             state = state._replace(x_e=e.x_e, y_e=e.y_e, theta_e=e.theta_e)
-        self._publish(t_ns, _ZERO, _ZERO_WHEELS, state, tracking=False)
+        # To rest as fast as the base's limiter allows: zero on a base without one.
+        self._publish(t_ns, *self._loop.brake(), state, tracking=False)
 
     def _on_watchdog(self) -> None:
         """Wall clock: publish zero when control steps stopped (the node clock stalled) after they had run."""
@@ -403,7 +405,7 @@ class ControllerNode(Node):
 
     def _publish(self, t_ns: int, cmd: Twist2D, wheels: WheelSpeeds, state: ControllerState, tracking: bool) -> None:
         """Publish one step, stamped ``t_ns``, and note the command for the odometry prediction."""
-        self._timing.sent(t_ns, cmd, tracking)
+        self._loop.sent(t_ns, cmd, tracking)
         stamp = ns_to_time_msg(t_ns)
         if self._stamped:
             self._cmd_pub.publish(twist_stamped_msg(cmd, stamp, CHILD_FRAME))

@@ -178,7 +178,7 @@ def demo_scenario(args: argparse.Namespace):
     import dataclasses
 
     from unicycle_abc_ros.paths import config_dir
-    from unicycle_abc_ros.sim.scenario import load_base, load_scenario
+    from unicycle_abc_ros.sim.scenario import load_scenario, on_base
 
     name = args.scenario
     if name is None:
@@ -186,7 +186,7 @@ def demo_scenario(args: argparse.Namespace):
         name = own if own and (config_dir() / f'scenario_{own}.yaml').is_file() else 'paper'
     scenario = load_scenario(name)
     if args.base:
-        scenario = dataclasses.replace(scenario, plant=load_base(args.base), base=args.base)
+        scenario = on_base(scenario, args.base)
     if args.law:
         scenario = dataclasses.replace(scenario, controller=dataclasses.replace(scenario.controller, law=args.law))
     return scenario

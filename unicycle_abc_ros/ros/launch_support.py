@@ -11,6 +11,7 @@ test everything but the launch files' few lines of wiring.
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -96,23 +97,32 @@ def sim_nodes(
 
 
 def base_controller_parameters(base: str) -> dict[str, float]:
-    """The controller's ``limits.*`` and ``geometry.*`` for base profile ``base`` (``config/base_<name>.yaml``).
+    """The controller's ``limits.*``, ``geometry.*`` and speed limiter for base profile ``base`` (``config/base_<name>.yaml``).
 
     Limits are what ``tune --base`` uses: the base's hard limits and speed limiter, so that the
     controller scales its command with one factor (keeping the curvature) before the base clips v
     and omega separately.
     """
+    from unicycle_abc_ros.core.limiter import SpeedLimits
     from unicycle_abc_ros.sim.scenario import load_base
     from unicycle_abc_ros.sim.tune import effort_limits_of_base
 
     plant = load_base(base)
     limits = effort_limits_of_base(plant)
+    # The speed limiter under the profile's own names: the controller shapes its command with it.
+    limiter = {
+        f'{axis}.{f}': float(getattr(getattr(plant, axis), f))
+        for axis in ('linear_limiter', 'angular_limiter')
+        for f in SpeedLimits.__dataclass_fields__
+        if math.isfinite(getattr(getattr(plant, axis), f))
+    }
     return {
         'geometry.wheel_radius': float(plant.geometry.wheel_radius),
         'geometry.wheel_separation': float(plant.geometry.wheel_separation),
         'limits.max_linear': float(limits.max_linear),
         'limits.max_angular': float(limits.max_angular),
         'limits.max_wheel': float(limits.max_wheel),
+        **limiter,
     }
 
 

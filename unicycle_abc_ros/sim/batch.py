@@ -42,7 +42,8 @@ import numpy as np
 
 from unicycle_abc_ros.core.geometry import robot_pose_from_error, tracking_error, wrap_angle
 from unicycle_abc_ros.core.kinematics import integrate_unicycle, saturate
-from unicycle_abc_ros.core.laws import adaptive_terms, kanayama_terms, safe_inverse
+from unicycle_abc_ros.core.laws import Hedge, adaptive_terms, hedge_rates, kanayama_terms, safe_inverse
+from unicycle_abc_ros.core.limiter import limit_speed
 from unicycle_abc_ros.core.types import Pose2D, TrackingError, Twist2D
 from unicycle_abc_ros.sim.batch_plant import BatchPlant
 from unicycle_abc_ros.sim.batch_spec import (  # what a batch is, re-exported
@@ -81,7 +82,14 @@ def simulate_batch(
     eps = np.zeros(n) if spec.law == 'adaptive_unguarded' else gains['singularity_threshold']
     printed = spec.law == 'paper_printed'
     est = spec.estimator
-    bounded = not all(math.isinf(b) for b in (est.v_hat_min, est.v_hat_max, est.omega_hat_min, est.omega_hat_max))
+    v_lo, v_hi, w_lo, w_hi = bounds = spec.estimate_bounds()
+    bounded = not all(np.isinf(b).all() for b in bounds)
+    lin, ang, shapes = spec.controller_limiters()
+    hedges = est.anti_windup == 'hedge' and spec.law != 'kanayama'
+    freezes = est.anti_windup == 'freeze'
+    sent = np.zeros((2, 2, n))  # the controller's last two commands sent: [newest, before][v, omega]
+    hedge = Hedge(np.zeros(n), np.zeros(n), np.zeros(n))
+    hedging = False  # whether any robot's hedge is not zero (core.controller: NO_HEDGE)
     g = _ArrayGains(k1, k2, gains['gamma_omega'], gains['gamma_v'])
     kx, ky, ktheta = gains['kx'], gains['ky'], gains['ktheta']
     timing = spec.timing()
@@ -95,8 +103,8 @@ def simulate_batch(
     plant = BatchPlant(spec.plant if isinstance(spec.plant, PlantConfig) else list(spec.plant), n, start)
     exact = fast_path and all(map(is_exact_base, plant.configs)) and stamps_fall_on_ticks(spec.rate_hz, steps)
     reference_at = _reference_table(spec.v_r, spec.omega_r, steps, dt)
-    v_hat = np.full(n, est.v_hat0)
-    omega_hat = np.full(n, est.omega_hat0)
+    v_hat = np.clip(np.full(n, est.v_hat0), v_lo, v_hi)  # as TrackingController.reset
+    omega_hat = np.clip(np.full(n, est.omega_hat0), w_lo, w_hi)
     # Dead reckoning of the sent commands (see the module docstring): ring[k % H] = D_k.
     ring_len = int(math.ceil(timing.max_age_s * spec.rate_hz)) + 2
     ring = np.zeros((ring_len, 3, n))
@@ -148,8 +156,9 @@ def simulate_batch(
                 w = k1 * eth + omega_hat
                 psi, dpsi = safe_inverse(w, eps)
                 u1, u2, vdot, wdot, *_ = adaptive_terms(
-                    ex, ey, eth, v_hat, omega_hat, se, ce, psi, dpsi, g, printed=printed
+                    ex, ey, eth, v_hat, omega_hat, se, ce, psi, dpsi, g, printed=printed, hedge=hedge
                 )
+            raw = u1, u2
             # A bad command (not finite) or a stale input: brake; then the controller's saturation.
             bad = ~(np.isfinite(u1) & np.isfinite(u2))
             if not exact:
@@ -160,22 +169,38 @@ def simulate_batch(
                 u1 = np.where(stop, 0.0, u1)
                 u2 = np.where(stop, 0.0, u2)
             held = stop  # no adaptation: a bad command, or a stale input
+            limited = False
             if clips:  # without a finite limit every factor is 1
                 sat = saturate(Twist2D(u1, u2), lim, geo)
                 u1, u2 = sat.twist
-                if est.freeze_when_saturated:
-                    held = stop | sat.saturated
+                limited = sat.saturated
+            if shapes:  # the base's speed limiter, against the commands sent (core.TrackingController.shape)
+                v_s = limit_speed(u1, sent[0, 0], sent[1, 0], dt, lin)
+                w_s = limit_speed(u2, sent[0, 1], sent[1, 1], dt, ang)
+                limited = limited | (v_s != u1) | (w_s != u2)
+                u1, u2 = v_s, w_s
+                sent[1], sent[0] = sent[0], (u1, u2)
+            if freezes:
+                held = stop | limited
             if k == last_k:
                 est_at_window = np.column_stack([v_hat, omega_hat])
             if spec.law != 'kanayama':
+                if hedges and (hedging or np.any(limited)):
+                    d_v, d_w = raw[0] - u1, raw[1] - u2
+                    rates = hedge_rates(hedge, d_v, d_w, ex, ey, se, ce, w, v_hat, psi, dpsi, k1, k2)
+                    new = [h + dt * r for h, r in zip(hedge, rates)]
+                    # As the scalar controller: held robots keep theirs, a decayed one is zero again.
+                    gone = (d_v == 0.0) & (d_w == 0.0) & (np.max(np.abs(new), axis=0) < 1e-15)
+                    hedge = Hedge(*(np.where(held, h, np.where(gone, 0.0, x)) for h, x in zip(hedge, new)))
+                    hedging = bool(np.any(np.column_stack(hedge)))
                 v_prev, w_prev = v_hat, omega_hat
                 v_hat, omega_hat = v_hat + dt * vdot, omega_hat + dt * wdot
                 if held.any():
                     v_hat = np.where(held, v_prev, v_hat)
                     omega_hat = np.where(held, w_prev, omega_hat)
                 if bounded:  # np.clip to (-inf, inf) is the identity
-                    v_hat = np.clip(v_hat, est.v_hat_min, est.v_hat_max)
-                    omega_hat = np.clip(omega_hat, est.omega_hat_min, est.omega_hat_max)
+                    v_hat = np.clip(v_hat, v_lo, v_hi)
+                    omega_hat = np.clip(omega_hat, w_lo, w_hi)
             if not exact:
                 braked += stale
             if k >= settle_k:

@@ -9,11 +9,14 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
+from unicycle_abc_ros.core.controller import ControllerConfig, estimate_bounds
 from unicycle_abc_ros.core.laws import LAW_NAMES
+from unicycle_abc_ros.core.limiter import SpeedLimits
 from unicycle_abc_ros.core.timing import TimingConfig
 from unicycle_abc_ros.core.types import EstimatorConfig, KanayamaGains, Limits, WheelGeometry
 from unicycle_abc_ros.errors import ConfigError
@@ -65,6 +68,9 @@ class BatchSpec:
     kanayama: KanayamaGains = field(default_factory=KanayamaGains)
     limits: Limits = field(default_factory=Limits)
     geometry: WheelGeometry = field(default_factory=WheelGeometry)
+    # The controller's speed limiter (ControllerConfig's): one for all robots, or one per robot.
+    linear_limiter: SpeedLimits | Sequence[SpeedLimits] = field(default_factory=SpeedLimits)
+    angular_limiter: SpeedLimits | Sequence[SpeedLimits] = field(default_factory=SpeedLimits)
     kx: float | np.ndarray | None = None  # [1/s], per-robot Kanayama gains; None: kanayama.kx
     ky: float | np.ndarray | None = None  # [1/m^2]
     ktheta: float | np.ndarray | None = None  # [1/m]
@@ -97,6 +103,47 @@ class BatchSpec:
     @property
     def n(self) -> int:
         return len(self.k1)
+
+    def _limiters(self, which: str) -> list[SpeedLimits]:
+        value = getattr(self, which)
+        limiters = [value] * self.n if isinstance(value, SpeedLimits) else list(value)
+        if len(limiters) != self.n or not all(isinstance(x, SpeedLimits) for x in limiters):
+            msg = f'{which} must be one SpeedLimits or N = {self.n} of them'
+            raise ConfigError(msg)
+        return limiters
+
+    def controller_limiters(self) -> tuple[Any, Any, bool]:
+        """``(linear, angular, active)``: each bound of the controller's limiter as an (N,) array
+        (what :func:`~unicycle_abc_ros.core.limiter.limit_speed` takes), and whether any is finite."""
+        axes = []
+        for which in ('linear_limiter', 'angular_limiter'):
+            limiters = self._limiters(which)
+            axes.append(
+                SimpleNamespace(
+                    **{f: np.array([getattr(x, f) for x in limiters]) for f in SpeedLimits.__dataclass_fields__}
+                )
+            )
+        active = any(x.active for which in ('linear_limiter', 'angular_limiter') for x in self._limiters(which))
+        return axes[0], axes[1], active
+
+    def estimate_bounds(self) -> tuple[Any, Any, Any, Any]:
+        """:func:`~unicycle_abc_ros.core.controller.estimate_bounds` per robot (floats where the
+        controller's limiter is shared)."""
+        cache: dict[tuple[SpeedLimits, SpeedLimits], tuple[float, float, float, float]] = {}
+        for pair in zip(self._limiters('linear_limiter'), self._limiters('angular_limiter')):
+            if pair not in cache:
+                config = ControllerConfig(
+                    estimator=self.estimator,
+                    limits=self.limits,
+                    geometry=self.geometry,
+                    linear_limiter=pair[0],
+                    angular_limiter=pair[1],
+                )
+                cache[pair] = estimate_bounds(config)
+        if len(cache) == 1:
+            return next(iter(cache.values()))
+        rows = [cache[pair] for pair in zip(self._limiters('linear_limiter'), self._limiters('angular_limiter'))]
+        return tuple(np.array(rows).T)
 
     def timing(self) -> TimingConfig:
         """The controller's timing settings, as the node's timing model takes them."""
@@ -238,6 +285,8 @@ def scenario_batch(
         kanayama=cfg.kanayama,
         limits=cfg.limits,
         geometry=cfg.geometry,
+        linear_limiter=cfg.linear_limiter,
+        angular_limiter=cfg.angular_limiter,
         plant=scenario.plant,
         latency_compensation=t.latency_compensation,
         max_prediction_s=t.max_prediction_s,

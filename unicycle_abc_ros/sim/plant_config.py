@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from unicycle_abc_ros.core.limiter import SpeedLimits
+from unicycle_abc_ros.core.limiter import PLANT_LIMITER, SpeedLimits
 from unicycle_abc_ros.core.schema import check_ranges, group, param, part
 from unicycle_abc_ros.core.types import Limits, Pose2D, WheelGeometry
 from unicycle_abc_ros.errors import ConfigError
@@ -147,8 +147,8 @@ class PlantConfig:
         range='[0, 2147483647]',
         doc='Seed of the noise generator; the same seed gives the same noise sequence.',
     )
-    linear_limiter: SpeedLimits = group(SpeedLimits, subs={'u': 'm', 'what': 'v'})
-    angular_limiter: SpeedLimits = group(SpeedLimits, subs={'u': 'rad', 'what': 'omega'})
+    linear_limiter: SpeedLimits = group(SpeedLimits, subs=PLANT_LIMITER['linear'])
+    angular_limiter: SpeedLimits = group(SpeedLimits, subs=PLANT_LIMITER['angular'])
     motor_time_constant: float = param(
         0.0,
         unit='s',

@@ -86,6 +86,12 @@ def _acceleration(p: PlantConfig, m: float) -> PlantConfig:
     return dataclasses.replace(p, linear_limiter=lim, angular_limiter=lim)
 
 
+def _jerk(p: PlantConfig, m: float) -> PlantConfig:
+    # Jerk alone, the same figure for v [m/s^3] and omega [rad/s^3].
+    lim = SpeedLimits(max_jerk=m, min_jerk=-m)
+    return dataclasses.replace(p, linear_limiter=lim, angular_limiter=lim)
+
+
 def _motor_tau(p: PlantConfig, m: float) -> PlantConfig:
     return dataclasses.replace(p, motor_time_constant=m)
 
@@ -126,6 +132,8 @@ EFFECTS = (
            worse='down', log_x=True),
     Effect('acceleration_limit', 'acceleration limit (m/s^2 and rad/s^2)', 'm/s^2', 1.0,
            (0.1, 0.2, 0.5, 1.0, 2.0, 5.0), _acceleration, worse='down', log_x=True),
+    Effect('jerk_limit', 'jerk limit (m/s^3 and rad/s^3)', 'm/s^3', 1.0,
+           (1.0, 5.0, 20.0, 50.0, 100.0, 200.0, 500.0), _jerk, worse='down', log_x=True),
     Effect('motor_tau', 'motor time constant', 'ms', 1e3, (0.0, 0.05, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0, 1.5),
            _motor_tau),
     Effect('radius_error', 'wheel radius error (both wheels)', '%', 100.0,
@@ -143,7 +151,7 @@ ROBUSTNESS_COLUMNS = (
     'effect', 'magnitude', 'unit_si', 'law', 'stage', 'starts', 'steady_rms_true_m', 'iae_true_m_s',
     'peak_wheel_rad_s', 'v_hat_bias_m_s', 'omega_hat_bias_rad_s', 'estimate_drift', 'braked_s', 'broken', 'reason',
 )  # fmt: skip
-_SI_UNIT = {'mm': 'm', 'mrad': 'rad', 'ms': 's', 'Hz': 'Hz', 'm/s^2': 'm/s^2', '%': '1'}
+_SI_UNIT = {'mm': 'm', 'mrad': 'rad', 'ms': 's', 'Hz': 'Hz', 'm/s^2': 'm/s^2', 'm/s^3': 'm/s^3', '%': '1'}
 
 
 @dataclass(frozen=True)
@@ -211,6 +219,9 @@ def _run_jobs(jobs: Sequence[_Job], law: str, starts: np.ndarray, duration_s: fl
             law=law,
             duration_s=duration_s,
             plant=plants,
+            # The controller knows its base's limiter (as a scenario's controller inherits its base's).
+            linear_limiter=[p.linear_limiter for p in plants],
+            angular_limiter=[p.angular_limiter for p in plants],
             latency_compensation=comp,
         )
         base = bar.done

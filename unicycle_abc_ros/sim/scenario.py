@@ -30,7 +30,7 @@ from unicycle_abc_ros.paths import config_dir
 from unicycle_abc_ros.sim.plant import PlantConfig, plant_config_from_mapping
 from unicycle_abc_ros.sim.tune import EffortLimits
 
-__all__ = ['Scenario', 'ScenarioTiming', 'base_names', 'load_base', 'load_scenario', 'scenario_names']
+__all__ = ['Scenario', 'ScenarioTiming', 'base_names', 'load_base', 'load_scenario', 'on_base', 'scenario_names']
 
 _KNOWN_KEYS = {
     'name', 'description', 'duration_s', 'rate_hz', 'reference', 'initial_error',
@@ -126,6 +126,24 @@ def _effort_limits(path: Path, section) -> EffortLimits:
         raise ConfigError(msg) from err
 
 
+_LIMITERS = ('linear_limiter', 'angular_limiter')
+
+
+def _knowing(controller: ControllerConfig, plant: PlantConfig, keep: tuple[str, ...], where: str) -> ControllerConfig:
+    try:
+        return dataclasses.replace(controller, **{k: getattr(plant, k) for k in _LIMITERS if k not in keep})
+    except ConfigError as err:
+        msg = f"{where}: the controller with the base's speed limiter: {err}"
+        raise ConfigError(msg) from err
+
+
+def on_base(scenario: Scenario, base: str | Path) -> Scenario:
+    """``scenario`` on base profile ``base``: its plant, and the controller shaping with its limiter."""
+    plant = load_base(base)
+    controller = _knowing(scenario.controller, plant, (), f'base {base}')
+    return dataclasses.replace(scenario, plant=plant, base=str(base), controller=controller)
+
+
 def base_names() -> list[str]:
     return sorted(p.stem.removeprefix('base_') for p in config_dir().glob('base_*.yaml'))
 
@@ -201,6 +219,10 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             raise ConfigError(msg)
         plant = plant_config_from_mapping(section, plant, where=f'{path.name}: plant')
     kwargs['plant'] = plant
+    # The controller shapes its command with the base's limiter: the profile's, unless it says otherwise.
+    given = data.get('controller') or {}
+    keep = tuple(k for k in _LIMITERS if k in given)
+    kwargs['controller'] = _knowing(kwargs.get('controller', ControllerConfig()), plant, keep, str(path))
     if 'effort_limits' in data:
         kwargs['effort_limits'] = _effort_limits(path, data['effort_limits'])
     return Scenario(**kwargs)

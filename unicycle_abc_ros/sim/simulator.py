@@ -147,8 +147,8 @@ def simulate(scenario: Scenario, *, fast_path: bool = True) -> SimResult:
                 timing.accept(name, in_flight[name].popleft()[1], t_ns)
         out = loop.step(t_ns)
         held = timing.last(ODOM), timing.last(REFERENCE)
-        if out.tracked is None:  # braking: zero, estimates frozen, as the node does
-            cmd, wheels = _ZERO, _ZERO_WHEELS
+        if out.tracked is None:  # braking: to rest within the limits, estimates frozen, as the node does
+            cmd, wheels = loop.brake()
             state = controller_state(controller.estimates, None, None, None, 0.0, *held)
         else:
             err, pred, step_dt, st, singular = out.tracked
@@ -186,6 +186,8 @@ def _simulate_exact(scenario: Scenario) -> SimResult:
     pc = scenario.plant
     clips = any(map(math.isfinite, (pc.limits.max_linear, pc.limits.max_angular, pc.limits.max_wheel)))
     sample, step, error, drive = reference.sample, controller.step, tracking_error, integrate_unicycle
+    cc = scenario.controller
+    shapes = cc.linear_limiter.active or cc.angular_limiter.active
     pose = scenario.robot_start()
     rows = []
     append = rows.append
@@ -202,6 +204,8 @@ def _simulate_exact(scenario: Scenario) -> SimResult:
             last = (pose, ref)
             break
         out, cmd = st.law, st.command
+        if shapes:  # the controller's speed limiter shapes against what it sent
+            controller.sent(cmd)
         applied = saturate(cmd, pc.limits, pc.geometry).twist if clips else cmd
         append(
             (
