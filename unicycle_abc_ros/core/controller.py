@@ -153,6 +153,7 @@ class TrackingController:
     def __init__(self, config: ControllerConfig) -> None:
         self._config = config
         self._law = make_law(config)
+        self._estimates: Estimates = NO_ESTIMATES
         self._hedge = NO_HEDGE
         self._sent = (_STILL, _STILL)  # the last two commands sent, newest first (the limiter's queue)
         self._setup()
@@ -162,7 +163,9 @@ class TrackingController:
         cfg = self._config
         self._bounds = estimate_bounds(cfg)
         self._shapes = cfg.linear_limiter.active or cfg.angular_limiter.active
-        self._hedges = cfg.estimator.anti_windup == 'hedge' and cfg.law != 'kanayama'
+        law = self._law
+        self._hedges = cfg.estimator.anti_windup == 'hedge' and isinstance(law, AdaptiveBacksteppingLaw)
+        self._eps = law.singularity_threshold if isinstance(law, AdaptiveBacksteppingLaw) else 0.0
 
     @property
     def config(self) -> ControllerConfig:
@@ -262,7 +265,7 @@ class TrackingController:
         """The hedge one Euler step on, driven by the shortfall ``(d_v, d_w)``; NO_HEDGE once it has decayed."""
         g = self._config.gains
         th = error.theta_e
-        psi, dpsi = safe_inverse(out.w_bar, self._law.singularity_threshold)
+        psi, dpsi = safe_inverse(out.w_bar, self._eps)
         h = self._hedge
         rates = hedge_rates(
             h, d_v, d_w, error.x_e, error.y_e, math.sin(th), math.cos(th), out.w_bar, est.v_hat, psi, dpsi, g.k1, g.k2
@@ -274,6 +277,7 @@ class TrackingController:
 
 _STILL = Twist2D(0.0, 0.0)
 _STILL_WHEELS = WheelSpeeds(0.0, 0.0)
+NO_ESTIMATES = Estimates(0.0, 0.0)
 
 
 def config_to_dict(config: ControllerConfig) -> dict:
