@@ -1,9 +1,10 @@
 # The paper's circle on a base whose speed limiter allows 0.5 m/s^2 and 0.5 rad/s^2 (issue 17's
 # case): the robot starts from rest, the law first asks 0.93 m/s. The controller shapes its command
-# with the base's limiter (inherited: the plant block below is its base) and hedges its estimates
-# (estimator.anti_windup: hedge), so they do not wind up. Measured: `simulate --scenario
-# paper_accel_limited` 1.39 mm RMS true error over the last 10 s; anti_windup freeze 2.17 mm; a
-# controller that does not know the limiter, adapting on the raw errors: v_hat -1.3e6 m/s, 1.8 m.
+# with the base's limiter (inherited: the plant block below is its base), brakes within its
+# acceleration and hedges its estimates (estimator.anti_windup: hedge), so they do not wind up.
+# Measured: `simulate --scenario paper_accel_limited` 1.49 mm RMS true error over the last 10 s;
+# anti_windup freeze 1.93 mm; a controller that does not know the limiter, adapting on the raw
+# errors: v_hat -1.3e6 m/s, 1.8 m.
 name: paper_accel_limited
 description: Paper scenario on a base limited to 0.5 m/s^2 and 0.5 rad/s^2
 duration_s: 30.0

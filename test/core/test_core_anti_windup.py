@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from unicycle_abc_ros.core.controller import ControllerConfig, TrackingController, estimate_bounds
-from unicycle_abc_ros.core.laws import Hedge, adaptive_terms, hedge_rates, safe_inverse
+from unicycle_abc_ros.core.laws import Hedge, adaptive_terms, braking_feedback, hedge_rates, safe_inverse
 from unicycle_abc_ros.core.limiter import SpeedLimits
 from unicycle_abc_ros.core.types import EstimatorConfig, Gains, Limits, TrackingError, Twist2D
 from unicycle_abc_ros.sim.plant import PlantConfig, UnicyclePlant
@@ -25,10 +25,15 @@ GAINS = Gains(k1=1.25, k2=3.5, gamma_omega=1.0, gamma_v=1.0)
 EPS = 0.1  # the singularity threshold
 
 
-def _law(x, y, th, v_hat, w_hat, hedge):
+def _law(x, y, th, v_hat, w_hat, hedge, accel=math.inf):
     w = GAINS.k1 * th + w_hat
     psi, dpsi = safe_inverse(w, EPS)
-    return adaptive_terms(x, y, th, v_hat, w_hat, math.sin(th), math.cos(th), psi, dpsi, GAINS, hedge=hedge), psi, dpsi
+    s, c = math.sin(th), math.cos(th)
+    return (
+        adaptive_terms(x, y, th, v_hat, w_hat, s, c, psi, dpsi, GAINS, hedge=hedge, max_acceleration=accel),
+        psi,
+        dpsi,
+    )
 
 
 def _phi(y, th, v_hat, w_hat):
@@ -36,15 +41,15 @@ def _phi(y, th, v_hat, w_hat):
     return w * y + safe_inverse(w, EPS)[0] * v_hat * math.sin(th)
 
 
-def _lyapunov_rates(state, v_r, w_r, d_v, d_w):
+def _lyapunov_rates(state, v_r, w_r, d_v, d_w, accel=math.inf):
     """(dV0/dt, dV2/dt) of the hedged Lyapunov functions along Eq. 3, the base short of the command by d."""
     x, y, th, v_hat, w_hat, chi, eta, xi = state
     hedge = Hedge(chi, eta, xi)
-    (u1, u2, vdot, wdot, z, w, _phi_val, _lyap), psi, dpsi = _law(x, y, th, v_hat, w_hat, hedge)
+    (u1, u2, vdot, wdot, z, w, _phi_val, _lyap), psi, dpsi = _law(x, y, th, v_hat, w_hat, hedge, accel)
     v, om = u1 - d_v, u2 - d_w  # what the base drives
     dx, dy, dth = om * y - v + v_r * math.cos(th), -om * x + v_r * math.sin(th), w_r - om
     dchi, deta, dxi = hedge_rates(
-        hedge, d_v, d_w, x, y, math.sin(th), math.cos(th), w, v_hat, psi, dpsi, GAINS.k1, GAINS.k2
+        hedge, d_v, d_w, x, y, math.sin(th), math.cos(th), w, v_hat, psi, dpsi, GAINS.k1, GAINS.k2, z, accel
     )
     # z' = x' - phi', phi' by a central difference along the state's own motion.
     h = 1e-6
@@ -60,8 +65,11 @@ def _lyapunov_rates(state, v_r, w_r, d_v, d_w):
     return dv0, dv2, th_b, y_b, z_b, w
 
 
-@pytest.mark.parametrize('seed', range(8))
-def test_the_hedged_errors_keep_the_papers_lyapunov_identities_whatever_the_shortfall(seed):
+@pytest.mark.parametrize('accel', [math.inf, 0.3])
+@pytest.mark.parametrize('seed', range(6))
+def test_the_hedged_errors_keep_the_papers_lyapunov_identities_whatever_the_shortfall(seed, accel):
+    # accel: the base's acceleration bound, which bends the z-feedback k2 z into the braking curve
+    # kappa(z) (braking_feedback); Proposition 2 then reads dV2/dt = -w_bar^2 y^2 - z kappa(z).
     rng = np.random.default_rng(seed)
     v_r, w_r = 0.5, 0.6
     for _ in range(50):
@@ -70,12 +78,15 @@ def test_the_hedged_errors_keep_the_papers_lyapunov_identities_whatever_the_shor
         v_hat = rng.uniform(0.0, 1.0)
         d_v, d_w = rng.uniform(-2.0, 2.0, 2)
         # Proposition 1 holds for any omega_hat; Proposition 2's identity where omega_hat = omega_r.
-        dv0, _, th_b, _, _, _ = _lyapunov_rates((x, y, th, v_hat, rng.uniform(-1, 1), chi, eta, xi), v_r, w_r, d_v, d_w)
+        state = (x, y, th, v_hat, rng.uniform(-1, 1), chi, eta, xi)
+        dv0, _, th_b, _, _, _ = _lyapunov_rates(state, v_r, w_r, d_v, d_w, accel)
         assert dv0 == pytest.approx(-GAINS.k1 * th_b**2, abs=1e-9)
         state = (x, y, th, v_hat, w_r, chi, eta, xi)
-        _, dv2, _, y_b, z_b, w = _lyapunov_rates(state, v_r, w_r, d_v, d_w)
+        _, dv2, _, y_b, z_b, w = _lyapunov_rates(state, v_r, w_r, d_v, d_w, accel)
         if abs(w) >= EPS:  # outside the band: the paper's dV2/dt = -w_bar^2 y^2 - k2 z^2, hedged
-            assert dv2 == pytest.approx(-(w**2) * y_b**2 - GAINS.k2 * z_b**2, abs=1e-7)
+            kappa = braking_feedback(z_b, GAINS.k2, accel)
+            assert dv2 == pytest.approx(-(w**2) * y_b**2 - z_b * kappa, abs=1e-7)
+            assert z_b * kappa >= 0.0
 
 
 def test_without_the_hedge_a_shortfall_breaks_the_identity():
@@ -101,6 +112,18 @@ def test_the_published_command_is_what_a_base_with_the_same_limiter_drives():
         assert plant.twist == pytest.approx(st.command, abs=1e-12)  # the base's limiter has nothing left to do
         err = TrackingError(err.x_e * 0.99, err.y_e * 0.99, err.theta_e * 0.99)
     assert st.saturated or ctl.hedge != Hedge()  # the limiter did act in this run
+
+
+def test_the_braking_curve_is_k2_z_without_a_limit_and_never_asks_more_than_the_base_can_take_back():
+    zs = np.linspace(-2.0, 2.0, 401)
+    assert all(braking_feedback(float(z), 3.5, math.inf) == 3.5 * z for z in zs)  # the paper's term, bit for bit
+    curve = braking_feedback(zs, 3.5, 0.25)
+    # A speed offset of kappa(z) is taken back at 0.25 m/s^2 over kappa^2 / (2 a) <= |z| of z.
+    assert np.all(curve**2 / (2 * 0.25) <= np.abs(zs) + 1e-12)
+    assert np.all(np.sign(curve) == np.sign(zs)) and np.all(np.abs(curve) <= 3.5 * np.abs(zs) + 1e-15)
+    small = np.abs(zs) <= 2 * 0.25 / 3.5**2  # the linear part near zero: the paper's gain
+    assert np.allclose(curve[small], 3.5 * zs[small])
+    assert np.array_equal(curve, [braking_feedback(float(z), 3.5, 0.25) for z in zs])  # array form = float form
 
 
 def test_the_brake_stops_as_fast_as_the_limiter_allows():

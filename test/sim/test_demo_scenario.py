@@ -26,10 +26,13 @@ def test_demo_defaults_to_the_paper_scenario_on_the_ideal_base():
         'initial_pose.y',
         'initial_pose.theta',
         'rate_hz',
+        'stamped_cmd_vel',
         'publish_clock',
         'lockstep_wait_for_reference',
         'lockstep_min_subscribers',
     }
+    # cmd_vel is TwistStamped on both ends: replay pairs each command with its step by stamp.
+    assert p['stamped_cmd_vel'] == 'true' and _params(controller)['stamped_cmd_vel'] == 'true'
 
 
 def test_demo_base_runs_its_own_scenario_and_every_argument_is_a_declared_parameter():
@@ -41,6 +44,8 @@ def test_demo_base_runs_its_own_scenario_and_every_argument_is_a_declared_parame
     assert float(p['linear_limiter.max_velocity']) == 0.22 and float(p['angular_limiter.max_velocity']) == 2.84
     assert int(p['odometry.ticks_per_rev']) == 4096 and float(r['v_r']) == 0.15
     assert float(c['limits.max_linear']) == 0.22
+    # The controller shapes with the base's limiter, under the profile's own parameter names.
+    assert float(c['linear_limiter.max_velocity']) == 0.22 and float(c['angular_limiter.max_velocity']) == 2.84
     declared = {
         'plant': {s.name for s in params.plant_specs()},
         'reference': {s.name for s in params.reference_specs()},
@@ -55,6 +60,7 @@ def test_demo_base_with_another_scenario_puts_that_base_under_it():
     sc = demo_scenario(parser().parse_args(['--base', 'jackal', '--scenario', 'paper']))
     assert sc.name == 'paper' and sc.base == 'jackal'
     assert sc.plant.geometry.wheel_radius == pytest.approx(0.098)
+    assert sc.controller.linear_limiter == sc.plant.linear_limiter  # the controller knows its new base
 
 
 def test_demo_names_an_unknown_base():

@@ -162,12 +162,14 @@ def test_a_plus_two_percent_radius_error_drifts_the_truth_unseen_by_odometry():
     assert res.final_estimates[0] == pytest.approx([0.5, 0.6], abs=0.01)  # the estimates are right
 
 
-def test_a_controller_that_knows_the_base_limiter_holds_where_the_unaware_one_broke():
-    # The study's controller shapes with its base's limiter and hedges its estimates: at 0.5 m/s^2
-    # (the robot needs ~2 s to reach the 0.93 m/s the law first asks for; unaware, v_hat ran to
-    # -4.5e7 m/s here) the adaptive law converges with unbiased estimates.
-    rows = _rows('acceleration_limit', [0.5], duration=40.0)
-    held = rows[('adaptive', 0.5)]
+def test_a_controller_that_knows_the_base_limiter_holds_at_a_quarter_of_a_metre_per_second_squared():
+    # The study's controller shapes with its base's limiter, brakes within its acceleration and
+    # hedges its estimates: at 0.25 m/s^2 (the robot needs ~4 s to reach the 0.93 m/s the law first
+    # asks for; unaware of the limiter, v_hat ran to 1e7 m/s at 0.5) the adaptive law converges from
+    # the paper's start and a drawn one (the one that limit-cycled without the braking curve), with
+    # unbiased estimates.
+    rows = _rows('acceleration_limit', [0.25], duration=40.0, starts=2)
+    held = rows[('adaptive', 0.25)]
     assert not held['broken'], held['reason']
     assert abs(held['v_hat_bias_m_s']) < 0.01 and abs(held['omega_hat_bias_rad_s']) < 0.01
 

@@ -43,6 +43,7 @@ __all__ = [
     'TrackingController',
     'config_from_dict',
     'config_to_dict',
+    'braking_acceleration',
     'estimate_bounds',
     'make_law',
 ]
@@ -116,14 +117,23 @@ def estimate_bounds(config: ControllerConfig) -> tuple[float, float, float, floa
     )
 
 
+def braking_acceleration(limiter: SpeedLimits) -> float:
+    """[m/s^2] the smaller of a linear limiter's two acceleration bounds (inf: none), for the law's
+    braking curve (:func:`~unicycle_abc_ros.core.laws.braking_feedback`)."""
+    return min(limiter.max_acceleration, -limiter.min_acceleration)
+
+
 def make_law(config: ControllerConfig) -> AdaptiveBacksteppingLaw | KanayamaLaw:
-    """Build the law that ``config.law`` names."""
+    """Build the law that ``config.law`` names; the adaptive laws brake within the base's acceleration."""
     if config.law == 'kanayama':
         return KanayamaLaw(config.kanayama)
+    a = braking_acceleration(config.linear_limiter)
     if config.law == 'adaptive_unguarded':
-        return AdaptiveBacksteppingLaw(config.gains, singularity_threshold=0.0)
+        return AdaptiveBacksteppingLaw(config.gains, singularity_threshold=0.0, max_acceleration=a)
     variant = 'paper_printed' if config.law == 'paper_printed' else 'derived'
-    return AdaptiveBacksteppingLaw(config.gains, singularity_threshold=config.singularity_threshold, variant=variant)
+    return AdaptiveBacksteppingLaw(
+        config.gains, singularity_threshold=config.singularity_threshold, variant=variant, max_acceleration=a
+    )
 
 
 class ControlStep(NamedTuple):
@@ -166,6 +176,7 @@ class TrackingController:
         law = self._law
         self._hedges = cfg.estimator.anti_windup == 'hedge' and isinstance(law, AdaptiveBacksteppingLaw)
         self._eps = law.singularity_threshold if isinstance(law, AdaptiveBacksteppingLaw) else 0.0
+        self._accel = braking_acceleration(cfg.linear_limiter)
 
     @property
     def config(self) -> ControllerConfig:
@@ -267,8 +278,9 @@ class TrackingController:
         th = error.theta_e
         psi, dpsi = safe_inverse(out.w_bar, self._eps)
         h = self._hedge
+        s, c = math.sin(th), math.cos(th)
         rates = hedge_rates(
-            h, d_v, d_w, error.x_e, error.y_e, math.sin(th), math.cos(th), out.w_bar, est.v_hat, psi, dpsi, g.k1, g.k2
+            h, d_v, d_w, error.x_e, error.y_e, s, c, out.w_bar, est.v_hat, psi, dpsi, g.k1, g.k2, out.z, self._accel
         )
         new = Hedge(*(x + dt * r for x, r in zip(h, rates)))
         # Below a femtometre it is gone: the law is the paper's again, bit for bit.

@@ -23,6 +23,7 @@ __all__ = [
     'Hedge',
     'LawOutput',
     'adaptive_terms',
+    'braking_feedback',
     'dphi_dtheta',
     'hedge_rates',
     'kanayama_terms',
@@ -166,6 +167,7 @@ class AdaptiveBacksteppingLaw:
         *,
         singularity_threshold: float = 0.0,
         variant: str = 'derived',
+        max_acceleration: float = math.inf,
     ) -> None:
         if not (math.isfinite(singularity_threshold) and singularity_threshold >= 0.0):
             msg = f'singularity_threshold must be finite and >= 0, got {singularity_threshold!r}'
@@ -176,6 +178,7 @@ class AdaptiveBacksteppingLaw:
         self.gains = gains
         self.singularity_threshold = float(singularity_threshold)
         self.variant = variant
+        self.max_acceleration = float(max_acceleration)  # [m/s^2], of the base's linear limiter: braking_feedback
         self._printed = variant == 'paper_printed'
 
     def evaluate(
@@ -200,6 +203,7 @@ class AdaptiveBacksteppingLaw:
                 self.gains,
                 printed=self._printed,
                 hedge=hedge,
+                max_acceleration=self.max_acceleration,
             )
         )
 
@@ -232,14 +236,16 @@ def adaptive_terms(
     *,
     printed: bool = False,
     hedge: Any = NO_HEDGE,
+    max_acceleration: Any = math.inf,
 ) -> tuple[Any, ...]:
     """The arithmetic of Eqs. 6, 7, 10-12, for floats or numpy arrays alike.
 
     The caller supplies ``s = sin(theta_e)``, ``c = cos(theta_e)`` and ``psi, dpsi`` (the
     inverse of w_bar and its slope), so that one formula serves the scalar law (``math``)
     and the batched simulator (numpy). ``hedge`` (a :class:`Hedge` of floats or arrays) is taken
-    from the errors in the adaptation laws only (zero: Eqs. 7 and 11 bit for bit). Returns the
-    fields of :class:`LawOutput` in order.
+    from the errors in the adaptation laws only (zero: Eqs. 7 and 11 bit for bit);
+    ``max_acceleration`` [m/s^2] shapes the z-feedback (:func:`braking_feedback`; inf: ``k2 z``).
+    Returns the fields of :class:`LawOutput` in order.
     """
     k1 = gains.k1
     w = k1 * theta_e + omega_hat  # Eq. 6: u2 = w_bar
@@ -255,9 +261,36 @@ def adaptive_terms(
         rate_terms = dphi_dvhat * v_hat + dphi_domega * omega_hat
     else:
         rate_terms = dphi_dvhat * v_hat_dot + dphi_domega * omega_hat_dot
-    u1 = v_hat * c - v_hat * w * s + w * w * x_e - dphi_dth * (omega_hat - w) - rate_terms + gains.k2 * z  # Eq. 10
+    u1 = (
+        v_hat * c
+        - v_hat * w * s
+        + w * w * x_e
+        - dphi_dth * (omega_hat - w)
+        - rate_terms
+        + braking_feedback(z, gains.k2, max_acceleration)
+    )  # Eq. 10
     lyap = 0.5 * (theta_e * theta_e + y_e * y_e + z * z)
     return u1, w, v_hat_dot, omega_hat_dot, z, w, phi, lyap
+
+
+def braking_feedback(z: Any, k2: Any, max_acceleration: Any) -> Any:
+    r"""The z-feedback of Eq. 10: ``k2 z``, or, under an acceleration limit ``a``, the braking curve
+    ``sign(z) min(k2 |z|, sqrt(2 a |z|))``, for floats or arrays.
+
+    ``z' = -kappa(z) + ...`` is driven by u1 itself, whose rate the base's limiter bounds by ``a``: a
+    speed offset larger than ``sqrt(2 a |z|)`` cannot be taken back before z reaches zero, and the
+    loop overshoots into a limit cycle (measured: the paper's gains at 0.25 m/s^2 cycle with metres
+    of error from 2 of 4 starts, with the right estimates). kappa is a sector nonlinearity
+    (``z kappa(z) > 0`` for ``z != 0``, slope ``k2`` inside ``|z| <= 2a/k2^2``), so Proposition 2's
+    ``dV2/dt = -w_bar^2 y_e^2 - z kappa(z)`` keeps its sign; ``a = inf`` is ``k2 z`` bit for bit.
+    """
+    if type(z) is not float and isinstance(z, np.ndarray):
+        az = np.abs(z)
+        curve = np.sign(z) * np.minimum(k2 * az, np.sqrt(2.0 * max_acceleration * az))
+        return np.where(np.isfinite(max_acceleration), curve, k2 * z)
+    if max_acceleration == math.inf:
+        return k2 * z
+    return math.copysign(min(k2 * abs(z), math.sqrt(2.0 * max_acceleration * abs(z))), z)
 
 
 def dphi_dtheta(y_e: Any, s: Any, c: Any, v_hat: Any, psi: Any, dpsi: Any, k1: Any) -> Any:
@@ -279,6 +312,8 @@ def hedge_rates(
     dpsi: Any,
     k1: Any,
     k2: Any,
+    z: Any = 0.0,
+    max_acceleration: Any = math.inf,
 ) -> tuple[Any, Any, Any]:
     r"""The rates of :class:`Hedge`: the errors that the limits alone cause, for floats or arrays.
 
@@ -292,9 +327,10 @@ def hedge_rates(
     .. math::
         \dot\chi = -k_1\chi + d_2, \quad
         \dot\eta = -\bar w^2\eta - \bar w\xi + d_2 x_e, \quad
-        \dot\xi = -k_2\xi + \bar w\eta + d_1 - d_2(y_e + \bar w x_e + \partial\phi/\partial\theta_e),
+        \dot\xi = -(\kappa(z) - \kappa(z - \xi)) + \bar w\eta + d_1 - d_2(y_e + \bar w x_e + \partial\phi/\partial\theta_e),
 
-    so the hedged errors ``theta_e - chi``, ``y_e - eta``, ``z - xi`` obey the unlimited closed
+    with ``kappa`` the z-feedback (:func:`braking_feedback`; ``k2 xi`` where it is ``k2 z``), so the
+    hedged errors ``theta_e - chi``, ``y_e - eta``, ``z - xi`` obey the unlimited closed
     loop exactly, whatever ``d``. Adapting on them (Eqs. 7, 11 with the hedged errors) keeps
     ``V = (theta_bar^2 + y_bar^2 + z_bar^2 + omega_tilde^2/gamma_omega + v_tilde^2/gamma_v)/2``
     decreasing as the paper proves for the unlimited law: no estimate integrates an error that a
@@ -304,10 +340,17 @@ def hedge_rates(
     """
     chi, eta, xi = hedge
     coupling = y_e + w * x_e + dphi_dtheta(y_e, s, c, v_hat, psi, dpsi, k1)
+    # With the braking curve kappa the z-loop is z' = -kappa(z) + ...: xi takes kappa(z) - kappa(z - xi),
+    # so that z - xi still obeys the unlimited loop (k2 xi where kappa is linear, a = inf).
+    if np.any(np.isfinite(max_acceleration)):
+        damping = braking_feedback(z, k2, max_acceleration) - braking_feedback(z - xi, k2, max_acceleration)
+        damping = np.where(np.isfinite(max_acceleration), damping, k2 * xi) if np.ndim(damping) else damping
+    else:
+        damping = k2 * xi
     return (
         -k1 * chi + shortfall_omega,
         -w * w * eta - w * xi + shortfall_omega * x_e,
-        -k2 * xi + w * eta + shortfall_v - shortfall_omega * coupling,
+        -damping + w * eta + shortfall_v - shortfall_omega * coupling,
     )
 
 

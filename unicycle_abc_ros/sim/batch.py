@@ -85,6 +85,8 @@ def simulate_batch(
     v_lo, v_hi, w_lo, w_hi = bounds = spec.estimate_bounds()
     bounded = not all(np.isinf(b).all() for b in bounds)
     lin, ang, shapes = spec.controller_limiters()
+    accel = np.minimum(lin.max_acceleration, -lin.min_acceleration)  # core.controller.braking_acceleration
+    accel = float(accel[0]) if np.all(accel == accel[0]) else accel
     hedges = est.anti_windup == 'hedge' and spec.law != 'kanayama'
     freezes = est.anti_windup == 'freeze'
     sent = np.zeros((2, 2, n))  # the controller's last two commands sent: [newest, before][v, omega]
@@ -151,12 +153,24 @@ def simulate_batch(
             se, ce = np.sin(eth), np.cos(eth)
             if spec.law == 'kanayama':
                 u1, u2 = kanayama_terms(ex, ey, se, ce, spec.v_r, spec.omega_r, kx, ky, ktheta)
-                vdot = wdot = 0.0
+                vdot = wdot = z_law = 0.0
             else:
                 w = k1 * eth + omega_hat
                 psi, dpsi = safe_inverse(w, eps)
-                u1, u2, vdot, wdot, *_ = adaptive_terms(
-                    ex, ey, eth, v_hat, omega_hat, se, ce, psi, dpsi, g, printed=printed, hedge=hedge
+                u1, u2, vdot, wdot, z_law, *_ = adaptive_terms(
+                    ex,
+                    ey,
+                    eth,
+                    v_hat,
+                    omega_hat,
+                    se,
+                    ce,
+                    psi,
+                    dpsi,
+                    g,
+                    printed=printed,
+                    hedge=hedge,
+                    max_acceleration=accel,
                 )
             raw = u1, u2
             # A bad command (not finite) or a stale input: brake; then the controller's saturation.
@@ -187,7 +201,7 @@ def simulate_batch(
             if spec.law != 'kanayama':
                 if hedges and (hedging or np.any(limited)):
                     d_v, d_w = raw[0] - u1, raw[1] - u2
-                    rates = hedge_rates(hedge, d_v, d_w, ex, ey, se, ce, w, v_hat, psi, dpsi, k1, k2)
+                    rates = hedge_rates(hedge, d_v, d_w, ex, ey, se, ce, w, v_hat, psi, dpsi, k1, k2, z_law, accel)
                     new = [h + dt * r for h, r in zip(hedge, rates)]
                     # As the scalar controller: held robots keep theirs, a decayed one is zero again.
                     gone = (d_v == 0.0) & (d_w == 0.0) & (np.max(np.abs(new), axis=0) < 1e-15)
