@@ -93,3 +93,34 @@ def test_diagnostics_warn_while_braking_and_are_ok_while_tracking(probe):
     n = len(statuses)
     assert probe.spin_until(lambda: len(statuses) > n + 1, 5.0)  # one full second of tracking
     assert statuses[-1].level == DiagnosticStatus.OK, statuses[-1].message
+
+
+def test_the_command_never_changes_faster_than_the_bases_limiter_and_the_brake_ramps_down(probe):
+    # linear_limiter / angular_limiter, the base profile's names: the node shapes what it publishes,
+    # so the base has nothing left to limit, and a brake on stale odometry ramps down within them.
+    a, rate = 0.5, 50.0
+    limiter = {
+        f'{axis}_limiter.{b}_acceleration': s * a
+        for axis in ('linear', 'angular')
+        for b, s in (('max', 1), ('min', -1))
+    }
+    probe.add(ControllerNode, params={**limiter, 'rate_hz': rate, 'stamped_cmd_vel': True})
+    cmds: dict[int, tuple[float, float]] = {}
+
+    def on_cmd(m) -> None:
+        cmds[m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec] = (m.twist.linear.x, m.twist.angular.z)
+
+    probe.node.create_subscription(TwistStamped, 'cmd_vel', on_cmd, 100)
+    feed = probe.feed()
+    assert probe.spin_until(lambda: any(v > 0.3 for v, _ in cmds.values()), 15.0)
+    feed.odom_on = False
+    stop_ns = max(cmds)
+    last = lambda: cmds[max(cmds)]  # noqa: E731
+    assert probe.spin_until(lambda: max(cmds) > stop_ns and last() == (0.0, 0.0), 15.0)
+    series = [cmds[k] for k in sorted(cmds)]
+    step = a / rate * (1 + 1e-9)
+    assert abs(series[0][0]) <= step and abs(series[0][1]) <= step  # from rest
+    for (v0, w0), (v1, w1) in zip(series, series[1:]):
+        assert abs(v1 - v0) <= step and abs(w1 - w0) <= step
+    braking = [c for k, c in sorted(cmds.items()) if k > stop_ns and c != (0.0, 0.0)]
+    assert len(braking) > 5  # the stop took several steps: shaped, not a jump to zero

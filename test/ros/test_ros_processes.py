@@ -342,11 +342,13 @@ def test_two_namespaced_loops_on_one_domain_do_not_interfere(spawn, domain_id):
             omega_r = robots[ns][2]
             # omega_r is 0.6 for one robot and -0.5 for the other: each estimate found its own.
             assert obs.states[-1]['omega_hat'] == pytest.approx(omega_r, abs=0.1), ns
-            # And it tracks its own circle. The headless law is at 0.009/0.011 over [8, 10] s; on the
-            # wall clock six node processes on two cores miss ticks under load (up to 0.047 over
-            # [8, 10] s seen beside the suite and a soak), so the bound is on the last second, where a
-            # crossed reference (metres away, or alternating) is still far out.
-            assert _max_error(obs.errors, 9.0) < 0.04, ns
+            # And it tracks its own circle, not the other's. The headless law is at 0.009/0.011 over
+            # [8, 10] s; on the wall clock six node processes on two cores miss ticks under load (0.047
+            # over [8, 10] s beside the suite and a soak; 0.0996 over [9, 10] s in a fresh-clone run on
+            # a slow machine), so the bound is what no load reaches and a crossed reference (metres
+            # away, or alternating between two circles whose centres are 4.9 m apart) always exceeds. Tracking accuracy
+            # is the lockstep tests' claim (test_closed_loop_errors_stay_below_2cm_from_8s).
+            assert _max_error(obs.errors, 9.0) < 0.3, ns
     finally:
         watcher.close()
 
