@@ -44,19 +44,5 @@
         </builtin>
       </rtps>
     </participant>
-    <!--
-      Reliable writers: a heartbeat every 50 ms (default 3 s), so that a sample a loaded reader
-      missed is asked for again, and repaired, while the writer still holds it. With the default, a
-      recorder that missed 18 samples during a demo at 3x real time got them reported lost: by the
-      next heartbeat the writer's history (depth 100 on the loop's topics) had moved on.
-    -->
-    <data_writer profile_name="loop_writer" is_default_profile="true">
-      <times>
-        <heartbeatPeriod>
-          <sec>0</sec>
-          <nanosec>50000000</nanosec>
-        </heartbeatPeriod>
-      </times>
-    </data_writer>
   </profiles>
 </dds>

@@ -16,7 +16,6 @@ __all__ = [
     'PATH_FUTURE_S',
     'PATH_HISTORY_S',
     'PATH_SPACING_S',
-    'PUBLISH_DEPTH',
     'REFERENCE_CHILD_FRAME',
     'TOPIC_CMD_VEL',
     'TOPIC_CONTROLLER_CONFIG',
@@ -38,10 +37,6 @@ __all__ = [
     'twist_covariance',
 ]
 
-#: History depth of the loop's publishers (odom, ground_truth, reference, cmd_vel, wheel_speeds,
-#: controller_state): a reliable reader that missed a sample gets it repaired while the writer holds
-#: it, 1 s of a 100 Hz loop (0.3 s at 3x real time; config/fastdds_localhost.xml: heartbeat 50 ms).
-PUBLISH_DEPTH = 100
 TOPIC_ODOM = 'odom'  # nav_msgs/msg/Odometry, odom -> base_link
 TOPIC_REFERENCE = 'reference'  # nav_msgs/msg/Odometry of the virtual reference robot
 TOPIC_CMD_VEL = 'cmd_vel'  # geometry_msgs/msg/Twist (TwistStamped by parameter)

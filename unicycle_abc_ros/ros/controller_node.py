@@ -58,7 +58,6 @@ from std_srvs.srv import Trigger
 from unicycle_abc_ros.contract import (
     CHILD_FRAME,
     ODOM_FRAME,
-    PUBLISH_DEPTH,
     TOPIC_CMD_VEL,
     TOPIC_CONTROLLER_CONFIG,
     TOPIC_CONTROLLER_STATE,
@@ -159,11 +158,11 @@ class ControllerNode(Node):
         self._stamped = bool(values['stamped_cmd_vel'])
 
         pub = self.create_lifecycle_publisher if self.managed else self.create_publisher
-        self._cmd_pub = pub(TwistStamped if self._stamped else Twist, TOPIC_CMD_VEL, PUBLISH_DEPTH)
-        self._wheel_pub = pub(JointState, TOPIC_WHEEL_SPEEDS, PUBLISH_DEPTH)
+        self._cmd_pub = pub(TwistStamped if self._stamped else Twist, TOPIC_CMD_VEL, 10)
+        self._wheel_pub = pub(JointState, TOPIC_WHEEL_SPEEDS, 10)
         group_topic = values['joint_group_topic']
         self._group_pub = pub(Float64MultiArray, group_topic, 10) if group_topic else None
-        self._state_pub = pub(JointState, TOPIC_CONTROLLER_STATE, PUBLISH_DEPTH)
+        self._state_pub = pub(JointState, TOPIC_CONTROLLER_STATE, 10)
         self._config_pub = pub(String, TOPIC_CONTROLLER_CONFIG, CONFIG_QOS)
         self._diag_pub = pub(DiagnosticArray, '/diagnostics', 10)
         self._path_pubs = {}

@@ -58,7 +58,6 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from unicycle_abc_ros.contract import (
     CHILD_FRAME,
     ODOM_FRAME,
-    PUBLISH_DEPTH,
     TOPIC_CMD_VEL,
     TOPIC_GROUND_TRUTH,
     TOPIC_ODOM,
@@ -106,8 +105,8 @@ class PlantNode(Node):
         self.dropped_commands = 0  # stale stamped or non-finite commands
         self.steps = 0  # integration steps so far
 
-        self._odom_pub = self.create_publisher(Odometry, TOPIC_ODOM, PUBLISH_DEPTH)
-        self._truth_pub = self.create_publisher(Odometry, TOPIC_GROUND_TRUTH, PUBLISH_DEPTH)
+        self._odom_pub = self.create_publisher(Odometry, TOPIC_ODOM, 10)
+        self._truth_pub = self.create_publisher(Odometry, TOPIC_GROUND_TRUTH, 10)
         self.create_subscription(TwistStamped if self._stamped else Twist, TOPIC_CMD_VEL, self._on_cmd, CMD_QOS)
         if self._lockstep:
             self._clock_pub = self.create_publisher(ClockMsg, '/clock', QoSProfile(depth=1))

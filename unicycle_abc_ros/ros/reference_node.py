@@ -15,7 +15,7 @@ from __future__ import annotations
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 
-from unicycle_abc_ros.contract import ODOM_FRAME, PUBLISH_DEPTH, REFERENCE_CHILD_FRAME, TOPIC_REFERENCE
+from unicycle_abc_ros.contract import ODOM_FRAME, REFERENCE_CHILD_FRAME, TOPIC_REFERENCE
 from unicycle_abc_ros.ros import params, spin_node
 from unicycle_abc_ros.ros.conversions import odometry_msg
 
@@ -32,7 +32,7 @@ class ReferenceNode(Node):
         self._reference = params.reference_from_values(values)
         self._t0_ns: int | None = None
         self._min_subscribers = int(values['min_subscribers'])
-        self._pub = self.create_publisher(Odometry, TOPIC_REFERENCE, PUBLISH_DEPTH)
+        self._pub = self.create_publisher(Odometry, TOPIC_REFERENCE, 10)
         self.create_timer(1.0 / float(values['rate_hz']), self._on_timer)
         self.get_logger().info(f'{self._kind} reference {self._reference!r}')
 
