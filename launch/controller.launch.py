@@ -3,8 +3,8 @@
     ros2 launch unicycle_abc_ros controller.launch.py base:=turtlebot3_burger \\
         odom_topic:=/odom cmd_vel_topic:=/diff_drive_controller/cmd_vel [reference:=false] [managed:=true]
 
-``base`` sets the controller's ``limits.*`` and ``geometry.*`` from that base profile (what
-``tune --base`` uses), after ``params_file`` (default: the installed config/controller.yaml);
+``base`` sets the controller's ``limits.*``, ``geometry.*`` and speed limiter (``linear_limiter.*``,
+``angular_limiter.*``, which shape its command) from that base profile (what ``tune --base`` uses), after ``params_file`` (default: the installed config/controller.yaml);
 ``stamped`` (default true) publishes TwistStamped, as Jazzy's diff_drive_controller requires.
 The reference is the one demo would run for that base (its scenario_<base>_circle, if any), on
 the wall clock, and starts when the controller has subscribed. ``managed:=true`` starts the
@@ -26,7 +26,7 @@ from launch import LaunchDescription
 ARGUMENTS = {
     'namespace': ('', 'namespace of the nodes and their relative topics'),
     'params_file': ('', 'controller parameter file; default: the installed config/controller.yaml'),
-    'base': ('', 'base profile (config/base_<name>.yaml) whose limits and geometry the controller takes'),
+    'base': ('', 'base profile (config/base_<name>.yaml) whose limits, speed limiter and geometry the controller takes'),
     'odom_topic': ('odom', "the base's odometry (remap of odom)"),
     'cmd_vel_topic': ('cmd_vel', "the base's velocity command topic (remap of cmd_vel)"),
     'stamped': ('true', 'publish TwistStamped (Jazzy diff_drive_controller); false: Twist'),

@@ -59,6 +59,10 @@ LAYOUTS = {
 #   max_linear: 0.22
 #   max_angular: 2.84
 #   max_wheel: 6.4
+# linear_limiter: {max_velocity: 0.22, min_velocity: -0.22}  # its speed limiter: the command is shaped by it
+# angular_limiter: {max_velocity: 2.84, min_velocity: -2.84}
+# (`ros2 launch unicycle_abc_ros controller.launch.py base:=turtlebot3_burger` sets all of these
+# from config/base_turtlebot3_burger.yaml)
 """,
     ),
     'plant': Layout(
