@@ -26,7 +26,10 @@ from launch import LaunchDescription
 ARGUMENTS = {
     'namespace': ('', 'namespace of the nodes and their relative topics'),
     'params_file': ('', 'controller parameter file; default: the installed config/controller.yaml'),
-    'base': ('', 'base profile (config/base_<name>.yaml) whose limits, speed limiter and geometry the controller takes'),
+    'base': (
+        '',
+        'base profile (config/base_<name>.yaml) whose limits, speed limiter and geometry the controller takes',
+    ),
     'odom_topic': ('odom', "the base's odometry (remap of odom)"),
     'cmd_vel_topic': ('cmd_vel', "the base's velocity command topic (remap of cmd_vel)"),
     'stamped': ('true', 'publish TwistStamped (Jazzy diff_drive_controller); false: Twist'),
