@@ -26,13 +26,10 @@ def test_demo_defaults_to_the_paper_scenario_on_the_ideal_base():
         'initial_pose.y',
         'initial_pose.theta',
         'rate_hz',
-        'stamped_cmd_vel',
         'publish_clock',
         'lockstep_wait_for_reference',
         'lockstep_min_subscribers',
     }
-    # cmd_vel is TwistStamped on both ends: replay pairs each command with its step by stamp.
-    assert p['stamped_cmd_vel'] == 'true' and _params(controller)['stamped_cmd_vel'] == 'true'
 
 
 def test_demo_base_runs_its_own_scenario_and_every_argument_is_a_declared_parameter():

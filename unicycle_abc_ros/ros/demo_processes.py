@@ -242,10 +242,7 @@ def loop_processes(
     use_sim_time = ['-p', f'use_sim_time:={str(sim).lower()}']
     plant_config = dataclasses.replace(scenario.plant, initial_pose=scenario.robot_start())
     plant = ['--ros-args', *_changed(plant_config, PlantConfig())]
-    # TwistStamped: a command repaired late by the reliable writer still pairs with its own step
-    # (by stamp) when the bag is replayed, where a Twist can only be paired by arrival order.
-    stamped = ['-p', 'stamped_cmd_vel:=true']
-    plant += ['-p', f'rate_hz:={_ros_value(float(scenario.rate_hz))}', *stamped]
+    plant += ['-p', f'rate_hz:={_ros_value(float(scenario.rate_hz))}']
     if sim:
         plant += ['-p', 'publish_clock:=true', '-p', 'lockstep_wait_for_reference:=true']
         plant += ['-p', f'lockstep_min_subscribers:={readers}']
@@ -257,7 +254,7 @@ def loop_processes(
     # In lockstep the plant reads the reference too (lockstep_wait_for_reference).
     reference += ['-p', f'rate_hz:={_ros_value(float(scenario.rate_hz))}', '-p', f'min_subscribers:={readers + sim}']
     controller = ['--ros-args', *use_sim_time, *_changed(scenario.controller, ControllerConfig())]
-    controller += ['-p', f'rate_hz:={_ros_value(float(scenario.rate_hz))}', *stamped]
+    controller += ['-p', f'rate_hz:={_ros_value(float(scenario.rate_hz))}']
     return ProcessSpec('plant', plant), ProcessSpec('reference', reference), ProcessSpec('controller', controller)
 
 
