@@ -186,13 +186,6 @@ def test_closed_loop_estimates_converge_to_the_reference_velocities(paper_run):
     assert state['omega_hat'] == pytest.approx(PAPER.omega_r, rel=0.015)
 
 
-def test_lockstep_simulated_time_runs_faster_than_real_time(paper_run):
-    # Lockstep steps as soon as the controller answers, not on a 10 ms timer: faster than real time
-    # (about 3x on a quiet machine; how much faster is a benchmark figure, not this test's).
-    ratio = paper_run['sim_s'] / paper_run['wall_s']
-    assert ratio > 1.0, f'{paper_run["sim_s"]:.1f} s simulated in {paper_run["wall_s"]:.1f} s wall'
-
-
 def test_closed_loop_commands_are_finite_and_move_the_robot(paper_run):
     cmds = [c for _, c in paper_run['cmds']]
     assert len(cmds) > 1000

@@ -139,7 +139,7 @@ class PlantShell:
     publish_clock: bool = param(
         False,
         doc='Be the clock master: publish /clock and step in lockstep with the controller, so a loop with '
-        'use_sim_time on every other node runs faster than real time. Only one node per domain may.',
+        'use_sim_time on every other node steps as soon as the controller answers, not on a timer. Only one node per domain may.',
     )
     lockstep_wait_for_reference: bool = param(
         False,
