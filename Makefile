@@ -11,7 +11,7 @@ export FASTDDS_DEFAULT_PROFILES_FILE := $(CURDIR)/config/fastdds_localhost.xml
 export FASTRTPS_DEFAULT_PROFILES_FILE := $(CURDIR)/config/fastdds_localhost.xml
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: demo test lint bench soak robustness venv clean
+.PHONY: demo test lint bench soak robustness study venv clean
 
 venv: $(STAMP)
 
@@ -52,6 +52,10 @@ soak: $(STAMP)
 # The robustness study (README, "What will my base do to this controller?"): about a minute.
 robustness: $(STAMP)
 	$(PY) -m unicycle_abc_ros.cli.robustness --out docs/robustness --figure docs/figures/robustness.png
+
+# The velocity-free tracking study (README, "Tracking without the reference's velocity"): about 20 s.
+study: $(STAMP)
+	$(PY) -m unicycle_abc_ros.sim.study --out docs/study --figure docs/figures/study.png
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache .mypy_cache .ruff_cache

@@ -10,16 +10,29 @@
 # Generated from the declarations: python -m unicycle_abc_ros.parameters --write (do not edit).
 /**:
   ros__parameters:
-    law: adaptive  # adaptive | adaptive_unguarded | kanayama | paper_printed
+    law: adaptive  # adaptive | adaptive_unguarded | composite | kanayama | paper_printed
+    reference_twist: message  # message | estimated
     gains:  # adaptive laws, paper Eqs. 6, 7, 10, 11
       k1: 1.25  # [1/s], [1e-6, 100]
       k2: 3.5  # [1/s], [1e-6, 100]
       gamma_omega: 1.0  # [1/s^2], [1e-6, 100]
       gamma_v: 1.0  # [1/(s^2 m)], [1e-6, 100]
-    kanayama:  # law: kanayama only
+    kanayama:  # laws kanayama and composite
       kx: 1.0  # [1/s], [1e-6, 100]
       ky: 4.0  # [1/m^2], [1e-6, 100]
       ktheta: 4.0  # [1/m], [1e-6, 100]
+    composite:  # law: composite only
+      gamma_v: 3.0  # [1/s], [0, 100]
+      gamma_omega: 0.3  # [1/s], [0, 100]
+      leak: 2.0  # [1/s], [0.001, 100]
+    reference_estimator:  # the reference's twist from its poses: law composite, kanayama estimated
+      method: kalman  # kalman | window
+      position_noise: 0.001  # [m], [1e-5, 10]
+      heading_noise: 0.001  # [rad], [1e-5, 10]
+      speed_change: 1.0  # [m/s^2], [1e-6, 1000]
+      turn_change: 2.0  # [rad/s^2], [1e-6, 1000]
+      window_s: 0.3  # [s], [0.01, 10]
+      restart_after_s: 1.0  # [s], (0, 1000]
     singularity_threshold: 0.1  # [rad/s], [1e-6, 10]; keep below |omega_r|
     estimator:
       v_hat0: 0.0  # [m/s], [-100, 100]; initial v_hat and the value reset restores

@@ -14,6 +14,7 @@ from unicycle_abc_ros.core.laws import (
     LAW_NAMES,
     NO_HEDGE,
     AdaptiveBacksteppingLaw,
+    CompositeLaw,
     Estimates,
     Hedge,
     KanayamaLaw,
@@ -22,12 +23,21 @@ from unicycle_abc_ros.core.laws import (
     safe_inverse,
 )
 from unicycle_abc_ros.core.limiter import CONTROLLER_LIMITER, SpeedLimits, limit_speed
+from unicycle_abc_ros.core.reference_estimation import (
+    ArcKalmanFilter,
+    ReferenceEstimate,
+    ReferenceEstimatorConfig,
+    WindowFit,
+    make_estimator,
+)
 from unicycle_abc_ros.core.schema import check_ranges, group, param
 from unicycle_abc_ros.core.types import (
+    CompositeGains,
     EstimatorConfig,
     Gains,
     KanayamaGains,
     Limits,
+    Pose2D,
     TrackingError,
     Twist2D,
     WheelGeometry,
@@ -40,6 +50,7 @@ _isfinite = math.isfinite
 __all__ = [
     'ControlStep',
     'ControllerConfig',
+    'REFERENCE_TWISTS',
     'TrackingController',
     'config_from_dict',
     'config_to_dict',
@@ -47,6 +58,10 @@ __all__ = [
     'estimate_bounds',
     'make_law',
 ]
+
+
+#: :attr:`ControllerConfig.reference_twist`'s choices.
+REFERENCE_TWISTS = ('message', 'estimated')
 
 
 @dataclass(frozen=True)
@@ -58,7 +73,10 @@ class ControllerConfig:
     - ``adaptive``: the derived law in its singularity-safe form (the default);
     - ``adaptive_unguarded``: the derived law with the exact ``1/w_bar``, for research;
     - ``paper_printed``: Eq. 10 exactly as printed, for comparison only;
-    - ``kanayama``: the baseline, which is given the reference twist.
+    - ``composite``: velocity-free tracking of any reference (Kanayama's structure on the twist
+      estimated from the reference's poses, with composite adaptation);
+    - ``kanayama``: the baseline, given the reference's twist (``reference_twist: message``) or the
+      estimated one (``reference_twist: estimated``).
     """
 
     law: str = param(
@@ -66,11 +84,22 @@ class ControllerConfig:
         choices=LAW_NAMES,
         doc='Control law. adaptive: the derived law, singularity-safe (default). adaptive_unguarded: exact 1/w_bar, '
         "raises at w_bar = 0 and the node brakes. kanayama: baseline that reads the reference's twist, so it needs "
-        'v_r and omega_r on the reference topic. paper_printed: Eq. 10 as printed, for comparison only; it violates '
-        'the Lyapunov identity.',
+        'v_r and omega_r on the reference topic (or reference_twist: estimated). composite: velocity-free tracking of '
+        "any reference (lines, speed changes, stops) from the reference's poses alone. paper_printed: Eq. 10 as "
+        'printed, for comparison only; it violates the Lyapunov identity.',
+    )
+    reference_twist: str = param(
+        'message',
+        choices=REFERENCE_TWISTS,
+        doc="law: kanayama only. message: the reference message's own twist (the law is told v_r, omega_r). "
+        "estimated: the reference estimator's twist, from the poses alone, the composite law's information.",
     )
     gains: Gains = group(Gains, doc='adaptive laws, paper Eqs. 6, 7, 10, 11')
-    kanayama: KanayamaGains = group(KanayamaGains, doc='law: kanayama only')
+    kanayama: KanayamaGains = group(KanayamaGains, doc='laws kanayama and composite')
+    composite: CompositeGains = group(CompositeGains, doc='law: composite only')
+    reference_estimator: ReferenceEstimatorConfig = group(
+        ReferenceEstimatorConfig, doc="the reference's twist from its poses: law composite, kanayama estimated"
+    )
     singularity_threshold: float = param(
         0.1,
         unit='rad/s',
@@ -93,7 +122,15 @@ class ControllerConfig:
         if self.law not in LAW_NAMES:
             msg = f'law must be one of {", ".join(LAW_NAMES)}; got {self.law!r}'
             raise ConfigError(msg)
+        if self.reference_twist not in REFERENCE_TWISTS:
+            msg = f'reference_twist must be one of {", ".join(REFERENCE_TWISTS)}; got {self.reference_twist!r}'
+            raise ConfigError(msg)
         check_ranges(self)
+
+    @property
+    def estimates_reference(self) -> bool:
+        """Whether the law runs on the reference estimator's twist (never the message's)."""
+        return self.law == 'composite' or (self.law == 'kanayama' and self.reference_twist == 'estimated')
 
 
 def estimate_bounds(config: ControllerConfig) -> tuple[float, float, float, float]:
@@ -123,10 +160,12 @@ def braking_acceleration(limiter: SpeedLimits) -> float:
     return min(limiter.max_acceleration, -limiter.min_acceleration)
 
 
-def make_law(config: ControllerConfig) -> AdaptiveBacksteppingLaw | KanayamaLaw:
+def make_law(config: ControllerConfig) -> AdaptiveBacksteppingLaw | KanayamaLaw | CompositeLaw:
     """Build the law that ``config.law`` names; the adaptive laws brake within the base's acceleration."""
     if config.law == 'kanayama':
         return KanayamaLaw(config.kanayama)
+    if config.law == 'composite':
+        return CompositeLaw(config.kanayama, config.composite)
     a = braking_acceleration(config.linear_limiter)
     if config.law == 'adaptive_unguarded':
         return AdaptiveBacksteppingLaw(config.gains, singularity_threshold=0.0, max_acceleration=a)
@@ -166,6 +205,8 @@ class TrackingController:
         self._estimates: Estimates = NO_ESTIMATES
         self._hedge = NO_HEDGE
         self._sent = (_STILL, _STILL)  # the last two commands sent, newest first (the limiter's queue)
+        self._reference_estimator: ArcKalmanFilter | WindowFit | None = None
+        self._estimator_config: ReferenceEstimatorConfig | None = None
         self._setup()
         self.reset()
 
@@ -175,6 +216,17 @@ class TrackingController:
         self._shapes = cfg.linear_limiter.active or cfg.angular_limiter.active
         law = self._law
         self._hedges = cfg.estimator.anti_windup == 'hedge' and isinstance(law, AdaptiveBacksteppingLaw)
+        # The composite law has no hedge of its own (its errors' response to a shortfall is not derived):
+        # it holds its corrections while limited, unless anti_windup is off.
+        self._freezes = cfg.estimator.anti_windup == 'freeze' or (
+            isinstance(law, CompositeLaw) and cfg.estimator.anti_windup == 'hedge'
+        )
+        if cfg.estimates_reference:
+            if self._estimator_config != cfg.reference_estimator:
+                self._reference_estimator = make_estimator(cfg.reference_estimator)
+                self._estimator_config = cfg.reference_estimator
+        else:
+            self._reference_estimator, self._estimator_config = None, None
         self._eps = law.singularity_threshold if isinstance(law, AdaptiveBacksteppingLaw) else 0.0
         self._accel = braking_acceleration(cfg.linear_limiter)
 
@@ -193,15 +245,42 @@ class TrackingController:
 
     @property
     def needs_reference_twist(self) -> bool:
-        """Only the baseline may read the reference's twist."""
-        return self._config.law == 'kanayama'
+        """Only the baseline, told the twist (``reference_twist: message``), reads the reference's twist."""
+        return self._config.law == 'kanayama' and self._config.reference_twist == 'message'
+
+    @property
+    def estimates_reference(self) -> bool:
+        """Whether the law runs on the reference estimator (:meth:`observe_reference`)."""
+        return self._reference_estimator is not None
+
+    @property
+    def filters_reference(self) -> bool:
+        """Whether the law compares against the estimator's filtered pose (composite) or the message's."""
+        return self._config.law == 'composite'
+
+    def observe_reference(self, pose: Pose2D, stamp_ns: int) -> ReferenceEstimate | None:
+        """Feed a reference pose to the estimator (a stamp not newer than the last is ignored); the belief."""
+        est = self._reference_estimator
+        if est is None:
+            return None
+        est.update(pose, stamp_ns)
+        return est.estimate()
+
+    def reference_estimate(self) -> ReferenceEstimate | None:
+        """The estimator's belief about the reference; None without an estimator or before a sample."""
+        est = self._reference_estimator
+        return None if est is None else est.estimate()
 
     def reconfigure(self, config: ControllerConfig) -> None:
         """Swap in a validated config, keeping the current estimates (clipped to new bounds)."""
         law = make_law(config)
         v_hat, omega_hat = self._estimates
+        switched = (config.law == 'composite') != (self._config.law == 'composite')  # corrections vs estimates
         self._config, self._law = config, law
         self._setup()
+        if switched:
+            self.reset()
+            return
         v_lo, v_hi, w_lo, w_hi = self._bounds
         self._estimates = Estimates(min(max(v_hat, v_lo), v_hi), min(max(omega_hat, w_lo), w_hi))
         if not self._hedges:
@@ -211,8 +290,13 @@ class TrackingController:
         """Return the estimates to their initial values (the base's motion, :meth:`sent`, is kept)."""
         est = self._config.estimator
         v_lo, v_hi, w_lo, w_hi = self._bounds
-        self._estimates = Estimates(min(max(est.v_hat0, v_lo), v_hi), min(max(est.omega_hat0, w_lo), w_hi))
+        if self._config.law == 'composite':  # corrections of the estimated twist, none at first
+            self._estimates = NO_ESTIMATES
+        else:
+            self._estimates = Estimates(min(max(est.v_hat0, v_lo), v_hi), min(max(est.omega_hat0, w_lo), w_hi))
         self._hedge = NO_HEDGE
+        if self._reference_estimator is not None:
+            self._reference_estimator.reset()
 
     def sent(self, command: Twist2D) -> None:
         """Note the command published (a brake too): the speed limiter shapes against the last two."""
@@ -255,8 +339,7 @@ class TrackingController:
             command = self.shape(command, dt if period is None else period)
             if command != sat.twist:
                 wheels, limited = wheel_speeds(command, cfg.geometry), True
-        e = cfg.estimator
-        adapt = _isfinite(v) and _isfinite(omega) and not (limited and e.anti_windup == 'freeze')
+        adapt = _isfinite(v) and _isfinite(omega) and not (limited and self._freezes)
         if adapt:
             v_new = est.v_hat + dt * out.v_hat_dot
             w_new = est.omega_hat + dt * out.omega_hat_dot
@@ -270,6 +353,13 @@ class TrackingController:
                     self._hedge = self._hedged(error, est, out, v - command.v, omega - command.omega, dt)
             else:
                 adapt = False
+        if self._reference_estimator is not None and reference is not None:
+            # What the law drove on: the estimated twist (plus the composite law's corrections).
+            est = (
+                Estimates(reference.v + est.v_hat, reference.omega + est.omega_hat)
+                if cfg.law == 'composite'
+                else (Estimates(*reference))
+            )
         return ControlStep(command, wheels, out, est, sat.scale, limited, adapt)
 
     def _hedged(self, error: TrackingError, est: Estimates, out: LawOutput, d_v: float, d_w: float, dt: float) -> Hedge:
@@ -315,6 +405,8 @@ def config_from_dict(data: dict) -> ControllerConfig:
     sub = {
         'gains': Gains,
         'kanayama': KanayamaGains,
+        'composite': CompositeGains,
+        'reference_estimator': ReferenceEstimatorConfig,
         'estimator': EstimatorConfig,
         'limits': Limits,
         'geometry': WheelGeometry,

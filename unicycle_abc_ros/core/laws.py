@@ -11,12 +11,13 @@ from typing import Any, NamedTuple, Protocol, overload
 
 import numpy as np
 
-from unicycle_abc_ros.core.types import Gains, KanayamaGains, TrackingError, Twist2D
+from unicycle_abc_ros.core.types import CompositeGains, Gains, KanayamaGains, TrackingError, Twist2D
 from unicycle_abc_ros.errors import ConfigError, SingularityError
 
 __all__ = [
     'LAW_NAMES',
     'AdaptiveBacksteppingLaw',
+    'CompositeLaw',
     'Estimates',
     'KanayamaLaw',
     'NO_HEDGE',
@@ -393,5 +394,69 @@ class KanayamaLaw:
         return LawOutput(v, omega, 0.0, 0.0, 0.0, omega, 0.0, lyap)
 
 
+class CompositeLaw:
+    r"""Velocity-free tracking of any reference: Kanayama's structure on the estimated twist, corrected
+    by composite adaptation. It is given the estimator's twist ``(v_e, omega_e)``
+    (:mod:`~unicycle_abc_ros.core.reference_estimation`), never the reference's own.
+
+    .. math::
+        \hat v = v_e + \delta_v, \quad \hat\omega = \omega_e + \delta_\omega, \qquad
+        v = \hat v\cos\theta_e + k_x x_e, \quad
+        \omega = \hat\omega + \hat v (k_y y_e + k_\theta \sin\theta_e),
+
+        \dot\delta_v = \gamma_v (x_e\cos\theta_e + y_e\sin\theta_e) - \lambda\delta_v, \qquad
+        \dot\delta_\omega = \gamma_\omega \sin\theta_e / k_y - \lambda\delta_\omega .
+
+    **Stability, constant v_r and omega_r (omega_r = 0 included).** Let ``e = (v_r - v_e, omega_r - omega_e)``
+    be the estimator's error and ``v_tilde = v_r - v_hat = e_v - delta_v`` (likewise omega). With
+
+    .. math::
+        V = \tfrac12(x_e^2 + y_e^2) + \frac{1 - \cos\theta_e}{k_y}
+            + \frac{\tilde v^2}{2\gamma_v} + \frac{\tilde\omega^2}{2\gamma_\omega}
+
+    Eq. 3 gives, for constant ``e``,
+
+    .. math::
+        \dot V = -k_x x_e^2 - \hat v\frac{k_\theta}{k_y}\sin^2\theta_e
+                  - \frac{\lambda}{\gamma_v}\delta_v(\delta_v - e_v)
+                  - \frac{\lambda}{\gamma_\omega}\delta_\omega(\delta_\omega - e_\omega) .
+
+    The arc filter is unbiased on a constant twist (``e -> 0``): then ``dV/dt <= 0`` while
+    ``v_hat > 0``, and on the set ``dV/dt = 0`` (``x_e = 0``, ``theta_e = 0``, ``delta = 0``)
+    ``theta_e' = omega_r - omega = -v_r k_y y_e`` forces ``y_e = 0`` whenever ``v_r != 0``, whatever
+    omega_r: LaSalle gives convergence on lines and circles alike, which the paper's law lacks
+    (its ``u2`` has no ``y_e`` term). The leak ``lambda`` removes the equilibria with a lateral
+    offset that pure adaptation from the tracking error has.
+
+    **Time-varying v_r, omega_r.** ``e`` is then the estimator's lag (about ``|v_r'|`` times its
+    time constant); the cross terms make ``V`` input-to-state stable in ``e``, and the steady error
+    along the path is ``e_v / (k_x + gamma_v / lambda)``: the corrections cancel the part of a slow
+    lag that certainty equivalence (``gamma = 0``: ``e_v / k_x``) leaves.
+    """
+
+    name = 'composite'
+
+    def __init__(self, gains: KanayamaGains, adaptation: CompositeGains) -> None:
+        self.gains = gains
+        self.adaptation = adaptation
+
+    def evaluate(
+        self, error: TrackingError, est: Estimates, reference: Twist2D | None = None, hedge: Hedge = NO_HEDGE
+    ) -> LawOutput:
+        """``est`` holds the corrections ``(delta_v, delta_omega)``; ``reference`` the estimated twist."""
+        if reference is None:
+            msg = 'the composite law needs the estimated reference twist'
+            raise ConfigError(msg)
+        x_e, y_e, theta_e = error
+        g, a = self.gains, self.adaptation
+        s, c = math.sin(theta_e), math.cos(theta_e)
+        v_hat, w_hat = reference.v + est.v_hat, reference.omega + est.omega_hat
+        v, omega = kanayama_terms(x_e, y_e, s, c, v_hat, w_hat, g.kx, g.ky, g.ktheta)
+        dv = a.gamma_v * (x_e * c + y_e * s) - a.leak * est.v_hat
+        dw = a.gamma_omega * s / g.ky - a.leak * est.omega_hat
+        lyap = 0.5 * (x_e * x_e + y_e * y_e) + (1.0 - c) / g.ky
+        return LawOutput(v, omega, dv, dw, 0.0, omega, 0.0, lyap)
+
+
 #: Names accepted by :func:`unicycle_abc_ros.core.controller.make_law`.
-LAW_NAMES = ('adaptive', 'adaptive_unguarded', 'kanayama', 'paper_printed')
+LAW_NAMES = ('adaptive', 'adaptive_unguarded', 'composite', 'kanayama', 'paper_printed')

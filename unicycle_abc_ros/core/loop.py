@@ -159,14 +159,25 @@ def track(
     (:func:`~unicycle_abc_ros.core.timing.step_dt`).
     """
     history.prune(history_horizon_ns(timing, t_ns))
-    told = controller.needs_reference_twist
-    # The adaptive law carries the reference with its own estimates: v_r, omega_r stay unknown to it.
-    carry = reference.twist if told else Twist2D(*controller.estimates)
+    given: Twist2D | None = None
+    if controller.estimates_reference:
+        # The newest reference pose feeds the estimator (one it has seen already is ignored): the law gets
+        # its twist, and the composite law its filtered pose, never the message's twist.
+        belief = controller.observe_reference(reference.pose, reference.stamp_ns)
+        assert belief is not None  # it has just taken a sample (or holds a newer one)
+        given = carry = belief.twist
+        if controller.filters_reference:
+            reference = InputSample(belief.pose, belief.twist, belief.stamp_ns)
+    elif controller.needs_reference_twist:
+        given = carry = reference.twist
+    else:
+        # The adaptive law carries the reference with its own estimates: v_r, omega_r stay unknown to it.
+        carry = Twist2D(*controller.estimates)
     pred = predict(t_ns, odom, reference, history, carry, timing.latency_compensation)
     error = tracking_error(pred.robot, pred.reference)
     dt = step_dt(timing, previous_odom_ns, odom.stamp_ns)
     try:
-        step = controller.step(error, dt, reference.twist if told else None, timing.step_s)
+        step = controller.step(error, dt, given, timing.step_s)
     except SingularityError as exc:
         return Tracked(error, pred, dt, None, str(exc))
     return Tracked(error, pred, dt, step)

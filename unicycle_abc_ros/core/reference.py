@@ -1,10 +1,11 @@
-"""Reference trajectories (paper Eq. 2): a circle, a straight line and a figure-eight.
+"""Reference trajectories (paper Eq. 2): a circle, a straight line, a figure-eight and maneuvers.
 
 The reference node and the simulator sample the same generators.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any, NamedTuple, Protocol
@@ -19,6 +20,8 @@ __all__ = [
     'REFERENCE_KINDS',
     'CircleReference',
     'FigureEightReference',
+    'MANEUVERS',
+    'ManeuverReference',
     'Reference',
     'ReferenceSample',
     'make_reference',
@@ -57,24 +60,32 @@ def _start_time() -> Any:
     )
 
 
+def _v_r() -> Any:
+    return param(
+        0.5,
+        unit='m/s',
+        range='[-10, 10]',
+        note='circle, line; maneuvers: cruise speed',
+        doc='Reference speed [m/s] (circle, line; maneuvers: its cruise speed). 0 breaks Assumption 1.',
+    )
+
+
+def _omega_r() -> Any:
+    return param(
+        0.6,
+        unit='rad/s',
+        range='[-10, 10]',
+        note='circle (line forces 0); maneuvers: peak',
+        doc='Reference turn rate [rad/s] (circle; maneuvers: its peak turn rate). 0 breaks Assumption 1.',
+    )
+
+
 @dataclass(frozen=True)
 class CircleReference:
     """Constant (v_r, omega_r): a circle, or a straight line when omega_r = 0 (Eq. 2, exact)."""
 
-    v_r: float = param(
-        0.5,
-        unit='m/s',
-        range='[-10, 10]',
-        note='circle and line',
-        doc='Reference speed [m/s] (circle, line). 0 breaks Assumption 1.',
-    )
-    omega_r: float = param(
-        0.6,
-        unit='rad/s',
-        range='[-10, 10]',
-        note='circle (line forces 0)',
-        doc='Reference turn rate [rad/s] (circle). 0 breaks Assumption 1.',
-    )
+    v_r: float = _v_r()
+    omega_r: float = _omega_r()
     start: Pose2D = _start()
     start_time: float = _start_time()
 
@@ -134,10 +145,111 @@ class FigureEightReference:
         return ReferenceSample(pose, Twist2D(math.sqrt(speed2), (dx * ddy - dy * ddx) / speed2))
 
 
-REFERENCE_KINDS = ('circle', 'line', 'figure_eight')
+#: The phases of :class:`ManeuverReference`: (duration [s], speed and turn rate as fractions of its
+#: ``v_r``, ``omega_r``). Straight, left, faster straight, slower right, a stop, gentle curves both ways.
+MANEUVERS = (
+    (6.0, 1.0, 0.0),
+    (6.0, 1.0, 1.0),
+    (6.0, 1.4, 0.0),
+    (6.0, 0.6, -1.0),
+    (4.0, 0.0, 0.0),
+    (6.0, 1.0, 0.5),
+    (6.0, 1.2, -0.5),
+    (6.0, 0.8, 0.0),
+)
 
 
-def make_reference(kind: str, **params: float) -> CircleReference | FigureEightReference:
+def _smoothstep(u: float) -> float:
+    return u * u * (3.0 - 2.0 * u)
+
+
+@dataclass(frozen=True)
+class ManeuverReference:
+    """A reference whose speed and turn rate change, with a stop: the phases of :data:`MANEUVERS`, repeated.
+
+    Between phases the twist blends over ``ramp_s`` by a smoothstep (C^1, so the reference's
+    acceleration is bounded: ``1.5 dv / ramp_s`` at most). The pose is the exact integral of the
+    twist, tabulated on a 1 ms grid and completed by one arc at the interval's mid twist (error
+    below a micrometre). It breaks Assumption 1 on purpose: it is what a user's trajectory does.
+    """
+
+    v_r: float = _v_r()
+    omega_r: float = _omega_r()
+    ramp_s: float = param(
+        1.0, unit='s', range='[0.01, 5]', note='maneuvers', doc='Blend time between phases [s] (maneuvers).'
+    )
+    start: Pose2D = _start()
+    start_time: float = _start_time()
+
+    def __post_init__(self) -> None:
+        check_ranges(self)
+        object.__setattr__(self, '_ends', _MANEUVER_ENDS)
+        object.__setattr__(self, '_grid', (_GRID_S, _maneuver_grid(self.v_r, self.omega_r, self.ramp_s)))
+
+    @property
+    def cycle_s(self) -> float:
+        """[s] the length of one cycle of the phases."""
+        return self._ends[-1]  # type: ignore[attr-defined]
+
+    def _twist_at(self, tau: float) -> Twist2D:
+        ends = self._ends  # type: ignore[attr-defined]
+        tau %= ends[-1]
+        i = next(j for j in range(len(MANEUVERS)) if tau < ends[j + 1]) if tau < ends[-1] else 0
+        _, fv, fw = MANEUVERS[i]
+        u = (tau - ends[i]) / self.ramp_s
+        if u < 1.0:  # blending in from the previous phase
+            _, pv, pw = MANEUVERS[i - 1]
+            b = _smoothstep(u)
+            fv, fw = pv + b * (fv - pv), pw + b * (fw - pw)
+        return Twist2D(self.v_r * fv, self.omega_r * fw)
+
+    def _local(self, tau: float) -> Pose2D:
+        """The pose ``tau`` into the run, in the frame of a cycle's start (cycles compose as rigid moves)."""
+        h, grid = self._grid  # type: ignore[attr-defined]
+        cycles, rest = divmod(tau, self.cycle_s)
+        pose = Pose2D(0.0, 0.0, 0.0)
+        end = grid[-1]
+        for _ in range(int(cycles)):
+            pose = _compose(pose, end)
+        i = min(int(rest / h), len(grid) - 1)
+        r = rest - i * h
+        local = grid[i] if r <= 0.0 else integrate_unicycle(grid[i], self._twist_at(i * h + 0.5 * r), r)
+        return _compose(pose, local)
+
+    def sample(self, t: float) -> ReferenceSample:
+        tau = t - self.start_time
+        if tau < 0.0:
+            return ReferenceSample(self.start, Twist2D(0.0, 0.0))
+        return ReferenceSample(_compose(self.start, self._local(tau)), self._twist_at(tau))
+
+
+_GRID_S = 1e-3  # [s]
+_MANEUVER_ENDS = tuple(sum(d for d, _, _ in MANEUVERS[:i]) for i in range(len(MANEUVERS) + 1))
+
+
+@functools.lru_cache(maxsize=16)
+def _maneuver_grid(v_r: float, omega_r: float, ramp_s: float) -> tuple[Pose2D, ...]:
+    """One cycle's poses every ``_GRID_S`` from the origin (each scenario load builds the reference once)."""
+    ref = ManeuverReference.__new__(ManeuverReference)
+    for name, val in (('v_r', v_r), ('omega_r', omega_r), ('ramp_s', ramp_s), ('_ends', _MANEUVER_ENDS)):
+        object.__setattr__(ref, name, val)
+    h, n = _GRID_S, int(round(_MANEUVER_ENDS[-1] / _GRID_S))
+    poses = [Pose2D(0.0, 0.0, 0.0)]
+    for i in range(n):
+        poses.append(integrate_unicycle(poses[-1], ref._twist_at((i + 0.5) * h), h))
+    return tuple(poses)
+
+
+def _compose(a: Pose2D, b: Pose2D) -> Pose2D:
+    """``b``, given in the frame of ``a``, in the frame ``a`` is given in."""
+    c, s = math.cos(a.theta), math.sin(a.theta)
+    return Pose2D(a.x + c * b.x - s * b.y, a.y + s * b.x + c * b.y, wrap_angle(a.theta + b.theta))
+
+
+REFERENCE_KINDS = ('circle', 'line', 'figure_eight', 'maneuvers')
+
+
+def make_reference(kind: str, **params: float) -> CircleReference | FigureEightReference | ManeuverReference:
     """Build a generator by name. ``line`` is a circle with omega_r = 0."""
     start = Pose2D(
         float(params.pop('start_x', 0.0)),
@@ -152,6 +264,8 @@ def make_reference(kind: str, **params: float) -> CircleReference | FigureEightR
             return CircleReference(start=start, omega_r=0.0, **params)
         if kind == 'figure_eight':
             return FigureEightReference(start=start, **params)
+        if kind == 'maneuvers':
+            return ManeuverReference(start=start, **params)
     except TypeError as err:
         msg = f'bad parameters for reference {kind!r}: {err}'
         raise ConfigError(msg) from err

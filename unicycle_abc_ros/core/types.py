@@ -14,6 +14,7 @@ from unicycle_abc_ros.errors import ConfigError
 
 __all__ = [
     'ANTI_WINDUP',
+    'CompositeGains',
     'EstimatorConfig',
     'Gains',
     'KanayamaGains',
@@ -121,6 +122,35 @@ class KanayamaGains:
         unit='1/m',
         range='[1e-6, 100]',
         doc='Kanayama ktheta [1/m]. Below 2 sqrt(ky): under-damped heading (law=kanayama only).',
+    )
+
+    def __post_init__(self) -> None:
+        check_ranges(self)
+
+
+@dataclass(frozen=True)
+class CompositeGains:
+    """Adaptation of the composite law: corrections of the estimated twist from the tracking error."""
+
+    gamma_v: float = param(
+        3.0,
+        unit='1/s',
+        range='[0, 100]',
+        doc='Rate [1/s per m] at which the speed correction integrates x_e cos(theta_e) + y_e sin(theta_e) '
+        "(law=composite). 0: certainty equivalence on the estimator's twist.",
+    )
+    gamma_omega: float = param(
+        0.3,
+        unit='1/s',
+        range='[0, 100]',
+        doc='Rate [1/s] at which the turn-rate correction integrates sin(theta_e) / ky (law=composite).',
+    )
+    leak: float = param(
+        2.0,
+        unit='1/s',
+        range='[1e-3, 100]',
+        doc='Rate [1/s] at which both corrections decay toward 0, the estimator (law=composite): the term that makes '
+        'the equilibrium unique. Smaller: more of a lagging estimate corrected, slower to forget.',
     )
 
     def __post_init__(self) -> None:

@@ -177,7 +177,8 @@ class ReferenceShell:
         choices=REFERENCE_KINDS,
         doc='Reference trajectory. circle: constant v_r, omega_r (the paper). line: omega_r = 0, which breaks '
         'Assumption 1 (the adaptive law stays bounded but w_bar sits in the singularity band). figure_eight: '
-        'time-varying v_r, omega_r, a stress test.',
+        'time-varying v_r, omega_r, a stress test. maneuvers: straight runs, turns both ways, speed changes and a '
+        'stop (core.reference.MANEUVERS), for velocity-free tracking (law composite).',
     )
     rate_hz: float = param(
         100.0,

@@ -17,7 +17,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from typing import Any, NamedTuple
 
 from unicycle_abc_ros.core.controller import ControllerConfig
-from unicycle_abc_ros.core.reference import CircleReference, FigureEightReference, make_reference
+from unicycle_abc_ros.core.reference import CircleReference, FigureEightReference, ManeuverReference, make_reference
 from unicycle_abc_ros.core.schema import Group, Param, declarations
 from unicycle_abc_ros.core.timing import TimingConfig
 from unicycle_abc_ros.errors import ConfigError
@@ -94,7 +94,9 @@ class NodeParameters(NamedTuple):
 NODES = {
     'controller': NodeParameters(((ControllerConfig, ()), (TimingConfig, ('step_s',)), (ControllerShell, ())), False),
     'plant': NodeParameters(((PlantShell, ()), (PlantConfig, ())), True),
-    'reference': NodeParameters(((ReferenceShell, ()), (CircleReference, ()), (FigureEightReference, ())), True),
+    'reference': NodeParameters(
+        ((ReferenceShell, ()), (CircleReference, ()), (FigureEightReference, ()), (ManeuverReference, ())), True
+    ),
 }
 
 
@@ -224,10 +226,15 @@ def plant_config_from_values(values: Mapping[str, Any]) -> PlantConfig:
     return build_config(PlantConfig, values)
 
 
-_REFERENCE_CLASSES = {'circle': CircleReference, 'line': CircleReference, 'figure_eight': FigureEightReference}
+_REFERENCE_CLASSES = {
+    'circle': CircleReference,
+    'line': CircleReference,
+    'figure_eight': FigureEightReference,
+    'maneuvers': ManeuverReference,
+}
 
 
-def reference_from_values(values: Mapping[str, Any]) -> CircleReference | FigureEightReference:
+def reference_from_values(values: Mapping[str, Any]) -> CircleReference | FigureEightReference | ManeuverReference:
     """The core generator that the reference parameters describe (ConfigError if invalid)."""
     build_config(ReferenceShell, values)
     kind = values['kind']

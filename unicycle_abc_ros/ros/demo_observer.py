@@ -23,7 +23,7 @@ class _Paper(NamedTuple):
     k2: float = 3.5
     settle_s: float = 8.0  # errors below `tolerance` from here on (paper, Fig. 2)
     tolerance: float = 0.02
-    estimate_tolerance: float = 0.01  # relative, on v_hat and omega_hat at the end
+    estimate_tolerance: float = 0.01  # relative, on v_hat and omega_hat at the end (absolute where the truth is 0)
 
 
 PAPER = _Paper()
@@ -174,10 +174,17 @@ def report_tracking(observer: TrackingObserver) -> None:
     )
 
 
+def _off_text(err: float, true: float, unit: str) -> str:
+    return f'{100 * err:.2f} % off' if true else f'{err:.4f} {unit} off'
+
+
 def print_summary(s: Summary, v_r: float = PAPER.v_r, omega_r: float = PAPER.omega_r) -> int:
     e = s.max_error_after_settle
-    v_err = abs(s.v_hat - v_r) / v_r
-    w_err = abs(s.omega_hat - omega_r) / omega_r
+
+    def off(estimate: float, true: float) -> float:  # relative; absolute where the truth is 0 (a line)
+        return abs(estimate - true) / (abs(true) if true else 1.0)
+
+    v_err, w_err = off(s.v_hat, v_r), off(s.omega_hat, omega_r)
     errors_ok = all(x < PAPER.tolerance for x in e)
     estimates_ok = v_err < PAPER.estimate_tolerance and w_err < PAPER.estimate_tolerance
     if math.isnan(e.x_e):
@@ -189,8 +196,8 @@ def print_summary(s: Summary, v_r: float = PAPER.v_r, omega_r: float = PAPER.ome
         )
     print(
         f'\nmax error from {PAPER.settle_s:g} s on (paper: each < {PAPER.tolerance}): {errors}\n'
-        f'final estimates: v_hat = {s.v_hat:.4f} (v_r = {v_r}, {100 * v_err:.2f} % off), '
-        f'omega_hat = {s.omega_hat:.4f} (omega_r = {omega_r}, {100 * w_err:.2f} % off) '
+        f'final estimates: v_hat = {s.v_hat:.4f} (v_r = {v_r}, {_off_text(v_err, v_r, "m/s")}), '
+        f'omega_hat = {s.omega_hat:.4f} (omega_r = {omega_r}, {_off_text(w_err, omega_r, "rad/s")}) '
         f'[{"ok" if estimates_ok else "NOT CONVERGED"}]\n'
         f'{s.reference_elapsed_s:.1f} s of loop time in {s.wall_elapsed_s:.1f} s wall '
         f'({s.reference_elapsed_s / s.wall_elapsed_s:.1f}x real time), {s.pairs} samples compared',

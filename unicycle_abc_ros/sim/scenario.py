@@ -30,11 +30,20 @@ from unicycle_abc_ros.paths import config_dir
 from unicycle_abc_ros.sim.plant import PlantConfig, plant_config_from_mapping
 from unicycle_abc_ros.sim.tune import EffortLimits
 
-__all__ = ['Scenario', 'ScenarioTiming', 'base_names', 'load_base', 'load_scenario', 'on_base', 'scenario_names']
+__all__ = [
+    'Perception',
+    'Scenario',
+    'ScenarioTiming',
+    'base_names',
+    'load_base',
+    'load_scenario',
+    'on_base',
+    'scenario_names',
+]
 
 _KNOWN_KEYS = {
     'name', 'description', 'duration_s', 'rate_hz', 'reference', 'initial_error',
-    'initial_pose', 'controller', 'base', 'plant', 'timing', 'effort_limits',
+    'initial_pose', 'controller', 'base', 'plant', 'timing', 'effort_limits', 'perception',
 }  # fmt: skip
 
 
@@ -71,6 +80,40 @@ class ScenarioTiming:
 
 
 @dataclass(frozen=True)
+class Perception:
+    """How the controller sees the reference: a sensor's rate, noise and dropouts (``perception:``).
+
+    The default is the reference node's stream: a sample every control step, exact. Otherwise the
+    reference is sampled at ``rate_hz`` (stamped at the instant it shows), its pose disturbed by
+    Gaussian noise and each sample lost with probability ``dropout``, drawn from ``seed``; its
+    latency is ``timing.reference_delay_s``. The true reference stays the error's yardstick.
+    """
+
+    rate_hz: float = 0.0  # [Hz], 0: one sample per control step
+    position_noise: float = 0.0  # [m], 1-sigma, per axis
+    heading_noise: float = 0.0  # [rad], 1-sigma
+    dropout: float = 0.0  # probability that a sample is lost
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ('rate_hz', 'position_noise', 'heading_noise'):
+            val = getattr(self, name)
+            if not (isinstance(val, (int, float)) and math.isfinite(val) and val >= 0.0):
+                msg = f'perception.{name} must be a finite number >= 0, got {val!r}'
+                raise ConfigError(msg)
+        if not (isinstance(self.dropout, (int, float)) and 0.0 <= self.dropout < 1.0):
+            msg = f'perception.dropout must be a probability in [0, 1), got {self.dropout!r}'
+            raise ConfigError(msg)
+        if not isinstance(self.seed, int):
+            msg = f'perception.seed must be an integer, got {self.seed!r}'
+            raise ConfigError(msg)
+
+    @property
+    def ideal(self) -> bool:
+        return self == Perception()
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A closed-loop run: reference, robot start, controller and timing."""
 
@@ -86,6 +129,7 @@ class Scenario:
     plant: PlantConfig = field(default_factory=PlantConfig)  # the simulated base; default ideal
     base: str = ''  # the base profile the plant started from ('' = none)
     effort_limits: EffortLimits = field(default_factory=EffortLimits)  # for tune, where the base has none
+    perception: Perception = field(default_factory=Perception)  # how the controller sees the reference
 
     def __post_init__(self) -> None:
         for name in ('duration_s', 'rate_hz'):
@@ -225,4 +269,10 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     kwargs['controller'] = _knowing(kwargs.get('controller', ControllerConfig()), plant, keep, str(path))
     if 'effort_limits' in data:
         kwargs['effort_limits'] = _effort_limits(path, data['effort_limits'])
+    if 'perception' in data:
+        try:
+            kwargs['perception'] = Perception(**(data['perception'] or {}))
+        except TypeError as err:
+            msg = f'{path}: invalid perception section: {err}'
+            raise ConfigError(msg) from err
     return Scenario(**kwargs)

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from unicycle_abc_ros.core.controller import TrackingController, config_to_dict
-from unicycle_abc_ros.core.geometry import tracking_error
+from unicycle_abc_ros.core.geometry import tracking_error, wrap_angle
 from unicycle_abc_ros.core.kinematics import integrate_unicycle, saturate
 from unicycle_abc_ros.core.loop import ControllerState, ControlLoop, controller_state
 from unicycle_abc_ros.core.timing import INPUTS, ODOM, REFERENCE, InputSample, InputTiming, timing_record
@@ -100,6 +100,8 @@ def takes_fast_path(scenario: Scenario) -> bool:
     tm = scenario.timing
     return (
         is_exact_base(scenario.plant)
+        and scenario.perception.ideal
+        and not scenario.controller.estimates_reference
         and tm.odom_delay_s == 0.0
         and tm.reference_delay_s == 0.0
         and stamps_fall_on_ticks(scenario.rate_hz, _steps(scenario))
@@ -127,6 +129,7 @@ def simulate(scenario: Scenario, *, fast_path: bool = True) -> SimResult:
     in_flight: dict[str, deque] = {ODOM: deque(), REFERENCE: deque()}  # (arrival [ns], InputSample)
     messages: dict[str, list] = {ODOM: [], REFERENCE: []}
     plant = UnicyclePlant(dataclasses.replace(scenario.plant, initial_pose=scenario.robot_start()))
+    sensor = _Sensor(scenario.perception, reference)
     # Before its first step the base reports where it stands, at rest.
     readings = [OdometryReading(0.0, scenario.plant.odometry.latency, plant.pose, _ZERO)]
     rows = []
@@ -137,7 +140,7 @@ def simulate(scenario: Scenario, *, fast_path: bool = True) -> SimResult:
         t_ns = _ns(t)
         ref = reference.sample(t)
         sent = [(ODOM, InputSample(r.pose, r.twist, _ns(r.stamp_s)), _ns(r.publish_s)) for r in readings]
-        sent.append((REFERENCE, InputSample(*ref, t_ns), t_ns))
+        sent += [(REFERENCE, sample, sample.stamp_ns) for sample in sensor.samples(k, dt, ref, t_ns)]
         for name, sample, published in sent:
             arrival = published + delay_ns[name]
             in_flight[name].append((arrival, sample))
@@ -167,6 +170,39 @@ def simulate(scenario: Scenario, *, fast_path: bool = True) -> SimResult:
     odometry, references = (np.array(messages[n], dtype=np.float64).reshape(-1, len(MESSAGE_COLUMNS)) for n in INPUTS)
     ground_truth = np.array(truth, dtype=np.float64).reshape(-1, len(MESSAGE_COLUMNS))
     return SimResult(scenario, data, stopped, odometry, references, ground_truth)
+
+
+class _Sensor:
+    """The reference as the controller sees it (:class:`~unicycle_abc_ros.sim.scenario.Perception`)."""
+
+    def __init__(self, perception, reference) -> None:
+        self._p = perception
+        self._reference = reference
+        self._rng = np.random.default_rng(perception.seed)
+        self._next = 0  # index of the next sample at rate_hz
+
+    def samples(self, k: int, dt: float, ref, t_ns: int) -> list[InputSample]:
+        p = self._p
+        if p.ideal:
+            return [InputSample(*ref, t_ns)]
+        if p.rate_hz == 0.0:
+            instants = [(k * dt, ref)]
+        else:  # every sample instant j / rate_hz up to this tick
+            instants = []
+            while self._next / p.rate_hz <= k * dt + 1e-12:
+                t = self._next / p.rate_hz
+                instants.append((t, self._reference.sample(t)))
+                self._next += 1
+        out = []
+        for t, sample in instants:
+            noise = self._rng.normal(0.0, 1.0, 3) * (p.position_noise, p.position_noise, p.heading_noise)
+            lost = p.dropout > 0.0 and self._rng.random() < p.dropout
+            if lost:
+                continue
+            x, y, th = sample.pose
+            pose = Pose2D(x + noise[0], y + noise[1], wrap_angle(th + noise[2]))
+            out.append(InputSample(pose, sample.twist, _ns(t)))
+        return out
 
 
 def _simulate_exact(scenario: Scenario) -> SimResult:

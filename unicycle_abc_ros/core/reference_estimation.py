@@ -1,0 +1,285 @@
+r"""The reference's motion from its stamped poses alone: twist, a filtered pose, their uncertainty.
+
+A velocity-free law is told where the reference was, and when; never how fast it moves (the
+message's own twist is read only by a law configured to read it). Two estimators, behind one
+interface (:class:`ReferenceEstimator`):
+
+- :class:`ArcKalmanFilter` (``method: kalman``, the default): an extended Kalman filter on the
+  unicycle itself, state ``(x, y, theta, v, omega)``, predicted along exact arcs (Eq. 2 over the
+  interval between stamps) with ``v`` and ``omega`` random walks. An arc is a fixed point of its
+  model, so a constant twist (circle, line, rest) is estimated without bias, and its gain adapts
+  to any interval: a late, dropped or irregular sample is an interval like any other.
+- :class:`WindowFit` (``method: window``): a least-squares quadratic in time of ``x, y, theta``
+  over the samples of the last ``window_s``, differentiated at the newest stamp.
+
+``python -m unicycle_abc_ros.sim.study --estimators`` compares them by lag against noise
+(README, "Tracking without the reference's velocity"). Both reject a stamp that is not newer than
+the last; one from further back than ``restart_after_s`` is a new time line (a restarted
+simulation or bag) and restarts the estimator.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import NamedTuple, Protocol
+
+import numpy as np
+
+from unicycle_abc_ros.core.geometry import wrap_angle
+from unicycle_abc_ros.core.kinematics import integrate_unicycle
+from unicycle_abc_ros.core.schema import check_ranges, param
+from unicycle_abc_ros.core.types import Pose2D, Twist2D
+from unicycle_abc_ros.errors import ConfigError
+
+__all__ = [
+    'ESTIMATOR_METHODS',
+    'ArcKalmanFilter',
+    'ReferenceEstimate',
+    'ReferenceEstimator',
+    'ReferenceEstimatorConfig',
+    'WindowFit',
+    'make_estimator',
+]
+
+#: :attr:`ReferenceEstimatorConfig.method`'s choices.
+ESTIMATOR_METHODS = ('kalman', 'window')
+
+
+@dataclass(frozen=True)
+class ReferenceEstimatorConfig:
+    """How the reference's twist is estimated from its poses (laws that are not told it)."""
+
+    method: str = param(
+        'kalman',
+        choices=ESTIMATOR_METHODS,
+        doc='kalman: an extended Kalman filter on the unicycle (exact arcs, v and omega random walks), unbiased on a '
+        'constant twist, any sample interval (default). window: a least-squares quadratic over the last window_s, '
+        'for comparison: more lag at the same noise.',
+    )
+    position_noise: float = param(
+        0.001,
+        unit='m',
+        range='[1e-5, 10]',
+        doc="1-sigma noise of the reference's position [m]: a published trajectory about 1 mm, a tracked leader its "
+        "sensor's figure. Too low: the noise reaches the command; too high: the twist lags.",
+    )
+    heading_noise: float = param(
+        0.001,
+        unit='rad',
+        range='[1e-5, 10]',
+        doc="1-sigma noise of the reference's heading [rad]. Too low: noise in omega; too high: omega lags.",
+    )
+    speed_change: float = param(
+        1.0,
+        unit='m/s^2',
+        range='[1e-6, 1e3]',
+        doc="How fast the reference's speed may change [m/s^2 per sqrt(s)], the filter's process noise (kalman). "
+        'Too low: lag after a speed change; too high: a noisy speed.',
+    )
+    turn_change: float = param(
+        2.0,
+        unit='rad/s^2',
+        range='[1e-6, 1e3]',
+        doc="How fast the reference's turn rate may change [rad/s^2 per sqrt(s)], the filter's process noise "
+        '(kalman). Too low: lag entering a turn; too high: a noisy turn rate.',
+    )
+    window_s: float = param(
+        0.3,
+        unit='s',
+        range='[0.01, 10]',
+        doc='Length of the least-squares window [s] (window). Longer: less noise, more lag.',
+    )
+    restart_after_s: float = param(
+        1.0,
+        unit='s',
+        range='(0, 1e3]',
+        doc='A sample stamped this much [s] before the last one starts a new time line: the estimator restarts.',
+    )
+
+    def __post_init__(self) -> None:
+        check_ranges(self)
+        if self.method not in ESTIMATOR_METHODS:
+            msg = f'method must be one of {", ".join(ESTIMATOR_METHODS)}; got {self.method!r}'
+            raise ConfigError(msg)
+
+
+class ReferenceEstimate(NamedTuple):
+    """The estimator's belief about the reference at ``stamp_ns``."""
+
+    pose: Pose2D  # filtered pose at stamp_ns
+    twist: Twist2D  # (v_r, omega_r), estimated
+    stamp_ns: int  # [ns], of the newest sample used
+    twist_std: Twist2D  # 1-sigma of twist [m/s, rad/s]
+
+    def predict(self, t_ns: int) -> Pose2D:
+        """The pose at ``t_ns``: the arc at the estimated twist (the model's own prediction)."""
+        if t_ns == self.stamp_ns:
+            return self.pose
+        return integrate_unicycle(self.pose, self.twist, (t_ns - self.stamp_ns) * 1e-9)
+
+
+class ReferenceEstimator(Protocol):
+    def update(self, pose: Pose2D, stamp_ns: int) -> bool:
+        """Take one sample; False (and no change) for a stamp not newer than the last."""
+
+    def estimate(self) -> ReferenceEstimate | None:
+        """The current belief; None before the first sample."""
+
+    def reset(self) -> None: ...
+
+
+def make_estimator(config: ReferenceEstimatorConfig) -> ArcKalmanFilter | WindowFit:
+    return ArcKalmanFilter(config) if config.method == 'kalman' else WindowFit(config)
+
+
+def _arc_terms(a: float) -> tuple[float, float, float, float]:
+    """``S = sin(a)/a``, ``C = (1 - cos a)/a`` and their derivatives, with series near ``a = 0``."""
+    if abs(a) < 1e-4:
+        a2 = a * a
+        return 1.0 - a2 / 6.0, a / 2.0 - a * a2 / 24.0, -a / 3.0, 0.5 - a2 / 8.0
+    s, c = math.sin(a), math.cos(a)
+    return s / a, (1.0 - c) / a, (a * c - s) / (a * a), (a * s - 1.0 + c) / (a * a)
+
+
+class ArcKalmanFilter:
+    r"""Extended Kalman filter on ``(x, y, theta, v, omega)``, the reference as a unicycle (Eq. 2).
+
+    Prediction over ``dt`` is the exact arc: in the frame of ``theta`` the chord is
+    ``v dt (S(a), C(a))`` with ``a = omega dt``, ``S = sin a / a``, ``C = (1 - cos a)/a``. The
+    process noise is white acceleration of ``v`` and ``omega`` (densities ``speed_change^2``,
+    ``turn_change^2``), entering the position through half an interval's drive (the CTRV model of
+    Schubert, Richter & Wanielik, 2008). The measurement is the pose, heading innovations wrapped;
+    the update uses the Joseph form, which stays symmetric and positive at any gain.
+    """
+
+    def __init__(self, config: ReferenceEstimatorConfig) -> None:
+        self.config = config
+        self._r = np.diag([config.position_noise**2, config.position_noise**2, config.heading_noise**2])
+        self._qv, self._qw = config.speed_change**2, config.turn_change**2
+        self._restart_ns = round(config.restart_after_s * 1e9)
+        self.reset()
+
+    def reset(self) -> None:
+        self._x: np.ndarray | None = None
+        self._p = np.zeros((5, 5))
+        self._t_ns = 0
+
+    def _propagate(self, dt: float) -> None:
+        x, y, th, v, w = self._x  # type: ignore[misc]
+        a = w * dt
+        s_a, c_a, ds_a, dc_a = _arc_terms(a)
+        ct, st = math.cos(th), math.sin(th)
+        lx, ly = v * dt * s_a, v * dt * c_a  # chord in the frame of theta
+        dx, dy = ct * lx - st * ly, st * lx + ct * ly
+        f = np.eye(5)
+        f[0, 2], f[1, 2] = -dy, dx
+        f[0, 3], f[1, 3] = dt * (ct * s_a - st * c_a), dt * (st * s_a + ct * c_a)
+        wx, wy = v * dt * dt * ds_a, v * dt * dt * dc_a
+        f[0, 4], f[1, 4] = ct * wx - st * wy, st * wx + ct * wy
+        f[2, 4] = dt
+        self._x = np.array([x + dx, y + dy, wrap_angle(th + a), v, w])
+        h = 0.5 * dt * dt
+        g = np.array([[h * ct, 0.0], [h * st, 0.0], [0.0, h], [dt, 0.0], [0.0, dt]])
+        q = g @ np.diag([self._qv / dt, self._qw / dt]) @ g.T
+        self._p = f @ self._p @ f.T + q
+
+    def update(self, pose: Pose2D, stamp_ns: int) -> bool:
+        if self._x is not None and stamp_ns <= self._t_ns:
+            if self._t_ns - stamp_ns <= self._restart_ns:
+                return False
+            self.reset()  # a new time line
+        z = np.array([pose.x, pose.y, pose.theta], dtype=float)
+        if not np.all(np.isfinite(z)):
+            return False
+        if self._x is None:
+            self._x = np.array([z[0], z[1], z[2], 0.0, 0.0])
+            # Nothing known of the twist yet: the first interval sets it.
+            self._p = np.diag([*np.diag(self._r), 10.0**2, 10.0**2])
+            self._t_ns = stamp_ns
+            return True
+        self._propagate((stamp_ns - self._t_ns) * 1e-9)
+        innov = z - self._x[:3]
+        innov[2] = wrap_angle(innov[2])
+        p = self._p
+        s = p[:3, :3] + self._r
+        k = np.linalg.solve(s, p[:3, :]).T  # P H^T S^-1, S symmetric
+        self._x = self._x + k @ innov
+        self._x[2] = wrap_angle(self._x[2])
+        i_kh = np.eye(5)
+        i_kh[:, :3] -= k
+        self._p = i_kh @ p @ i_kh.T + k @ self._r @ k.T
+        self._t_ns = stamp_ns
+        return True
+
+    def estimate(self) -> ReferenceEstimate | None:
+        if self._x is None:
+            return None
+        x, y, th, v, w = (float(c) for c in self._x)
+        std = Twist2D(math.sqrt(max(self._p[3, 3], 0.0)), math.sqrt(max(self._p[4, 4], 0.0)))
+        return ReferenceEstimate(Pose2D(x, y, th), Twist2D(v, w), self._t_ns, std)
+
+
+class WindowFit:
+    """Least-squares quadratic in time of ``x, y`` and the unwrapped ``theta`` over the last ``window_s``.
+
+    The twist is the fit's slope at the newest stamp, ``v = x' cos(theta) + y' sin(theta)`` and
+    ``omega = theta'``; the pose is the fit's value there. Its uncertainty is the fit's, at the
+    configured noise. With fewer than three samples it falls back to a line, then to the pose at rest.
+    """
+
+    def __init__(self, config: ReferenceEstimatorConfig) -> None:
+        self.config = config
+        self._window_ns = round(config.window_s * 1e9)
+        self._restart_ns = round(config.restart_after_s * 1e9)
+        self.reset()
+
+    def reset(self) -> None:
+        self._samples: deque[tuple[int, float, float, float]] = deque()  # (stamp, x, y, unwrapped theta)
+        self._cache: ReferenceEstimate | None = None
+
+    def update(self, pose: Pose2D, stamp_ns: int) -> bool:
+        samples = self._samples
+        if samples and stamp_ns <= samples[-1][0]:
+            if samples[-1][0] - stamp_ns <= self._restart_ns:
+                return False
+            self.reset()
+            samples = self._samples
+        if not all(map(math.isfinite, pose)):
+            return False
+        th = pose.theta if not samples else samples[-1][3] + wrap_angle(pose.theta - samples[-1][3])
+        samples.append((stamp_ns, pose.x, pose.y, th))
+        while len(samples) > 3 and stamp_ns - samples[0][0] > self._window_ns:
+            samples.popleft()
+        self._cache = None
+        return True
+
+    def estimate(self) -> ReferenceEstimate | None:
+        if not self._samples:
+            return None
+        if self._cache is not None:
+            return self._cache
+        data = np.array(self._samples, dtype=float)
+        t_last = int(data[-1, 0])
+        tau = (data[:, 0] - t_last) * 1e-9
+        n = len(tau)
+        cfg = self.config
+        if n == 1:
+            x, y, th = data[0, 1:]
+            est = ReferenceEstimate(
+                Pose2D(x, y, wrap_angle(th)), Twist2D(0.0, 0.0), t_last, Twist2D(math.inf, math.inf)
+            )
+        else:
+            order = 2 if n >= 3 else 1
+            a = np.vander(tau, order + 1, increasing=True)  # columns 1, tau, tau^2
+            coef, *_ = np.linalg.lstsq(a, data[:, 1:], rcond=None)
+            cov = np.linalg.pinv(a.T @ a)[1, 1]  # variance of the slope per unit noise variance
+            (x, y, th), (dx, dy, dth) = coef[0], coef[1]
+            v = dx * math.cos(th) + dy * math.sin(th)
+            std = Twist2D(cfg.position_noise * math.sqrt(cov), cfg.heading_noise * math.sqrt(cov))
+            est = ReferenceEstimate(
+                Pose2D(float(x), float(y), wrap_angle(float(th))), Twist2D(v, float(dth)), t_last, std
+            )
+        self._cache = est
+        return est
