@@ -5,7 +5,7 @@
 # Generated from the declarations: python -m unicycle_abc_ros.parameters --write (do not edit).
 /**:
   ros__parameters:
-    kind: circle  # circle | line | figure_eight | maneuvers
+    kind: circle  # circle | line | figure_eight | maneuvers | file | path
     rate_hz: 100.0  # [Hz], [0.1, 1000]
     min_subscribers: 0  # [0, 1000]; publish nothing and hold t = 0 until reference has this many subscribers
     v_r: 0.5  # [m/s], [-10, 10]; circle, line; maneuvers: cruise speed
@@ -18,3 +18,4 @@
     amplitude: 2.0  # [m], (0, 1000]; figure_eight
     period: 40.0  # [s], (0, 1e4]; figure_eight
     ramp_s: 1.0  # [s], [0.01, 5]; maneuvers
+    file: ''  # kind file: t,x,y[,theta] rows

@@ -25,6 +25,7 @@ __all__ = [
     'TOPIC_PREDICTED_REFERENCE',
     'TOPIC_PREDICTED_ROBOT',
     'TOPIC_REFERENCE',
+    'TOPIC_REFERENCE_TRAJECTORY',
     'TOPIC_REFERENCE_FUTURE',
     'TOPIC_REFERENCE_PATH',
     'TOPIC_ROBOT_PATH',
@@ -53,6 +54,8 @@ TOPIC_GROUND_TRUTH = 'ground_truth'
 # path_rate_hz (a few Hz), each bounded in length. Derived from the inputs, so not recorded.
 TOPIC_ROBOT_PATH = 'robot_path'  # odom poses received, the last PATH_HISTORY_S
 TOPIC_REFERENCE_PATH = 'reference_path'  # reference poses received, the last PATH_HISTORY_S
+#: nav_msgs/msg/Path, stamped poses: the trajectory the reference node plays (kind path), transient local
+TOPIC_REFERENCE_TRAJECTORY = 'reference_trajectory'
 #: The reference as the controller predicts it, from the last step's instant PATH_FUTURE_S ahead:
 #: carried by the estimates (v_hat, omega_hat; the baseline: the reference's twist). Empty while braking.
 TOPIC_REFERENCE_FUTURE = 'reference_future'

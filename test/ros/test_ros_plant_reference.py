@@ -9,12 +9,13 @@ from __future__ import annotations
 import time
 
 import pytest
-from geometry_msgs.msg import Twist, TwistStamped
-from nav_msgs.msg import Odometry
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry, Path
 from probe_harness import Probe
+from rclpy.qos import DurabilityPolicy, QoSProfile
 
 from unicycle_abc_ros.core import Pose2D, Twist2D
-from unicycle_abc_ros.ros.conversions import ns_to_time_msg, odometry_sample, twist_stamped_msg
+from unicycle_abc_ros.ros.conversions import ns_to_time_msg, odometry_sample, quaternion_from_yaw, twist_stamped_msg
 from unicycle_abc_ros.ros.plant_node import PlantNode
 from unicycle_abc_ros.ros.reference_node import ReferenceNode
 
@@ -94,7 +95,12 @@ def test_plant_applies_commands_after_the_command_delay(probe):
 
 @pytest.mark.parametrize(
     ('kind', 'extra'),
-    [('circle', {}), ('line', {'v_r': 0.3}), ('figure_eight', {'amplitude': 1.5, 'period': 20.0})],
+    [
+        ('circle', {}),
+        ('line', {'v_r': 0.3}),
+        ('figure_eight', {'amplitude': 1.5, 'period': 20.0}),
+        ('maneuvers', {'ramp_s': 0.5}),
+    ],
 )
 def test_reference_publishes_the_core_generator_from_its_first_tick(probe, kind, extra):
     from unicycle_abc_ros.core import make_reference
@@ -117,3 +123,42 @@ def test_reference_publishes_the_core_generator_from_its_first_tick(probe, kind,
         assert s.pose.y == pytest.approx(expected.pose.y, abs=1e-9)
     if kind == 'line':
         assert all(s.twist.omega == 0.0 for _, s in seen)
+
+
+def _path_msg(t0_ns: int, poses: list[tuple[float, float, float, float]], frame: str = 'odom') -> Path:
+    msg = Path()
+    msg.header.frame_id = frame
+    for dt, x, y, th in poses:
+        p = PoseStamped()
+        p.header.stamp = ns_to_time_msg(t0_ns + round(dt * 1e9))
+        p.header.frame_id = frame
+        p.pose.position.x, p.pose.position.y = x, y
+        q = quaternion_from_yaw(th)
+        p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z, p.pose.orientation.w = q
+        msg.poses.append(p)
+    return msg
+
+
+def test_reference_plays_a_stamped_path_on_its_own_stamps_and_refuses_a_bad_one(probe):
+    node = probe.add(ReferenceNode, params={'kind': 'path'})
+    seen: list = []
+    probe.node.create_subscription(Odometry, 'reference', lambda m: seen.append(odometry_sample(m)), 100)
+    latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    pub = probe.node.create_publisher(Path, 'reference_trajectory', latched)
+    probe.spin_for(0.5)
+    assert not seen  # nothing to play yet
+    now_ns = node.get_clock().now().nanoseconds
+    line = [(0.1 * k, 0.05 * k, 0.0, 0.0) for k in range(60)]  # 0.5 m/s along x for 5.9 s, from now
+    pub.publish(_path_msg(now_ns, line))
+    assert probe.spin_until(lambda: len(seen) >= 30, 15.0)
+    for s in seen:
+        t = (s.stamp_ns - now_ns) * 1e-9
+        if 0.0 < t < 5.8:
+            assert s.pose.x == pytest.approx(0.5 * t, abs=1e-6) and s.twist.v == pytest.approx(0.5, abs=1e-6)
+    # A path that goes back in time is refused; the last good one plays on.
+    bad = [(0.0, 0.0, 0.0, 0.0), (0.2, 0.1, 0.0, 0.0), (0.1, 0.2, 0.0, 0.0)]
+    pub.publish(_path_msg(now_ns, bad))
+    n = len(seen)
+    assert probe.spin_until(lambda: len(seen) >= n + 20, 15.0)
+    t = (seen[-1].stamp_ns - now_ns) * 1e-9
+    assert t < 5.8 and seen[-1].pose.x == pytest.approx(0.5 * t, abs=1e-6)

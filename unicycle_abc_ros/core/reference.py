@@ -246,7 +246,7 @@ def _compose(a: Pose2D, b: Pose2D) -> Pose2D:
     return Pose2D(a.x + c * b.x - s * b.y, a.y + s * b.x + c * b.y, wrap_angle(a.theta + b.theta))
 
 
-REFERENCE_KINDS = ('circle', 'line', 'figure_eight', 'maneuvers')
+REFERENCE_KINDS = ('circle', 'line', 'figure_eight', 'maneuvers', 'file', 'path')
 
 
 def make_reference(kind: str, **params: float) -> CircleReference | FigureEightReference | ManeuverReference:
@@ -266,6 +266,13 @@ def make_reference(kind: str, **params: float) -> CircleReference | FigureEightR
             return FigureEightReference(start=start, **params)
         if kind == 'maneuvers':
             return ManeuverReference(start=start, **params)
+        if kind == 'file':
+            from unicycle_abc_ros.core.trajectory import FileReference  # it builds on this module
+
+            return FileReference(**params).load()  # type: ignore[arg-type, return-value]
+        if kind == 'path':
+            msg = "kind path is the reference node's: it plays the nav_msgs/Path on reference_path; elsewhere use kind file"
+            raise ConfigError(msg)
     except TypeError as err:
         msg = f'bad parameters for reference {kind!r}: {err}'
         raise ConfigError(msg) from err

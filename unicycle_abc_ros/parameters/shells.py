@@ -178,7 +178,8 @@ class ReferenceShell:
         doc='Reference trajectory. circle: constant v_r, omega_r (the paper). line: omega_r = 0, which breaks '
         'Assumption 1 (the adaptive law stays bounded but w_bar sits in the singularity band). figure_eight: '
         'time-varying v_r, omega_r, a stress test. maneuvers: straight runs, turns both ways, speed changes and a '
-        'stop (core.reference.MANEUVERS), for velocity-free tracking (law composite).',
+        'stop (core.reference.MANEUVERS), for velocity-free tracking (law composite). file: the CSV trajectory '
+        '`file`. path: the latest stamped nav_msgs/Path on reference_trajectory, played on its own stamps.',
     )
     rate_hz: float = param(
         100.0,

@@ -20,6 +20,7 @@ from unicycle_abc_ros.core.controller import ControllerConfig
 from unicycle_abc_ros.core.reference import CircleReference, FigureEightReference, ManeuverReference, make_reference
 from unicycle_abc_ros.core.schema import Group, Param, declarations
 from unicycle_abc_ros.core.timing import TimingConfig
+from unicycle_abc_ros.core.trajectory import FileReference, TimedTrajectory
 from unicycle_abc_ros.errors import ConfigError
 from unicycle_abc_ros.parameters.shells import ControllerShell, PlantShell, ReferenceShell
 from unicycle_abc_ros.sim.plant_config import PlantConfig
@@ -95,7 +96,14 @@ NODES = {
     'controller': NodeParameters(((ControllerConfig, ()), (TimingConfig, ('step_s',)), (ControllerShell, ())), False),
     'plant': NodeParameters(((PlantShell, ()), (PlantConfig, ())), True),
     'reference': NodeParameters(
-        ((ReferenceShell, ()), (CircleReference, ()), (FigureEightReference, ()), (ManeuverReference, ())), True
+        (
+            (ReferenceShell, ()),
+            (CircleReference, ()),
+            (FigureEightReference, ()),
+            (ManeuverReference, ()),
+            (FileReference, ()),
+        ),
+        True,
     ),
 }
 
@@ -234,10 +242,17 @@ _REFERENCE_CLASSES = {
 }
 
 
-def reference_from_values(values: Mapping[str, Any]) -> CircleReference | FigureEightReference | ManeuverReference:
-    """The core generator that the reference parameters describe (ConfigError if invalid)."""
+def reference_from_values(
+    values: Mapping[str, Any],
+) -> CircleReference | FigureEightReference | ManeuverReference | TimedTrajectory | None:
+    """The core generator that the reference parameters describe (ConfigError if invalid); None for
+    ``kind: path``, whose trajectory arrives on a topic."""
     build_config(ReferenceShell, values)
     kind = values['kind']
+    if kind == 'path':
+        return None
+    if kind == 'file':
+        return FileReference(file=values['file']).load()
     cls = _REFERENCE_CLASSES.get(kind)
     if cls is None:
         return make_reference(kind)  # raises ConfigError naming the valid kinds
