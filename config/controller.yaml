@@ -26,11 +26,11 @@
       gamma_omega: 0.3  # [1/s], [0, 100]
       leak: 2.0  # [1/s], [0.001, 100]
     reference_estimator:  # the reference's twist from its poses: law composite, kanayama estimated
-      method: kalman  # kalman | window
+      method: kalman_accel  # kalman | kalman_accel | window
       position_noise: 0.001  # [m], [1e-5, 10]
       heading_noise: 0.001  # [rad], [1e-5, 10]
-      speed_change: 1.0  # [m/s^2], [1e-6, 1000]
-      turn_change: 2.0  # [rad/s^2], [1e-6, 1000]
+      speed_change: 3.0  # [m/s^2], [1e-6, 1000]
+      turn_change: 3.0  # [rad/s^2], [1e-6, 1000]
       window_s: 0.3  # [s], [0.01, 10]
       restart_after_s: 1.0  # [s], (0, 1000]
     singularity_threshold: 0.1  # [rad/s], [1e-6, 10]; keep below |omega_r|

@@ -9,7 +9,6 @@ import pytest
 
 from unicycle_abc_ros.core.reference import make_reference
 from unicycle_abc_ros.core.reference_estimation import (
-    ArcKalmanFilter,
     ReferenceEstimatorConfig,
     WindowFit,
     make_estimator,
@@ -34,9 +33,10 @@ def _feed(est, reference, rate_hz, duration_s, noise=0.0, seed=0, skip=lambda t:
 
 
 @pytest.mark.parametrize('kind', ['circle', 'line'])
-def test_the_arc_filter_estimates_a_constant_twist_without_bias_and_predicts_the_pose_ahead(kind):
+@pytest.mark.parametrize('method', ['kalman', 'kalman_accel'])
+def test_the_arc_filters_estimate_a_constant_twist_without_bias_and_predict_the_pose_ahead(kind, method):
     ref = make_reference(kind, v_r=0.5, omega_r=0.6)
-    est = ArcKalmanFilter(ReferenceEstimatorConfig())
+    est = make_estimator(ReferenceEstimatorConfig(method=method))
     t, belief = _feed(est, ref, 30.0, 10.0)[-1]
     true = ref.sample(t).twist
     assert belief.twist.v == pytest.approx(true.v, abs=1e-6)
@@ -54,7 +54,7 @@ def test_the_window_fit_follows_a_constant_twist_within_its_curvature_bias():
     assert belief.twist.v == pytest.approx(0.5, abs=2e-3)  # a quadratic is not an arc
 
 
-@pytest.mark.parametrize('method', ['kalman', 'window'])
+@pytest.mark.parametrize('method', ['kalman', 'kalman_accel', 'window'])
 def test_noisy_poses_give_a_twist_within_its_stated_uncertainty(method):
     ref = make_reference('circle', v_r=0.5, omega_r=0.6)
     cfg = ReferenceEstimatorConfig(method=method, position_noise=0.005, heading_noise=0.005)
@@ -69,9 +69,10 @@ def test_noisy_poses_give_a_twist_within_its_stated_uncertainty(method):
     assert abs(np.mean(dv)) < 0.01 and abs(np.mean(dw)) < 0.02  # no bias beyond the noise's
 
 
-def test_a_gap_in_the_samples_is_one_longer_interval_for_the_arc_filter():
+@pytest.mark.parametrize('method', ['kalman', 'kalman_accel'])
+def test_a_gap_in_the_samples_is_one_longer_interval_for_the_arc_filters(method):
     ref = make_reference('circle', v_r=0.5, omega_r=0.6)
-    est = ArcKalmanFilter(ReferenceEstimatorConfig())
+    est = make_estimator(ReferenceEstimatorConfig(method=method))
     rows = _feed(est, ref, 30.0, 12.0, skip=lambda t: 5.0 < t < 6.5)  # 1.5 s without a sample
     t, belief = next((t, b) for t, b in rows if t > 6.5)  # the first sample after the gap
     assert belief.twist.omega == pytest.approx(0.6, abs=1e-6)
@@ -79,7 +80,7 @@ def test_a_gap_in_the_samples_is_one_longer_interval_for_the_arc_filter():
     assert math.hypot(belief.pose.x - p.x, belief.pose.y - p.y) < 1e-6
 
 
-@pytest.mark.parametrize('method', ['kalman', 'window'])
+@pytest.mark.parametrize('method', ['kalman', 'kalman_accel', 'window'])
 def test_an_older_or_repeated_stamp_is_refused_and_one_from_another_time_line_restarts(method):
     est = make_estimator(ReferenceEstimatorConfig(method=method))
     ref = make_reference('line', v_r=0.5)
@@ -94,7 +95,8 @@ def test_an_older_or_repeated_stamp_is_refused_and_one_from_another_time_line_re
 
 
 @pytest.mark.parametrize(
-    ('method', 'knob', 'smooth', 'sharp'), [('kalman', 'turn_change', 0.1, 2.0), ('window', 'window_s', 1.0, 0.3)]
+    ('method', 'knob', 'smooth', 'sharp'),
+    [('kalman', 'turn_change', 0.1, 2.0), ('kalman_accel', 'turn_change', 0.3, 10.0), ('window', 'window_s', 1.0, 0.3)],
 )
 def test_each_estimator_trades_lag_for_noise_along_its_one_setting(method, knob, smooth, sharp):
     # The README's estimator table compares the two along this trade-off (lag to 63 % of a step in
@@ -111,3 +113,16 @@ def test_a_bad_estimator_setting_is_refused_with_its_name():
         ReferenceEstimatorConfig(method='median')
     with pytest.raises(ConfigError, match='position_noise'):
         ReferenceEstimatorConfig(position_noise=0.0)
+
+
+def test_the_acceleration_filter_follows_a_speed_ramp_that_the_constant_twist_filter_lags():
+    # v = 0.5 t along a line: a fixed point of the acceleration model, a ramp for the constant one.
+    def feed(method):
+        est = make_estimator(ReferenceEstimatorConfig(method=method))
+        for j in range(61):
+            t = j / 30.0
+            est.update(Pose2D(0.25 * t * t, 0.0, 0.0), round(t * 1e9))
+        return est.estimate().twist.v - 0.5 * 2.0
+
+    assert abs(feed('kalman_accel')) < 1e-4
+    assert feed('kalman') < -1e-3  # behind the ramp (1.7 mm/s at the default process noise)

@@ -4,7 +4,9 @@ A velocity-free law is told where the reference was, and when; never how fast it
 message's own twist is read only by a law configured to read it). Two estimators, behind one
 interface (:class:`ReferenceEstimator`):
 
-- :class:`ArcKalmanFilter` (``method: kalman``, the default): an extended Kalman filter on the
+- :class:`ArcAccelerationFilter` (``method: kalman_accel``, the default): the filter below with
+  the twist's rates ``(a, alpha)`` as states, so a steady speed-up or turn-in carries no lag.
+- :class:`ArcKalmanFilter` (``method: kalman``): an extended Kalman filter on the
   unicycle itself, state ``(x, y, theta, v, omega)``, predicted along exact arcs (Eq. 2 over the
   interval between stamps) with ``v`` and ``omega`` random walks. An arc is a fixed point of its
   model, so a constant twist (circle, line, rest) is estimated without bias, and its gain adapts
@@ -35,6 +37,7 @@ from unicycle_abc_ros.errors import ConfigError
 
 __all__ = [
     'ESTIMATOR_METHODS',
+    'ArcAccelerationFilter',
     'ArcKalmanFilter',
     'ReferenceEstimate',
     'ReferenceEstimator',
@@ -44,7 +47,7 @@ __all__ = [
 ]
 
 #: :attr:`ReferenceEstimatorConfig.method`'s choices.
-ESTIMATOR_METHODS = ('kalman', 'window')
+ESTIMATOR_METHODS = ('kalman', 'kalman_accel', 'window')
 
 
 @dataclass(frozen=True)
@@ -52,11 +55,12 @@ class ReferenceEstimatorConfig:
     """How the reference's twist is estimated from its poses (laws that are not told it)."""
 
     method: str = param(
-        'kalman',
+        'kalman_accel',
         choices=ESTIMATOR_METHODS,
-        doc='kalman: an extended Kalman filter on the unicycle (exact arcs, v and omega random walks), unbiased on a '
-        'constant twist, any sample interval (default). window: a least-squares quadratic over the last window_s, '
-        'for comparison: more lag at the same noise.',
+        doc="kalman_accel: an extended Kalman filter on the unicycle with the twist's rates as states (a steady "
+        'speed-up or turn-in is followed without lag; default). kalman: the same with a constant twist (unbiased '
+        'on circles and lines, lags a ramp). window: a least-squares quadratic over the last window_s, for '
+        'comparison.',
     )
     position_noise: float = param(
         0.001,
@@ -72,18 +76,20 @@ class ReferenceEstimatorConfig:
         doc="1-sigma noise of the reference's heading [rad]. Too low: noise in omega; too high: omega lags.",
     )
     speed_change: float = param(
-        1.0,
+        3.0,
         unit='m/s^2',
         range='[1e-6, 1e3]',
-        doc="How fast the reference's speed may change [m/s^2 per sqrt(s)], the filter's process noise (kalman). "
-        'Too low: lag after a speed change; too high: a noisy speed.',
+        doc="How fast the reference's speed changes, the filter's process noise: the density of white jerk "
+        '[m/s^3 per sqrt(Hz)] (kalman_accel) or of white acceleration [m/s^2 per sqrt(Hz)] (kalman). Too low: lag '
+        'after a speed change; too high: a noisy speed.',
     )
     turn_change: float = param(
-        2.0,
+        3.0,
         unit='rad/s^2',
         range='[1e-6, 1e3]',
-        doc="How fast the reference's turn rate may change [rad/s^2 per sqrt(s)], the filter's process noise "
-        '(kalman). Too low: lag entering a turn; too high: a noisy turn rate.',
+        doc="How fast the reference's turn rate changes, the filter's process noise: white angular jerk "
+        '(kalman_accel) or angular acceleration (kalman), per sqrt(Hz). Too low: lag entering a turn; too high: a '
+        'noisy turn rate.',
     )
     window_s: float = param(
         0.3,
@@ -130,8 +136,10 @@ class ReferenceEstimator(Protocol):
     def reset(self) -> None: ...
 
 
-def make_estimator(config: ReferenceEstimatorConfig) -> ArcKalmanFilter | WindowFit:
-    return ArcKalmanFilter(config) if config.method == 'kalman' else WindowFit(config)
+def make_estimator(config: ReferenceEstimatorConfig) -> ArcKalmanFilter | ArcAccelerationFilter | WindowFit:
+    if config.method == 'kalman':
+        return ArcKalmanFilter(config)
+    return ArcAccelerationFilter(config) if config.method == 'kalman_accel' else WindowFit(config)
 
 
 def _arc_terms(a: float) -> tuple[float, float, float, float]:
@@ -217,6 +225,93 @@ class ArcKalmanFilter:
         if self._x is None:
             return None
         x, y, th, v, w = (float(c) for c in self._x)
+        std = Twist2D(math.sqrt(max(self._p[3, 3], 0.0)), math.sqrt(max(self._p[4, 4], 0.0)))
+        return ReferenceEstimate(Pose2D(x, y, th), Twist2D(v, w), self._t_ns, std)
+
+
+class ArcAccelerationFilter:
+    r"""Extended Kalman filter on ``(x, y, theta, v, omega, a, alpha)``: the arc filter with the twist's
+    rates as states (white jerk of densities ``speed_change^2``, ``turn_change^2`` per second).
+
+    A reference that speeds up or enters a turn at a steady rate is then a fixed point of the model,
+    so such a ramp is followed without the constant-twist model's lag, at the price of more noise
+    in the twist. Prediction over ``dt`` drives the arc at the interval's mid twist; the Jacobian is
+    taken by central differences of that map.
+    """
+
+    def __init__(self, config: ReferenceEstimatorConfig) -> None:
+        self.config = config
+        self._r = np.diag([config.position_noise**2, config.position_noise**2, config.heading_noise**2])
+        self._qv, self._qw = config.speed_change**2, config.turn_change**2
+        self._restart_ns = round(config.restart_after_s * 1e9)
+        self.reset()
+
+    def reset(self) -> None:
+        self._x: np.ndarray | None = None
+        self._p = np.zeros((7, 7))
+        self._t_ns = 0
+
+    @staticmethod
+    def _f(s: np.ndarray, dt: float) -> np.ndarray:
+        x, y, th, v, w, a, al = s
+        p = integrate_unicycle(Pose2D(x, y, th), Twist2D(v + 0.5 * a * dt, w + 0.5 * al * dt), dt)
+        return np.array([p.x, p.y, th + (w + 0.5 * al * dt) * dt, v + a * dt, w + al * dt, a, al])
+
+    def _propagate(self, dt: float) -> None:
+        x0 = self._x
+        assert x0 is not None
+        f = np.empty((7, 7))
+        for j in range(7):
+            h = 1e-6 * max(1.0, abs(x0[j]))
+            e = np.zeros(7)
+            e[j] = h
+            f[:, j] = (self._f(x0 + e, dt) - self._f(x0 - e, dt)) / (2.0 * h)
+        new = self._f(x0, dt)
+        new[2] = wrap_angle(new[2])
+        self._x = new
+        # White jerk: the [s, v, a] and [theta, omega, alpha] chains, s along the heading.
+        d2, d3, d4, d5 = dt * dt, dt**3, dt**4, dt**5
+        chain = np.array([[d5 / 20, d4 / 8, d3 / 6], [d4 / 8, d3 / 3, d2 / 2], [d3 / 6, d2 / 2, dt]])
+        ct, st = math.cos(x0[2]), math.sin(x0[2])
+        g = np.zeros((7, 6))  # (s, v, a, theta, omega, alpha) -> state
+        g[0, 0], g[1, 0] = ct, st
+        g[3, 1], g[5, 2] = 1.0, 1.0
+        g[2, 3], g[4, 4], g[6, 5] = 1.0, 1.0, 1.0
+        q6 = np.zeros((6, 6))
+        q6[:3, :3] = self._qv * chain
+        q6[3:, 3:] = self._qw * chain
+        self._p = f @ self._p @ f.T + g @ q6 @ g.T
+
+    def update(self, pose: Pose2D, stamp_ns: int) -> bool:
+        if self._x is not None and stamp_ns <= self._t_ns:
+            if self._t_ns - stamp_ns <= self._restart_ns:
+                return False
+            self.reset()
+        z = np.array([pose.x, pose.y, pose.theta], dtype=float)
+        if not np.all(np.isfinite(z)):
+            return False
+        if self._x is None:
+            self._x = np.array([z[0], z[1], z[2], 0.0, 0.0, 0.0, 0.0])
+            self._p = np.diag([*np.diag(self._r), 10.0**2, 10.0**2, 10.0**2, 10.0**2])
+            self._t_ns = stamp_ns
+            return True
+        self._propagate((stamp_ns - self._t_ns) * 1e-9)
+        innov = z - self._x[:3]
+        innov[2] = wrap_angle(innov[2])
+        p = self._p
+        k = np.linalg.solve(p[:3, :3] + self._r, p[:3, :]).T
+        self._x = self._x + k @ innov
+        self._x[2] = wrap_angle(self._x[2])
+        i_kh = np.eye(7)
+        i_kh[:, :3] -= k
+        self._p = i_kh @ p @ i_kh.T + k @ self._r @ k.T
+        self._t_ns = stamp_ns
+        return True
+
+    def estimate(self) -> ReferenceEstimate | None:
+        if self._x is None:
+            return None
+        x, y, th, v, w = (float(c) for c in self._x[:5])
         std = Twist2D(math.sqrt(max(self._p[3, 3], 0.0)), math.sqrt(max(self._p[4, 4], 0.0)))
         return ReferenceEstimate(Pose2D(x, y, th), Twist2D(v, w), self._t_ns, std)
 

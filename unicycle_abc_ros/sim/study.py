@@ -192,7 +192,7 @@ def _markdown(rows: list[dict], lags: list[dict]) -> str:
         '|---|---|---|---|',
     ]
     for g in lags:
-        knob = 'turn_change' if g['method'] == 'kalman' else 'window_s'
+        knob = 'window_s' if g['method'] == 'window' else 'turn_change'
         lines.append(f'| {g["method"]} | {knob} {g[knob]:g} | {g["lag_s"]:.3f} | {g["omega_rms"]:.4f} |')
     return '\n'.join(lines) + '\n'
 

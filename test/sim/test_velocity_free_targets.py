@@ -1,0 +1,34 @@
+"""Issue targets of velocity-free tracking, headless: the composite law given only the reference's poses.
+
+Steady state is the last 10 s, error is the true position error, controller at 100 Hz (the README's
+study, ``make study``, prints the same figures for every law).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from unicycle_abc_ros.sim.study import run_case
+
+
+@pytest.mark.parametrize('reference', ['line', 'figure_eight'])
+def test_ideal_perception_line_and_figure_eight_within_2_mm(reference):
+    composite, _ = run_case(reference, 'composite', 'ideal')
+    paper, _ = run_case(reference, 'paper', 'ideal')
+    assert composite.steady_rms <= 0.002
+    assert paper.steady_rms > 0.15  # the paper's law keeps 190 mm (line) and 224 mm (figure-eight)
+
+
+def test_paper_circle_no_worse_than_the_paper_law_at_its_gains():
+    composite, _ = run_case('circle', 'composite', 'ideal')
+    paper, _ = run_case('circle', 'paper', 'ideal')
+    assert composite.iae <= paper.iae <= 1.222  # the paper's law: 1.221 m s
+    assert composite.steady_rms <= 0.0006
+
+
+def test_changing_reference_through_a_30_hz_late_noisy_sensor():
+    composite, _ = run_case('maneuvers', 'composite', '30Hz_50ms_5mm')
+    told, _ = run_case('maneuvers', 'kanayama_true', '30Hz_50ms_5mm')
+    assert composite.mean_after <= 1.5 * told.mean_after
+    assert composite.max_after <= 0.030
+    assert not composite.stopped
