@@ -24,10 +24,9 @@ from unicycle_abc_ros.core.laws import (
 )
 from unicycle_abc_ros.core.limiter import CONTROLLER_LIMITER, SpeedLimits, limit_speed
 from unicycle_abc_ros.core.reference_estimation import (
-    ArcKalmanFilter,
     ReferenceEstimate,
+    ReferenceEstimator,
     ReferenceEstimatorConfig,
-    WindowFit,
     make_estimator,
 )
 from unicycle_abc_ros.core.schema import check_ranges, group, param
@@ -205,7 +204,7 @@ class TrackingController:
         self._estimates: Estimates = NO_ESTIMATES
         self._hedge = NO_HEDGE
         self._sent = (_STILL, _STILL)  # the last two commands sent, newest first (the limiter's queue)
-        self._reference_estimator: ArcKalmanFilter | WindowFit | None = None
+        self._reference_estimator: ReferenceEstimator | None = None
         self._estimator_config: ReferenceEstimatorConfig | None = None
         self._setup()
         self.reset()

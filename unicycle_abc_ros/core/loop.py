@@ -165,9 +165,13 @@ def track(
         # its twist, and the composite law its filtered pose, never the message's twist.
         belief = controller.observe_reference(reference.pose, reference.stamp_ns)
         assert belief is not None  # it has just taken a sample (or holds a newer one)
-        given = carry = belief.twist
         if controller.filters_reference:
             reference = InputSample(belief.pose, belief.twist, belief.stamp_ns)
+        given = carry = belief.twist
+        if timing.latency_compensation and reference.stamp_ns != t_ns:
+            # To the step's instant: the twist by its estimated rates, the pose along the mid twist's arc.
+            given = belief.twist_at(t_ns)
+            carry = belief.twist_at((t_ns + reference.stamp_ns) // 2)
     elif controller.needs_reference_twist:
         given = carry = reference.twist
     else:

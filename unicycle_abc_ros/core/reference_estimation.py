@@ -118,12 +118,20 @@ class ReferenceEstimate(NamedTuple):
     twist: Twist2D  # (v_r, omega_r), estimated
     stamp_ns: int  # [ns], of the newest sample used
     twist_std: Twist2D  # 1-sigma of twist [m/s, rad/s]
+    rates: Twist2D = Twist2D(0.0, 0.0)  # [m/s^2, rad/s^2], the twist's rates (kalman_accel; else 0)
+
+    def twist_at(self, t_ns: int) -> Twist2D:
+        """The twist at ``t_ns``, carried from the stamp by its rates."""
+        if t_ns == self.stamp_ns or self.rates == (0.0, 0.0):
+            return self.twist
+        dt = (t_ns - self.stamp_ns) * 1e-9
+        return Twist2D(self.twist.v + self.rates.v * dt, self.twist.omega + self.rates.omega * dt)
 
     def predict(self, t_ns: int) -> Pose2D:
-        """The pose at ``t_ns``: the arc at the estimated twist (the model's own prediction)."""
+        """The pose at ``t_ns``: the arc at the interval's mid twist (the model's own prediction)."""
         if t_ns == self.stamp_ns:
             return self.pose
-        return integrate_unicycle(self.pose, self.twist, (t_ns - self.stamp_ns) * 1e-9)
+        return integrate_unicycle(self.pose, self.twist_at((t_ns + self.stamp_ns) // 2), (t_ns - self.stamp_ns) * 1e-9)
 
 
 class ReferenceEstimator(Protocol):
@@ -311,9 +319,9 @@ class ArcAccelerationFilter:
     def estimate(self) -> ReferenceEstimate | None:
         if self._x is None:
             return None
-        x, y, th, v, w = (float(c) for c in self._x[:5])
+        x, y, th, v, w, a, al = (float(c) for c in self._x)
         std = Twist2D(math.sqrt(max(self._p[3, 3], 0.0)), math.sqrt(max(self._p[4, 4], 0.0)))
-        return ReferenceEstimate(Pose2D(x, y, th), Twist2D(v, w), self._t_ns, std)
+        return ReferenceEstimate(Pose2D(x, y, th), Twist2D(v, w), self._t_ns, std, Twist2D(a, al))
 
 
 class WindowFit:

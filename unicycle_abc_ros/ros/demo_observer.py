@@ -174,15 +174,18 @@ def report_tracking(observer: TrackingObserver) -> None:
     )
 
 
+_ZERO = 1e-9  # a true velocity below this is zero (the figure-eight's omega_r at its crossing: 1e-16)
+
+
 def _off_text(err: float, true: float, unit: str) -> str:
-    return f'{100 * err:.2f} % off' if true else f'{err:.4f} {unit} off'
+    return f'{100 * err:.2f} % off' if abs(true) > _ZERO else f'{err:.4f} {unit} off'
 
 
 def print_summary(s: Summary, v_r: float = PAPER.v_r, omega_r: float = PAPER.omega_r) -> int:
     e = s.max_error_after_settle
 
     def off(estimate: float, true: float) -> float:  # relative; absolute where the truth is 0 (a line)
-        return abs(estimate - true) / (abs(true) if true else 1.0)
+        return abs(estimate - true) / (abs(true) if abs(true) > _ZERO else 1.0)
 
     v_err, w_err = off(s.v_hat, v_r), off(s.omega_hat, omega_r)
     errors_ok = all(x < PAPER.tolerance for x in e)
@@ -196,8 +199,8 @@ def print_summary(s: Summary, v_r: float = PAPER.v_r, omega_r: float = PAPER.ome
         )
     print(
         f'\nmax error from {PAPER.settle_s:g} s on (paper: each < {PAPER.tolerance}): {errors}\n'
-        f'final estimates: v_hat = {s.v_hat:.4f} (v_r = {v_r}, {_off_text(v_err, v_r, "m/s")}), '
-        f'omega_hat = {s.omega_hat:.4f} (omega_r = {omega_r}, {_off_text(w_err, omega_r, "rad/s")}) '
+        f'final estimates: v_hat = {s.v_hat:.4f} (v_r = {v_r:.4g}, {_off_text(v_err, v_r, "m/s")}), '
+        f'omega_hat = {s.omega_hat:.4f} (omega_r = {omega_r:.4g}, {_off_text(w_err, omega_r, "rad/s")}) '
         f'[{"ok" if estimates_ok else "NOT CONVERGED"}]\n'
         f'{s.reference_elapsed_s:.1f} s of loop time in {s.wall_elapsed_s:.1f} s wall '
         f'({s.reference_elapsed_s / s.wall_elapsed_s:.1f}x real time), {s.pairs} samples compared',
