@@ -55,7 +55,7 @@ robustness: $(STAMP)
 
 # The velocity-free tracking study (README, "Tracking without the reference's velocity"): about 20 s.
 study: $(STAMP)
-	$(PY) -m unicycle_abc_ros.sim.study --out docs/study --figure docs/figures/study.png
+	$(PY) -m unicycle_abc_ros.cli.study --out docs/study --figure docs/figures/study.png
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache .mypy_cache .ruff_cache

@@ -32,3 +32,20 @@ def test_changing_reference_through_a_30_hz_late_noisy_sensor():
     assert composite.mean_after <= 1.5 * told.mean_after
     assert composite.max_after <= 0.030
     assert not composite.stopped
+
+
+def test_make_study_writes_its_table_csv_and_figure_with_what_each_law_was_given(tmp_path, monkeypatch):
+    from unicycle_abc_ros.cli import study as cli
+    from unicycle_abc_ros.sim import study
+
+    # Two laws on one reference keep this quick; make study runs all of them.
+    monkeypatch.setattr(study, 'LAWS', {k: study.LAWS[k] for k in ('composite', 'kanayama_true')})
+    monkeypatch.setattr(study, 'REFERENCES', {'line': 'line'})
+    assert cli.main(['--out', str(tmp_path / 'out'), '--figure', str(tmp_path / 'study.png')]) == 0
+    table = (tmp_path / 'out' / 'study.md').read_text()
+    assert '| ideal | line | composite | poses |' in table
+    assert '| 30Hz_50ms_5mm | line | kanayama_true | true twist |' in table
+    assert '| kalman_accel | turn_change 3 |' in table
+    rows = (tmp_path / 'out' / 'study.csv').read_text().splitlines()
+    assert len(rows) == 1 + 2 * 2 and rows[0].startswith('reference,perception,law,given')
+    assert (tmp_path / 'study.png').stat().st_size > 10_000

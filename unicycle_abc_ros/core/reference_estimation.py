@@ -379,7 +379,7 @@ class WindowFit:
             coef, *_ = np.linalg.lstsq(a, data[:, 1:], rcond=None)
             cov = np.linalg.pinv(a.T @ a)[1, 1]  # variance of the slope per unit noise variance
             (x, y, th), (dx, dy, dth) = coef[0], coef[1]
-            v = dx * math.cos(th) + dy * math.sin(th)
+            v = float(dx * math.cos(th) + dy * math.sin(th))
             std = Twist2D(cfg.position_noise * math.sqrt(cov), cfg.heading_noise * math.sqrt(cov))
             est = ReferenceEstimate(
                 Pose2D(float(x), float(y), wrap_angle(float(th))), Twist2D(v, float(dth)), t_last, std

@@ -1,6 +1,6 @@
 """Tracking without the reference's velocity: laws x references x perception, headless.
 
-``make study`` (``python -m unicycle_abc_ros.sim.study``) runs every law of :data:`LAWS` on every
+``make study`` (``python -m unicycle_abc_ros.cli.study``) runs every law of :data:`LAWS` on every
 reference of :data:`REFERENCES` under each perception of :data:`PERCEPTIONS`, on the ideal base at
 100 Hz, and writes ``docs/study/study.md`` (the README's table), ``study.csv`` and the figure.
 Each row states what its law was given: the reference message's twist (the truth) or only its
@@ -9,7 +9,6 @@ poses. ``--estimators`` adds the estimator comparison (lag against noise).
 
 from __future__ import annotations
 
-import argparse
 import csv
 import dataclasses
 import math
@@ -27,7 +26,17 @@ from unicycle_abc_ros.core.types import Pose2D
 from unicycle_abc_ros.sim.scenario import Perception, Scenario, load_scenario
 from unicycle_abc_ros.sim.simulator import STEADY_WINDOW_S, SimResult, simulate
 
-__all__ = ['LAWS', 'PERCEPTIONS', 'REFERENCES', 'Figures', 'figures', 'law_config', 'main', 'perceived', 'run_case']
+__all__ = [
+    'LAWS',
+    'PERCEPTIONS',
+    'REFERENCES',
+    'Figures',
+    'figures',
+    'law_config',
+    'perceived',
+    'run_case',
+    'run_study',
+]
 
 #: law label -> (what it is given, the controller's changes from the scenario's)
 LAWS = {
@@ -50,6 +59,7 @@ PERCEPTIONS = {
 SETTLE_S = 10.0  # [s], "after the first 10 s"
 #: Each estimator along its one smoothing setting, for the lag-against-noise table.
 ESTIMATOR_SWEEP = (
+    ('kalman_accel', 'turn_change', (0.3, 1.0, 3.0, 10.0, 30.0)),
     ('kalman', 'turn_change', (0.1, 0.3, 1.0, 2.0, 5.0)),
     ('window', 'window_s', (0.15, 0.3, 0.6, 1.0, 2.0)),
 )
@@ -225,17 +235,3 @@ def _figure(results: dict, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
-
-
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog='study', description=__doc__.split('\n')[0])
-    p.add_argument('--out', type=Path, default=Path('docs/study'), help='directory for study.md and study.csv')
-    p.add_argument('--figure', type=Path, default=Path('docs/figures/study.png'))
-    args = p.parse_args(argv)
-    run_study(args.out, args.figure)
-    print(f'wrote {args.out / "study.md"}, {args.out / "study.csv"}, {args.figure}')
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())
