@@ -49,3 +49,17 @@ def test_make_study_writes_its_table_csv_and_figure_with_what_each_law_was_given
     rows = (tmp_path / 'out' / 'study.csv').read_text().splitlines()
     assert len(rows) == 1 + 2 * 2 and rows[0].startswith('reference,perception,law,given')
     assert (tmp_path / 'study.png').stat().st_size > 10_000
+
+
+def test_the_batch_refuses_a_law_on_the_reference_estimator_and_says_what_runs_it():
+    import dataclasses
+
+    from unicycle_abc_ros.errors import ConfigError
+    from unicycle_abc_ros.sim.batch_spec import scenario_batch
+    from unicycle_abc_ros.sim.scenario import load_scenario
+
+    sc = load_scenario('line')
+    for changes in ({'law': 'composite'}, {'law': 'kanayama', 'reference_twist': 'estimated'}):
+        bad = dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, **changes))
+        with pytest.raises(ConfigError, match='needs the reference estimator.*simulate without --batch'):
+            scenario_batch(bad, 2)

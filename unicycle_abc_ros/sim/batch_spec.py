@@ -22,7 +22,7 @@ from unicycle_abc_ros.core.types import EstimatorConfig, KanayamaGains, Limits, 
 from unicycle_abc_ros.errors import ConfigError
 from unicycle_abc_ros.sim.plant_config import PlantConfig
 
-__all__ = ['BATCH_COLUMNS', 'BatchResult', 'BatchSpec', 'scenario_batch']
+__all__ = ['BATCH_COLUMNS', 'BATCH_LAWS', 'BatchResult', 'BatchSpec', 'scenario_batch']
 
 
 def _per_robot(name: str, value: Any, n: int) -> np.ndarray:
@@ -37,6 +37,10 @@ def _per_robot(name: str, value: Any, n: int) -> np.ndarray:
         msg = f'{name} must be finite and > 0 for every robot'
         raise ConfigError(msg)
     return arr
+
+
+#: The laws the batch runs: all but composite, whose reference estimator is scalar.
+BATCH_LAWS = tuple(law for law in LAW_NAMES if law != 'composite')
 
 
 @dataclass(frozen=True)
@@ -56,7 +60,7 @@ class BatchSpec:
     initial_error: np.ndarray  # (N, 3): x_e [m], y_e [m], theta_e [rad] at t = 0
     v_r: np.ndarray  # [m/s]
     omega_r: np.ndarray  # [rad/s]
-    law: str = 'adaptive'  # adaptive | adaptive_unguarded | paper_printed | kanayama
+    law: str = 'adaptive'  # one of BATCH_LAWS
     singularity_threshold: float | np.ndarray = 0.1  # [rad/s]
     rate_hz: float = 100.0
     duration_s: float = 30.0
@@ -87,8 +91,9 @@ class BatchSpec:
         if any(s != (n,) for s in shapes.values()) or np.shape(self.initial_error) != (n, 3):
             msg = f'batch arrays must all have N = {n} rows, got {shapes} and initial_error {np.shape(self.initial_error)}'
             raise ConfigError(msg)
-        if self.law not in LAW_NAMES:
-            msg = f'unknown law {self.law!r}'
+        if self.law not in BATCH_LAWS:
+            why = ' (composite runs on the reference estimator, which the batch lacks)' if self.law in LAW_NAMES else ''
+            msg = f'the batch runs the laws {", ".join(BATCH_LAWS)}, got {self.law!r}{why}; simulate without --batch runs it'
             raise ConfigError(msg)
         self.gains()  # validates every gain
         self.timing()  # validates rate_hz and the timing settings
@@ -266,6 +271,9 @@ def scenario_batch(
         msg = f'{scenario.name}: a batch does not model link delays (timing.odom_delay_s, timing.reference_delay_s)'
         raise ConfigError(msg)
     cfg = scenario.controller
+    if cfg.estimates_reference:
+        msg = f'{scenario.name}: law {cfg.law} (reference_twist {cfg.reference_twist}) needs the reference estimator, which the batch lacks; simulate without --batch runs it'
+        raise ConfigError(msg)
     e0 = np.tile(np.asarray(scenario.initial_error, dtype=float), (n, 1)) if initial_error is None else initial_error
     omega_r = 0.0 if kind == 'line' else float(ref.get('omega_r', 0.6))
     return BatchSpec(
