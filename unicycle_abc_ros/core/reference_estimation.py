@@ -159,16 +159,16 @@ def _arc_terms(a: float) -> tuple[float, float, float, float]:
     return s / a, (1.0 - c) / a, (a * c - s) / (a * a), (a * s - 1.0 + c) / (a * a)
 
 
-class ArcKalmanFilter:
-    r"""Extended Kalman filter on ``(x, y, theta, v, omega)``, the reference as a unicycle (Eq. 2).
+class _PoseFilter:
+    """An extended Kalman filter whose first three states are the measured pose ``(x, y, theta)``, the
+    next two ``(v, omega)``: the update, the stamps and the estimate, shared by both arc filters.
 
-    Prediction over ``dt`` is the exact arc: in the frame of ``theta`` the chord is
-    ``v dt (S(a), C(a))`` with ``a = omega dt``, ``S = sin a / a``, ``C = (1 - cos a)/a``. The
-    process noise is white acceleration of ``v`` and ``omega`` (densities ``speed_change^2``,
-    ``turn_change^2``), entering the position through half an interval's drive (the CTRV model of
-    Schubert, Richter & Wanielik, 2008). The measurement is the pose, heading innovations wrapped;
-    the update uses the Joseph form, which stays symmetric and positive at any gain.
+    A subclass sets ``N`` (the state's size) and defines ``_propagate(dt)`` on ``_x`` and ``_p``.
+    The measurement is the pose, heading innovations wrapped; the update uses the Joseph form,
+    which stays symmetric and positive at any gain.
     """
+
+    N = 5
 
     def __init__(self, config: ReferenceEstimatorConfig) -> None:
         self.config = config
@@ -179,11 +179,63 @@ class ArcKalmanFilter:
 
     def reset(self) -> None:
         self._x: np.ndarray | None = None
-        self._p = np.zeros((5, 5))
+        self._p = np.zeros((self.N, self.N))
         self._t_ns = 0
 
     def _propagate(self, dt: float) -> None:
-        x, y, th, v, w = self._x  # type: ignore[misc]
+        raise NotImplementedError
+
+    def update(self, pose: Pose2D, stamp_ns: int) -> bool:
+        if self._x is not None and stamp_ns <= self._t_ns:
+            if self._t_ns - stamp_ns <= self._restart_ns:
+                return False
+            self.reset()  # a new time line
+        z = np.array([pose.x, pose.y, pose.theta], dtype=float)
+        if not np.all(np.isfinite(z)):
+            return False
+        if self._x is None:
+            self._x = np.concatenate([z, np.zeros(self.N - 3)])
+            # Nothing known of the motion yet: the first interval sets it.
+            self._p = np.diag([*np.diag(self._r), *([10.0**2] * (self.N - 3))])
+            self._t_ns = stamp_ns
+            return True
+        self._propagate((stamp_ns - self._t_ns) * 1e-9)
+        innov = z - self._x[:3]
+        innov[2] = wrap_angle(innov[2])
+        p = self._p
+        k = np.linalg.solve(p[:3, :3] + self._r, p[:3, :]).T  # P H^T S^-1, S symmetric
+        self._x = self._x + k @ innov
+        self._x[2] = wrap_angle(self._x[2])
+        i_kh = np.eye(self.N)
+        i_kh[:, :3] -= k
+        self._p = i_kh @ p @ i_kh.T + k @ self._r @ k.T
+        self._t_ns = stamp_ns
+        return True
+
+    def estimate(self) -> ReferenceEstimate | None:
+        if self._x is None:
+            return None
+        x, y, th, v, w = (float(c) for c in self._x[:5])
+        std = Twist2D(math.sqrt(max(self._p[3, 3], 0.0)), math.sqrt(max(self._p[4, 4], 0.0)))
+        rates = Twist2D(float(self._x[5]), float(self._x[6])) if self.N == 7 else Twist2D(0.0, 0.0)
+        return ReferenceEstimate(Pose2D(x, y, th), Twist2D(v, w), self._t_ns, std, rates)
+
+
+class ArcKalmanFilter(_PoseFilter):
+    r"""Extended Kalman filter on ``(x, y, theta, v, omega)``, the reference as a unicycle (Eq. 2).
+
+    Prediction over ``dt`` is the exact arc: in the frame of ``theta`` the chord is
+    ``v dt (S(a), C(a))`` with ``a = omega dt``, ``S = sin a / a``, ``C = (1 - cos a)/a``. The
+    process noise is white acceleration of ``v`` and ``omega`` (densities ``speed_change^2``,
+    ``turn_change^2``), entering the position through half an interval's drive (the CTRV model of
+    Schubert, Richter & Wanielik, 2008).
+    """
+
+    N = 5
+
+    def _propagate(self, dt: float) -> None:
+        assert self._x is not None
+        x, y, th, v, w = self._x
         a = w * dt
         s_a, c_a, ds_a, dc_a = _arc_terms(a)
         ct, st = math.cos(th), math.sin(th)
@@ -201,43 +253,8 @@ class ArcKalmanFilter:
         q = g @ np.diag([self._qv / dt, self._qw / dt]) @ g.T
         self._p = f @ self._p @ f.T + q
 
-    def update(self, pose: Pose2D, stamp_ns: int) -> bool:
-        if self._x is not None and stamp_ns <= self._t_ns:
-            if self._t_ns - stamp_ns <= self._restart_ns:
-                return False
-            self.reset()  # a new time line
-        z = np.array([pose.x, pose.y, pose.theta], dtype=float)
-        if not np.all(np.isfinite(z)):
-            return False
-        if self._x is None:
-            self._x = np.array([z[0], z[1], z[2], 0.0, 0.0])
-            # Nothing known of the twist yet: the first interval sets it.
-            self._p = np.diag([*np.diag(self._r), 10.0**2, 10.0**2])
-            self._t_ns = stamp_ns
-            return True
-        self._propagate((stamp_ns - self._t_ns) * 1e-9)
-        innov = z - self._x[:3]
-        innov[2] = wrap_angle(innov[2])
-        p = self._p
-        s = p[:3, :3] + self._r
-        k = np.linalg.solve(s, p[:3, :]).T  # P H^T S^-1, S symmetric
-        self._x = self._x + k @ innov
-        self._x[2] = wrap_angle(self._x[2])
-        i_kh = np.eye(5)
-        i_kh[:, :3] -= k
-        self._p = i_kh @ p @ i_kh.T + k @ self._r @ k.T
-        self._t_ns = stamp_ns
-        return True
 
-    def estimate(self) -> ReferenceEstimate | None:
-        if self._x is None:
-            return None
-        x, y, th, v, w = (float(c) for c in self._x)
-        std = Twist2D(math.sqrt(max(self._p[3, 3], 0.0)), math.sqrt(max(self._p[4, 4], 0.0)))
-        return ReferenceEstimate(Pose2D(x, y, th), Twist2D(v, w), self._t_ns, std)
-
-
-class ArcAccelerationFilter:
+class ArcAccelerationFilter(_PoseFilter):
     r"""Extended Kalman filter on ``(x, y, theta, v, omega, a, alpha)``: the arc filter with the twist's
     rates as states (white jerk of densities ``speed_change^2``, ``turn_change^2`` per second).
 
@@ -247,17 +264,7 @@ class ArcAccelerationFilter:
     taken by central differences of that map.
     """
 
-    def __init__(self, config: ReferenceEstimatorConfig) -> None:
-        self.config = config
-        self._r = np.diag([config.position_noise**2, config.position_noise**2, config.heading_noise**2])
-        self._qv, self._qw = config.speed_change**2, config.turn_change**2
-        self._restart_ns = round(config.restart_after_s * 1e9)
-        self.reset()
-
-    def reset(self) -> None:
-        self._x: np.ndarray | None = None
-        self._p = np.zeros((7, 7))
-        self._t_ns = 0
+    N = 7
 
     @staticmethod
     def _f(s: np.ndarray, dt: float) -> np.ndarray:
@@ -289,39 +296,6 @@ class ArcAccelerationFilter:
         q6[:3, :3] = self._qv * chain
         q6[3:, 3:] = self._qw * chain
         self._p = f @ self._p @ f.T + g @ q6 @ g.T
-
-    def update(self, pose: Pose2D, stamp_ns: int) -> bool:
-        if self._x is not None and stamp_ns <= self._t_ns:
-            if self._t_ns - stamp_ns <= self._restart_ns:
-                return False
-            self.reset()
-        z = np.array([pose.x, pose.y, pose.theta], dtype=float)
-        if not np.all(np.isfinite(z)):
-            return False
-        if self._x is None:
-            self._x = np.array([z[0], z[1], z[2], 0.0, 0.0, 0.0, 0.0])
-            self._p = np.diag([*np.diag(self._r), 10.0**2, 10.0**2, 10.0**2, 10.0**2])
-            self._t_ns = stamp_ns
-            return True
-        self._propagate((stamp_ns - self._t_ns) * 1e-9)
-        innov = z - self._x[:3]
-        innov[2] = wrap_angle(innov[2])
-        p = self._p
-        k = np.linalg.solve(p[:3, :3] + self._r, p[:3, :]).T
-        self._x = self._x + k @ innov
-        self._x[2] = wrap_angle(self._x[2])
-        i_kh = np.eye(7)
-        i_kh[:, :3] -= k
-        self._p = i_kh @ p @ i_kh.T + k @ self._r @ k.T
-        self._t_ns = stamp_ns
-        return True
-
-    def estimate(self) -> ReferenceEstimate | None:
-        if self._x is None:
-            return None
-        x, y, th, v, w, a, al = (float(c) for c in self._x)
-        std = Twist2D(math.sqrt(max(self._p[3, 3], 0.0)), math.sqrt(max(self._p[4, 4], 0.0)))
-        return ReferenceEstimate(Pose2D(x, y, th), Twist2D(v, w), self._t_ns, std, Twist2D(a, al))
 
 
 class WindowFit:
