@@ -17,6 +17,13 @@ from unicycle_abc_ros.sim.robustness import EFFECTS, ROBUSTNESS_COLUMNS, run_stu
 _BY_NAME = {e.name: e for e in EFFECTS}
 
 
+def _paper_robot(**changes):
+    """One robot from the paper's start on the paper's circle, at the paper's gains."""
+    return BatchSpec(
+        np.full(1, 1.25), np.full(1, 3.5), np.array([[0.5, 0.4, 0.5]]), np.full(1, 0.5), np.full(1, 0.6), **changes
+    )
+
+
 def _rows(name, values, duration=20.0, starts=1):
     """Grid rows of one effect at ``values``, both laws, no bisection: {(law, magnitude): row}."""
     effect = dataclasses.replace(_BY_NAME[name], values=tuple(values))
@@ -80,16 +87,7 @@ def test_cli_rejects_an_empty_study():
 def test_zero_magnitude_of_every_effect_reproduces_the_ideal_run():
     # Each effect at 0 (noise, latency with and without compensation, motor lag, radius error) is the
     # ideal base; the one start is the paper's error, so every zero row is the plain paper run.
-    ideal = simulate_batch(
-        BatchSpec(
-            np.full(1, 1.25),
-            np.full(1, 3.5),
-            np.array([[0.5, 0.4, 0.5]]),
-            np.full(1, 0.5),
-            np.full(1, 0.6),
-            duration_s=20.0,
-        )
-    )
+    ideal = simulate_batch(_paper_robot(duration_s=20.0))
     for name in ('noise_position', 'noise_heading', 'latency', 'latency_uncompensated', 'motor_tau', 'radius_error'):
         row = _rows(name, [0.0])[('adaptive', 0.0)]
         assert row['steady_rms_true_m'] == ideal.true_steady_rms_position[0], name
@@ -143,17 +141,7 @@ def test_a_plus_two_percent_radius_error_drifts_the_truth_unseen_by_odometry():
     # The controller tracks its odometry perfectly; the true robot leads the reference by the angle
     # e omega_r t, a chord of 2 R sin(e omega_r t / 2) with R = v_r / omega_r.
     plant = _BY_NAME['radius_error'].apply(PlantConfig(), 0.02)
-    res = simulate_batch(
-        BatchSpec(
-            np.full(1, 1.25),
-            np.full(1, 3.5),
-            np.array([[0.5, 0.4, 0.5]]),
-            np.full(1, 0.5),
-            np.full(1, 0.6),
-            duration_s=20.0,
-            plant=plant,
-        )
-    )
+    res = simulate_batch(_paper_robot(duration_s=20.0, plant=plant))
     t = np.arange(1001, 2001) * 0.01  # the last 10 s
     chord = 2 * (0.5 / 0.6) * np.sin(0.02 * 0.6 * t / 2)
     assert res.max_pos_error_after[0] < 0.01  # odometry: tracked
@@ -181,16 +169,7 @@ def test_a_limiter_the_controller_does_not_know_winds_the_estimates_up():
     plant = _BY_NAME['acceleration_limit'].apply(PlantConfig(), 0.25)
     for anti_windup in ('off', 'hedge'):
         res = simulate_batch(
-            BatchSpec(
-                np.full(1, 1.25),
-                np.full(1, 3.5),
-                np.array([[0.5, 0.4, 0.5]]),
-                np.full(1, 0.5),
-                np.full(1, 0.6),
-                duration_s=30.0,
-                plant=plant,
-                estimator=EstimatorConfig(anti_windup=anti_windup),
-            )
+            _paper_robot(duration_s=30.0, plant=plant, estimator=EstimatorConfig(anti_windup=anti_windup))
         )
         assert not (res.finite[0] and abs(res.final_estimates[0, 0] - 0.5) < 1.0), anti_windup
 

@@ -227,6 +227,9 @@ class TrackingController:
         else:
             self._reference_estimator, self._estimator_config = None, None
         self._eps = law.singularity_threshold if isinstance(law, AdaptiveBacksteppingLaw) else 0.0
+        # Asked at every step (core.loop.track): decided once per config.
+        self._told = cfg.law == 'kanayama' and cfg.reference_twist == 'message'
+        self._filters = cfg.law == 'composite'
         self._accel = braking_acceleration(cfg.linear_limiter)
 
     @property
@@ -245,7 +248,12 @@ class TrackingController:
     @property
     def needs_reference_twist(self) -> bool:
         """Only the baseline, told the twist (``reference_twist: message``), reads the reference's twist."""
-        return self._config.law == 'kanayama' and self._config.reference_twist == 'message'
+        return self._told
+
+    @property
+    def has_singularity_band(self) -> bool:
+        """Whether the law divides by ``w_bar`` (the adaptive laws): its steps can lie in the band."""
+        return isinstance(self._law, AdaptiveBacksteppingLaw)
 
     @property
     def estimates_reference(self) -> bool:
@@ -255,7 +263,7 @@ class TrackingController:
     @property
     def filters_reference(self) -> bool:
         """Whether the law compares against the estimator's filtered pose (composite) or the message's."""
-        return self._config.law == 'composite'
+        return self._filters
 
     def observe_reference(self, pose: Pose2D, stamp_ns: int) -> ReferenceEstimate | None:
         """Feed a reference pose to the estimator (a stamp not newer than the last is ignored); the belief."""

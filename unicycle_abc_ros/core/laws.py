@@ -385,13 +385,16 @@ class KanayamaLaw:
         if reference is None:
             msg = 'the Kanayama law needs the reference twist (v_r, omega_r)'
             raise ConfigError(msg)
-        x_e, y_e, theta_e = error
-        g = self.gains
-        v_r, omega_r = reference
-        s = math.sin(theta_e)
-        v, omega = kanayama_terms(x_e, y_e, s, math.cos(theta_e), v_r, omega_r, g.kx, g.ky, g.ktheta)
-        lyap = 0.5 * (x_e * x_e + y_e * y_e) + (1.0 - math.cos(theta_e)) / g.ky
+        v, omega, lyap, _, _ = _kanayama(error, reference.v, reference.omega, self.gains)
         return LawOutput(v, omega, 0.0, 0.0, 0.0, omega, 0.0, lyap)
+
+
+def _kanayama(error: TrackingError, v_r: float, omega_r: float, g: KanayamaGains) -> tuple[float, ...]:
+    """Kanayama's ``(v, omega)`` at the twist ``(v_r, omega_r)``, its Lyapunov function, and ``sin, cos theta_e``."""
+    x_e, y_e, theta_e = error
+    s, c = math.sin(theta_e), math.cos(theta_e)
+    v, omega = kanayama_terms(x_e, y_e, s, c, v_r, omega_r, g.kx, g.ky, g.ktheta)
+    return v, omega, 0.5 * (x_e * x_e + y_e * y_e) + (1.0 - c) / g.ky, s, c
 
 
 class CompositeLaw:
@@ -447,14 +450,10 @@ class CompositeLaw:
         if reference is None:
             msg = 'the composite law needs the estimated reference twist'
             raise ConfigError(msg)
-        x_e, y_e, theta_e = error
         g, a = self.gains, self.adaptation
-        s, c = math.sin(theta_e), math.cos(theta_e)
-        v_hat, w_hat = reference.v + est.v_hat, reference.omega + est.omega_hat
-        v, omega = kanayama_terms(x_e, y_e, s, c, v_hat, w_hat, g.kx, g.ky, g.ktheta)
-        dv = a.gamma_v * (x_e * c + y_e * s) - a.leak * est.v_hat
+        v, omega, lyap, s, c = _kanayama(error, reference.v + est.v_hat, reference.omega + est.omega_hat, g)
+        dv = a.gamma_v * (error.x_e * c + error.y_e * s) - a.leak * est.v_hat
         dw = a.gamma_omega * s / g.ky - a.leak * est.omega_hat
-        lyap = 0.5 * (x_e * x_e + y_e * y_e) + (1.0 - c) / g.ky
         return LawOutput(v, omega, dv, dw, 0.0, omega, 0.0, lyap)
 
 

@@ -171,7 +171,7 @@ def track(
         if timing.latency_compensation and reference.stamp_ns != t_ns:
             # To the step's instant: the twist by its estimated rates, the pose along the mid twist's arc.
             given = belief.twist_at(t_ns)
-            carry = belief.twist_at((t_ns + reference.stamp_ns) // 2)
+            carry = belief.carry_twist(t_ns)
     elif controller.needs_reference_twist:
         given = carry = reference.twist
     else:

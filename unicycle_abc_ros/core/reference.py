@@ -185,6 +185,7 @@ class ManeuverReference:
         check_ranges(self)
         object.__setattr__(self, '_ends', _MANEUVER_ENDS)
         object.__setattr__(self, '_grid', (_GRID_S, _maneuver_grid(self.v_r, self.omega_r, self.ramp_s)))
+        object.__setattr__(self, '_cycle_starts', [Pose2D(0.0, 0.0, 0.0)])  # cycle k starts at [k], filled as needed
 
     @property
     def cycle_s(self) -> float:
@@ -207,10 +208,10 @@ class ManeuverReference:
         """The pose ``tau`` into the run, in the frame of a cycle's start (cycles compose as rigid moves)."""
         h, grid = self._grid  # type: ignore[attr-defined]
         cycles, rest = divmod(tau, self.cycle_s)
-        pose = Pose2D(0.0, 0.0, 0.0)
-        end = grid[-1]
-        for _ in range(int(cycles)):
-            pose = _compose(pose, end)
+        starts = self._cycle_starts  # type: ignore[attr-defined]
+        while len(starts) <= cycles:
+            starts.append(_compose(starts[-1], grid[-1]))
+        pose = starts[int(cycles)]
         i = min(int(rest / h), len(grid) - 1)
         r = rest - i * h
         local = grid[i] if r <= 0.0 else integrate_unicycle(grid[i], self._twist_at(i * h + 0.5 * r), r)

@@ -127,11 +127,15 @@ class ReferenceEstimate(NamedTuple):
         dt = (t_ns - self.stamp_ns) * 1e-9
         return Twist2D(self.twist.v + self.rates.v * dt, self.twist.omega + self.rates.omega * dt)
 
+    def carry_twist(self, t_ns: int) -> Twist2D:
+        """The twist whose arc carries the pose from the stamp to ``t_ns``: the interval's mid twist."""
+        return self.twist_at((t_ns + self.stamp_ns) // 2)
+
     def predict(self, t_ns: int) -> Pose2D:
-        """The pose at ``t_ns``: the arc at the interval's mid twist (the model's own prediction)."""
+        """The pose at ``t_ns`` (the model's own prediction, as the timing model carries it)."""
         if t_ns == self.stamp_ns:
             return self.pose
-        return integrate_unicycle(self.pose, self.twist_at((t_ns + self.stamp_ns) // 2), (t_ns - self.stamp_ns) * 1e-9)
+        return integrate_unicycle(self.pose, self.carry_twist(t_ns), (t_ns - self.stamp_ns) * 1e-9)
 
 
 class ReferenceEstimator(Protocol):

@@ -239,6 +239,7 @@ _REFERENCE_CLASSES = {
     'line': CircleReference,
     'figure_eight': FigureEightReference,
     'maneuvers': ManeuverReference,
+    'file': FileReference,
 }
 
 
@@ -251,8 +252,6 @@ def reference_from_values(
     kind = values['kind']
     if kind == 'path':
         return None
-    if kind == 'file':
-        return FileReference(file=values['file']).load()
     cls = _REFERENCE_CLASSES.get(kind)
     if cls is None:
         return make_reference(kind)  # raises ConfigError naming the valid kinds

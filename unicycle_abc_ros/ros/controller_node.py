@@ -338,9 +338,7 @@ class ControllerNode(Node):
         c = self._counters
         c.steps += 1
         c.saturated += step.saturated
-        c.in_band += (
-            self.config.law not in ('kanayama', 'composite') and abs(step.law.w_bar) < self.config.singularity_threshold
-        )
+        c.in_band += self._controller.has_singularity_band and abs(step.law.w_bar) < self.config.singularity_threshold
         c.ages[TOPIC_ODOM].append(pred.odom_age_s)
         c.ages[TOPIC_REFERENCE].append(pred.reference_age_s)
         # Kept for the path timer: a reference to what the step computed anyway, nothing more.

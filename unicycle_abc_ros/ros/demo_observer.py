@@ -177,17 +177,18 @@ def report_tracking(observer: TrackingObserver) -> None:
 _ZERO = 1e-9  # a true velocity below this is zero (the figure-eight's omega_r at its crossing: 1e-16)
 
 
-def _off_text(err: float, true: float, unit: str) -> str:
-    return f'{100 * err:.2f} % off' if abs(true) > _ZERO else f'{err:.4f} {unit} off'
+def _off(estimate: float, true: float, unit: str) -> tuple[float, str]:
+    """How far an estimate is off, and that as text: relative, or absolute where the truth is 0 (a line)."""
+    if abs(true) > _ZERO:
+        err = abs(estimate - true) / abs(true)
+        return err, f'{100 * err:.2f} % off'
+    err = abs(estimate - true)
+    return err, f'{err:.4f} {unit} off'
 
 
 def print_summary(s: Summary, v_r: float = PAPER.v_r, omega_r: float = PAPER.omega_r) -> int:
     e = s.max_error_after_settle
-
-    def off(estimate: float, true: float) -> float:  # relative; absolute where the truth is 0 (a line)
-        return abs(estimate - true) / (abs(true) if abs(true) > _ZERO else 1.0)
-
-    v_err, w_err = off(s.v_hat, v_r), off(s.omega_hat, omega_r)
+    (v_err, v_text), (w_err, w_text) = _off(s.v_hat, v_r, 'm/s'), _off(s.omega_hat, omega_r, 'rad/s')
     errors_ok = all(x < PAPER.tolerance for x in e)
     estimates_ok = v_err < PAPER.estimate_tolerance and w_err < PAPER.estimate_tolerance
     if math.isnan(e.x_e):
@@ -199,8 +200,8 @@ def print_summary(s: Summary, v_r: float = PAPER.v_r, omega_r: float = PAPER.ome
         )
     print(
         f'\nmax error from {PAPER.settle_s:g} s on (paper: each < {PAPER.tolerance}): {errors}\n'
-        f'final estimates: v_hat = {s.v_hat:.4f} (v_r = {v_r:.4g}, {_off_text(v_err, v_r, "m/s")}), '
-        f'omega_hat = {s.omega_hat:.4f} (omega_r = {omega_r:.4g}, {_off_text(w_err, omega_r, "rad/s")}) '
+        f'final estimates: v_hat = {s.v_hat:.4f} (v_r = {v_r:.4g}, {v_text}), '
+        f'omega_hat = {s.omega_hat:.4f} (omega_r = {omega_r:.4g}, {w_text}) '
         f'[{"ok" if estimates_ok else "NOT CONVERGED"}]\n'
         f'{s.reference_elapsed_s:.1f} s of loop time in {s.wall_elapsed_s:.1f} s wall '
         f'({s.reference_elapsed_s / s.wall_elapsed_s:.1f}x real time), {s.pairs} samples compared',

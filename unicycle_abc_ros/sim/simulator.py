@@ -177,14 +177,15 @@ class _Sensor:
 
     def __init__(self, perception, reference) -> None:
         self._p = perception
+        self._ideal = perception.ideal  # once: every step asks
         self._reference = reference
         self._rng = np.random.default_rng(perception.seed)
         self._next = 0  # index of the next sample at rate_hz
 
     def samples(self, k: int, dt: float, ref, t_ns: int) -> list[InputSample]:
-        p = self._p
-        if p.ideal:
+        if self._ideal:
             return [InputSample(*ref, t_ns)]
+        p = self._p
         if p.rate_hz == 0.0:
             instants = [(k * dt, ref)]
         else:  # every sample instant j / rate_hz up to this tick
