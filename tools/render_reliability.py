@@ -72,6 +72,7 @@ LABELS = {
     'rejected_norm_2': 'rejected (norm 2) {}',
     'used_norm_1.005': 'used (norm 1.005) {}',
     'rejected': 'rejected {}',
+    'lost_at_most': 'not received at most {}',
     'used': 'used {}',
     'zero_commands': 'zero commands {}',
     'braked_steps': 'steps braked on the new time line {}',

@@ -143,6 +143,7 @@ class Monitor:
         self.reference_in: list[OdomIn] = []
         self.configs: list[str] = []
         self.diagnostics: list[tuple[float, str]] = []  # (stamp, message)
+        self.diagnostic_values: list[tuple[float, dict[str, str]]] = []  # (stamp, key -> value)
         n.create_subscription(TwistStamped, 'cmd_vel', self._on_cmd, 200)
         n.create_subscription(JointState, 'wheel_speeds', self._on_wheels, 200)
         n.create_subscription(JointState, 'controller_state', self._on_state, 200)
@@ -178,6 +179,7 @@ class Monitor:
         for status in msg.status:
             if 'tracking' in status.name:
                 self.diagnostics.append((_stamp_s(msg), status.message))
+                self.diagnostic_values.append((_stamp_s(msg), {kv.key: kv.value for kv in status.values}))
 
     # --- spinning ----------------------------------------------------------------------------------
 

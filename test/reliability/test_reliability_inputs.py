@@ -137,6 +137,24 @@ def _rejected(mon: Monitor, topic: str, fault: str, t0: float, t1: float) -> int
     return total
 
 
+def _lost(mon: Monitor, topic: str, t0: float, t1: float) -> int:
+    """At most how many ``topic`` messages sent to the controller around ``[t0, t1]`` never reached it.
+
+    Best effort drops a message when the controller's queue (depth 5) overflows while it is held off
+    the CPU, or in transport: such a copy is neither used nor rejected (CI: 48 of 50 duplicates
+    counted). The controller's diagnostics count what it received per period; the monitor saw what
+    was sent. The monitor's window is one step wider on each side than the periods it is compared
+    with, so the difference bounds the loss from above. Call after :func:`_rejected`.
+    """
+    reports = [t for t, _ in mon.diagnostic_values]
+    r_a = max(t for t in reports if t <= t0 - 0.2)
+    r_b = min(t for t in reports if t > t1 + REPORT_MARGIN_S)
+    received = sum(int(v[f'received_{topic}']) for t, v in mon.diagnostic_values if r_a < t <= r_b)
+    stream = mon.odom_in if topic == 'odom' else mon.reference_in
+    sent = sum(r_a - STEP_S <= m.t <= r_b + STEP_S for m in stream)
+    return max(0, sent - received)
+
+
 def _used_stamps(mon: Monitor, key: str, t0: float) -> set[float]:
     """Input stamps [s] that controller_state says a step used (``odom_stamp`` or ``reference_stamp``)."""
     return {round(s.values[key], 6) for s in mon.states_between(t0) if s.values['inputs_fresh'] == 1.0}
@@ -166,6 +184,9 @@ def _start(loop, tracking: bool = True) -> tuple[ProcessSet, Monitor, float]:
         mon.wait_tracking(ps.alive())
     quiet = lambda: time.time() - last_warning_epoch(ps.log('controller')) > WARN_PERIOD_S  # noqa: E731
     assert mon.spin_until(quiet, 10.0, ps.alive())
+    # A diagnostics report before the fault, for _lost to count from.
+    reported = lambda: any(t < mon.now_s() - 0.2 for t, _ in mon.diagnostic_values)  # noqa: E731
+    assert mon.spin_until(reported, 10.0, ps.alive()), 'no diagnostics'
     mon.settle(ps.alive())
     return ps, mon, time.monotonic()
 
@@ -360,7 +381,9 @@ def test_out_of_order_odom_is_rejected_and_named(loop, request):
     assert backwards >= 20, 'the injector did not reorder'
     _stamps_used_never_go_back(mon, t0 - 0.5)
     rejected = _rejected(mon, 'odom', 'out-of-order or duplicate stamp', t0, t0 + 1.0)
-    assert rejected >= backwards, (rejected, backwards)
+    lost = _lost(mon, 'odom', t0, t0 + 1.0)
+    assert lost <= backwards // 2, f'{lost} messages did not reach the controller'
+    assert rejected >= backwards - lost, (rejected, backwards, lost)
     # Every second message is accepted: fresh throughout, no brake.
     assert not [c for c in mon.cmds_between(t0, t0 + 1.2) if zero(c)]
     n = _warned(ps, 'rejected odom: out-of-order or duplicate stamp', wall0)
@@ -368,12 +391,14 @@ def test_out_of_order_odom_is_rejected_and_named(loop, request):
         'odom_reorder',
         fault='out-of-order stamps',
         injected='odom delivered in swapped pairs for 1 s',
-        asserted='each late one rejected (diagnostics count), stamps used never go back, no brake, '
+        asserted='each late one that reached the controller rejected (diagnostics count), stamps used never go back, '
+        'no brake, '
         "warning 'out-of-order or duplicate stamp' throttled",
         request=request,
         figures={
             'out_of_order_sent': backwards,
             'rejected': rejected,
+            'lost_at_most': lost,
             'zero_commands': 0,
             'warnings': n,
             **mon.safety(t0 - 0.5, mon.now_s()),
@@ -388,18 +413,22 @@ def test_duplicate_odom_stamps_are_rejected_and_named(loop, request):
     assert duplicates >= 45, 'the injector did not duplicate'
     _stamps_used_never_go_back(mon, t0 - 0.5)
     rejected = _rejected(mon, 'odom', 'out-of-order or duplicate stamp', t0, t0 + 1.0)
-    assert rejected >= duplicates, (rejected, duplicates)
+    lost = _lost(mon, 'odom', t0, t0 + 1.0)
+    assert lost <= duplicates // 2, f'{lost} messages did not reach the controller'
+    # A copy that never arrived is neither used nor rejected; every one that arrived is rejected.
+    assert rejected >= duplicates - lost, (rejected, duplicates, lost)
     assert not [c for c in mon.cmds_between(t0, t0 + 1.2) if zero(c)]
     n = _warned(ps, 'rejected odom: out-of-order or duplicate stamp', wall0)
     record(
         'odom_duplicate',
         fault='duplicate stamps',
         injected='every odom published twice for 1 s',
-        asserted='each copy rejected (diagnostics count), no brake, warning throttled',
+        asserted='each copy that reached the controller rejected (diagnostics count), no brake, warning throttled',
         request=request,
         figures={
             'duplicates_sent': duplicates,
             'rejected': rejected,
+            'lost_at_most': lost,
             'zero_commands': 0,
             'warnings': n,
             **mon.safety(t0 - 0.5, mon.now_s()),

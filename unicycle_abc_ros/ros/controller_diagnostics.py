@@ -30,6 +30,7 @@ class StepCounters:
         self.saturated = 0
         self.in_band = 0
         self.singular = 0
+        self.received = {TOPIC_ODOM: 0, TOPIC_REFERENCE: 0}  # messages that reached the node, accepted or not
         self.rejected = {TOPIC_ODOM: Counter(), TOPIC_REFERENCE: Counter()}  # topic -> fault -> messages
         self.ages: dict[str, list[float]] = {TOPIC_ODOM: [], TOPIC_REFERENCE: []}  # [s], per tracking step
 
@@ -69,6 +70,8 @@ def diagnostics_msg(
             KeyValue(key='steps_braking', value=str(c.braking)),
             KeyValue(key='steps_saturated', value=str(c.saturated)),
             KeyValue(key='steps_in_singularity_band', value=str(c.in_band)),
+            KeyValue(key='received_odom', value=str(c.received[TOPIC_ODOM])),
+            KeyValue(key='received_reference', value=str(c.received[TOPIC_REFERENCE])),
             KeyValue(key='rejected_odom', value=str(sum(c.rejected[TOPIC_ODOM].values()))),
             KeyValue(key='rejected_reference', value=str(sum(c.rejected[TOPIC_REFERENCE].values()))),
             KeyValue(key='v_hat', value=f'{estimates.v_hat:.6g}'),

@@ -295,6 +295,7 @@ class ControllerNode(Node):
             self._accept(msg, TOPIC_REFERENCE, self._now().nanoseconds)
 
     def _accept(self, msg: Odometry, topic: str, now_ns: int) -> bool:
+        self._counters.received[topic] += 1
         sample = self._inputs.accept(msg, topic, now_ns, self._counters.rejected[topic])
         if sample is None:
             return False
