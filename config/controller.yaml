@@ -33,6 +33,12 @@
       turn_change: 3.0  # [rad/s^2], [1e-6, 1000]
       window_s: 0.3  # [s], [0.01, 10]
       restart_after_s: 1.0  # [s], (0, 1000]
+    follow:  # the reference is a leader: its path, a time gap behind
+      enabled: false
+      time_gap_s: 1.5  # [s], [0.05, 60]
+      standoff_m: 0.3  # [m], [0, 100]
+      window_s: 0.4  # [s], [0.02, 10]
+      catch_up: 0.2  # [1], [0, 1]
     singularity_threshold: 0.1  # [rad/s], [1e-6, 10]; keep below |omega_r|
     estimator:
       v_hat0: 0.0  # [m/s], [-100, 100]; initial v_hat and the value reset restores
@@ -75,6 +81,7 @@
     quaternion_tolerance: 0.01  # (0, 1]; reject | |q| - 1 | above this; normalise below
     jump_warn_distance_m: 0.25  # [m], (0, 1e6]; warn 'odom jumped' beyond this from the twist's prediction
     jump_warn_angle_rad: 0.5  # [rad], (0, 3.2]; the same for yaw
+    reference_type: odometry  # read-only; odometry (nav_msgs/Odometry) | pose (geometry_msgs/PoseStamped: a target seen by a sensor)
     stamped_cmd_vel: false  # read-only; true for Jazzy's diff_drive_controller (TwistStamped)
     wheel_joint_names: [wheel_left_joint, wheel_right_joint]  # read-only; (left, right)
     joint_group_topic: ''  # read-only; e.g. wheel_velocity_controller/commands; empty = off

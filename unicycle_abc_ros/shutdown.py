@@ -12,8 +12,10 @@ CLIs, whose work is one long computation with no loop to check in, ``interrupt=T
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
+import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from types import FrameType
@@ -29,6 +31,7 @@ class _State:
     active: bool = False
     interrupt: bool = False
     received: signal.Signals | None = None
+    redeliver: bool = False  # the first signal's KeyboardInterrupt was swallowed: raise it again
 
 
 _STATE = _State()
@@ -40,11 +43,30 @@ def stop_requested() -> signal.Signals | None:
 
 
 def _handler(signum: int, frame: FrameType | None) -> None:
-    if _STATE.received is not None:
+    if _STATE.received is not None and not _STATE.redeliver:
         return  # a second signal: the first one's clean-up is under way
-    _STATE.received = signal.Signals(signum)
+    _STATE.redeliver = False
+    _STATE.received = _STATE.received or signal.Signals(signum)
     if _STATE.interrupt:
         raise KeyboardInterrupt
+
+
+_previous_unraisablehook = sys.unraisablehook
+
+
+def _unraisable(args) -> None:
+    """A KeyboardInterrupt of ours raised in a finaliser (``__del__``, a weakref or C callback) cannot
+    propagate: Python prints "Exception ignored ... Traceback" and goes on. Deliver it again instead,
+    where the main code runs (CI once: analyze printed its whole report after a SIGTERM)."""
+    if issubclass(args.exc_type, KeyboardInterrupt) and _STATE.interrupt and _STATE.received is not None:
+        _STATE.redeliver = True
+        # From another thread, once this hook has returned: raised here, it would be swallowed again.
+        sig = _STATE.received
+        timer = threading.Timer(0.01, os.kill, (os.getpid(), sig))
+        timer.daemon = True
+        timer.start()
+        return
+    _previous_unraisablehook(args)
 
 
 def install_quiet_signals(*, interrupt: bool = False) -> dict[int, object]:
@@ -53,7 +75,8 @@ def install_quiet_signals(*, interrupt: bool = False) -> dict[int, object]:
     For a console script, before its first heavy import and for the rest of the process, so that
     no moment of its life is left to the default handlers. Returns the handlers it replaced.
     """
-    _STATE.active, _STATE.interrupt, _STATE.received = True, interrupt, None
+    _STATE.active, _STATE.interrupt, _STATE.received, _STATE.redeliver = True, interrupt, None, False
+    sys.unraisablehook = _unraisable
     return {sig: signal.signal(sig, _handler) for sig in SIGNALS}
 
 

@@ -75,6 +75,7 @@ def test_shell_settings_that_cannot_change_while_running_are_read_only():
         'executor',
         'trigger',
         'path_rate_hz',
+        'reference_type',
     }
     assert all(s.read_only for s in params.plant_specs() + params.reference_specs())
 

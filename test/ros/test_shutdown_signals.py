@@ -142,6 +142,44 @@ def test_quiet_signals_records_the_first_signal_and_restores_the_handlers():
     assert signal.getsignal(signal.SIGTERM) is before and stop_requested() is None
 
 
+_SWALLOWED = """
+import os, signal, sys, time
+from unicycle_abc_ros.shutdown import run_console_script
+
+class Finalised:
+    def __del__(self):
+        os.kill(os.getpid(), signal.SIGTERM)
+        for _ in range(10**6):  # the handler runs in here, and its KeyboardInterrupt cannot leave __del__
+            pass
+
+def main():
+    x = Finalised()
+    del x
+    time.sleep(10)
+    print('not interrupted', flush=True)
+    return 3
+
+sys.exit(run_console_script(lambda: main, interrupt=True))
+"""
+
+
+def test_an_interrupt_swallowed_by_a_finaliser_is_delivered_again_quietly(tmp_path):
+    # CI once: a SIGTERM landed in a finaliser during analyze's imports; Python printed "Exception
+    # ignored ... Traceback ... KeyboardInterrupt" and the CLI ran to its end.
+    import subprocess
+    import sys
+
+    script = tmp_path / 'swallowed.py'
+    script.write_text(_SWALLOWED)
+    t0 = time.monotonic()
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=30, check=False)
+    out = done.stdout + done.stderr
+    assert done.returncode == 0, out
+    assert 'Traceback' not in out and 'not interrupted' not in out, out
+    assert out.splitlines() == ['interrupted'], out
+    assert time.monotonic() - t0 < 8.0, 'the sleep was not interrupted'
+
+
 # Per node: its arguments (``{dir}``: the test's tmp_path, ``{i}``: the instance), its ready
 # line, and the helpers it needs to have something to publish (started first, ended quietly too).
 PLANT_1KHZ = ('plant', ('--ros-args', '-p', 'rate_hz:=1000.0'), r'\[plant\]: plant at')

@@ -9,6 +9,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+from unicycle_abc_ros.core.follow import FollowConfig, LeaderFollower
 from unicycle_abc_ros.core.kinematics import saturate, wheel_speeds
 from unicycle_abc_ros.core.laws import (
     LAW_NAMES,
@@ -99,6 +100,7 @@ class ControllerConfig:
     reference_estimator: ReferenceEstimatorConfig = group(
         ReferenceEstimatorConfig, doc="the reference's twist from its poses: law composite, kanayama estimated"
     )
+    follow: FollowConfig = group(FollowConfig, doc='the reference is a leader: its path, a time gap behind')
     singularity_threshold: float = param(
         0.1,
         unit='rad/s',
@@ -206,6 +208,7 @@ class TrackingController:
         self._sent = (_STILL, _STILL)  # the last two commands sent, newest first (the limiter's queue)
         self._reference_estimator: ReferenceEstimator | None = None
         self._estimator_config: ReferenceEstimatorConfig | None = None
+        self._follower: LeaderFollower | None = None
         self._setup()
         self.reset()
 
@@ -220,16 +223,28 @@ class TrackingController:
         self._freezes = cfg.estimator.anti_windup == 'freeze' or (
             isinstance(law, CompositeLaw) and cfg.estimator.anti_windup == 'hedge'
         )
-        if cfg.estimates_reference:
+        if cfg.follow.enabled:
+            # The follow time's centred fit replaces the estimator (core.follow): the leader's samples on
+            # both sides of it are known, so its twist carries no lag.
+            told = cfg.reference_twist == 'message'
+            if self._follower is None:
+                self._follower = LeaderFollower(cfg.follow, told_twist=told)
+            else:  # a parameter change keeps the leader's samples and the follow time
+                self._follower.reconfigure(cfg.follow, told_twist=told)
+            self._reference_estimator, self._estimator_config = None, None
+        elif cfg.estimates_reference:
+            self._follower = None
             if self._estimator_config != cfg.reference_estimator:
                 self._reference_estimator = make_estimator(cfg.reference_estimator)
                 self._estimator_config = cfg.reference_estimator
         else:
-            self._reference_estimator, self._estimator_config = None, None
+            self._reference_estimator, self._estimator_config, self._follower = None, None, None
         self._eps = law.singularity_threshold if isinstance(law, AdaptiveBacksteppingLaw) else 0.0
         # Asked at every step (core.loop.track): decided once per config.
         self._told = cfg.law == 'kanayama' and cfg.reference_twist == 'message'
         self._filters = cfg.law == 'composite'
+        # Laws whose evaluation takes a reference twist; the adaptive laws never do.
+        self._twisted = cfg.law in ('kanayama', 'composite')
         self._accel = braking_acceleration(cfg.linear_limiter)
 
     @property
@@ -259,6 +274,16 @@ class TrackingController:
     def estimates_reference(self) -> bool:
         """Whether the law runs on the reference estimator (:meth:`observe_reference`)."""
         return self._reference_estimator is not None
+
+    @property
+    def follower(self) -> LeaderFollower | None:
+        """The leader follower (``follow.enabled``): it turns the leader's samples into the step's reference."""
+        return self._follower
+
+    @property
+    def takes_twist(self) -> bool:
+        """Whether the law is given a reference twist (kanayama, composite); the adaptive laws estimate theirs."""
+        return self._twisted
 
     @property
     def filters_reference(self) -> bool:
@@ -304,6 +329,8 @@ class TrackingController:
         self._hedge = NO_HEDGE
         if self._reference_estimator is not None:
             self._reference_estimator.reset()
+        if self._follower is not None:
+            self._follower.reset()
 
     def sent(self, command: Twist2D) -> None:
         """Note the command published (a brake too): the speed limiter shapes against the last two."""
@@ -360,7 +387,7 @@ class TrackingController:
                     self._hedge = self._hedged(error, est, out, v - command.v, omega - command.omega, dt)
             else:
                 adapt = False
-        if self._reference_estimator is not None and reference is not None:
+        if (self._reference_estimator is not None or self._follower is not None) and reference is not None:
             # What the law drove on: the estimated twist (plus the composite law's corrections).
             est = (
                 Estimates(reference.v + est.v_hat, reference.omega + est.omega_hat)
@@ -414,6 +441,7 @@ def config_from_dict(data: dict) -> ControllerConfig:
         'kanayama': KanayamaGains,
         'composite': CompositeGains,
         'reference_estimator': ReferenceEstimatorConfig,
+        'follow': FollowConfig,
         'estimator': EstimatorConfig,
         'limits': Limits,
         'geometry': WheelGeometry,

@@ -160,7 +160,17 @@ def track(
     """
     history.prune(history_horizon_ns(timing, t_ns))
     given: Twist2D | None = None
-    if controller.estimates_reference:
+    follower = controller.follower
+    if follower is not None:
+        # The reference is a leader: the step's reference is its pose a time gap ago (core.follow), for now.
+        follower.observe(reference.pose, reference.twist, reference.stamp_ns)
+        target = follower.reference(t_ns, timing.step_s)
+        assert target is not None  # ControlLoop.step waits until there is one
+        reference = InputSample(target.pose, target.twist, t_ns)
+        if controller.takes_twist:
+            given = target.twist
+        carry = target.twist  # the reference is at t_ns already: nothing to carry
+    elif controller.estimates_reference:
         # The newest reference pose feeds the estimator (one it has seen already is ignored): the law gets
         # its twist, and the composite law its filtered pose, never the message's twist.
         belief = controller.observe_reference(reference.pose, reference.stamp_ns)
@@ -206,6 +216,11 @@ class ControlLoop:
             return StepOutcome(t_ns, tuple(reasons), None)
         odom, reference = t.last(ODOM), t.last(REFERENCE)
         assert odom is not None and reference is not None  # stale_reasons() is empty
+        follower = self.controller.follower
+        if follower is not None and not follower.started:
+            follower.observe(reference.pose, reference.twist, reference.stamp_ns)
+            if not follower.ready():
+                return StepOutcome(t_ns, ('waiting for the leader to be follow.standoff_m from its start',), None)
         tracked = track(self.controller, t.config, t.commands, t_ns, odom, reference, t.previous_odom_ns)
         return StepOutcome(t_ns, (), tracked)
 

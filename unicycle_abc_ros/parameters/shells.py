@@ -13,10 +13,12 @@ from unicycle_abc_ros.contract import ODOM_FRAME, WHEEL_JOINTS
 from unicycle_abc_ros.core.reference import REFERENCE_KINDS
 from unicycle_abc_ros.core.schema import check_ranges, param
 
-__all__ = ['EXECUTORS', 'ControllerShell', 'PlantShell', 'ReferenceShell']
+__all__ = ['EXECUTORS', 'REFERENCE_TYPES', 'ControllerShell', 'PlantShell', 'ReferenceShell']
 
 #: Values of the controller's ``executor`` parameter.
 EXECUTORS = ('single_threaded', 'events')
+#: Values of the controller's ``reference_type`` parameter: the message type of its reference input.
+REFERENCE_TYPES = ('odometry', 'pose')
 
 
 @dataclass(frozen=True)
@@ -72,6 +74,16 @@ class ControllerShell:
         note='the same for yaw',
         doc='Warn that odom (or reference) jumped when its yaw differs by more than this [rad] from the '
         'prediction of the previous message. Warning only, as jump_warn_distance_m.',
+    )
+    reference_type: str = param(
+        'odometry',
+        choices=REFERENCE_TYPES,
+        read_only=True,
+        note='odometry (nav_msgs/Odometry) | pose (geometry_msgs/PoseStamped: a target seen by a sensor)',
+        doc='Message type on reference. odometry: nav_msgs/Odometry (the reference node, a leader robot). pose: '
+        'geometry_msgs/PoseStamped, a target whose velocity nobody publishes (mocap, a fiducial, a tracker); '
+        'it has no twist, so law kanayama needs reference_twist: estimated. Checked like odom: stamps, NaN, '
+        "quaternion, and its header.frame_id against odom's.",
     )
     stamped_cmd_vel: bool = param(
         False,

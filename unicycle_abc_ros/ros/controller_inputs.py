@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from nav_msgs.msg import Odometry
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+from unicycle_abc_ros.contract import TOPIC_ODOM, TOPIC_REFERENCE
 from unicycle_abc_ros.core.kinematics import motion_residual
 from unicycle_abc_ros.core.timing import InputSample, InputTiming
 from unicycle_abc_ros.ros.conversions import odometry_problem, odometry_sample
@@ -78,6 +79,7 @@ class InputGate:
         self._timing = timing
         self._warnings = warnings
         self.checks = checks  # replaced whole when the parameters change
+        self._odom_frame = ''  # header.frame_id of the last accepted odom: the reference must be in it
 
     def accept(self, msg: Odometry, topic: str, now_ns: int, rejected: Counter) -> InputSample | None:
         """The sample that the timing model now holds for ``topic``, or ``None``: counted in ``rejected``, warned."""
@@ -85,6 +87,13 @@ class InputGate:
         frame_id = self.checks.expected_frame_id
         if problem is None and frame_id and msg.header.frame_id != frame_id:
             problem = 'wrong frame', f'frame_id {msg.header.frame_id!r}, expected {frame_id!r}'
+        odom_frame = self._odom_frame if topic == TOPIC_REFERENCE else ''
+        if problem is None and odom_frame and msg.header.frame_id and msg.header.frame_id != odom_frame:
+            # Without expected_frame_id too: a target in another frame than the robot's would be tracked as if in it.
+            problem = (
+                'frame mismatch',
+                (f'frame_id {msg.header.frame_id!r}, but odom is in {odom_frame!r}: both inputs must be in one frame'),
+            )
         last = self._timing.last(topic)
         sample = None
         if problem is None:
@@ -95,6 +104,8 @@ class InputGate:
             rejected[fault] += 1
             self._warnings.warn(f'{topic}: {fault}', f'rejected {topic}: {fault}: {detail}')
             return None
+        if topic == TOPIC_ODOM and msg.header.frame_id:
+            self._odom_frame = msg.header.frame_id
         if last is not None and sample.stamp_ns - last.stamp_ns <= seconds_to_ns(self._timing.config.input_timeout_s):
             # Between consecutive fresh messages only: after a gap the robot may have done anything.
             dt_s = (sample.stamp_ns - last.stamp_ns) * 1e-9

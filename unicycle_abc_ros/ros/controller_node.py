@@ -43,7 +43,7 @@ from __future__ import annotations
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Twist, TwistStamped
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -81,6 +81,7 @@ from unicycle_abc_ros.ros.conversions import (
     controller_state_msg,
     float64_array_msg,
     ns_to_time_msg,
+    odometry_from_pose,
     twist_msg,
     twist_stamped_msg,
     wheel_joint_state,
@@ -156,6 +157,13 @@ class ControllerNode(Node):
         self._inputs = InputGate(self._timing, self._warnings, InputChecks.from_values(values))
         self._read_input_checks(values)
         self._stamped = bool(values['stamped_cmd_vel'])
+        self._reference_type = str(values['reference_type'])
+        if self._reference_type == 'pose' and self._controller.needs_reference_twist:
+            msg = (
+                'reference_type pose has no twist for law kanayama with reference_twist message: '
+                'set reference_twist: estimated, or law: composite'
+            )
+            raise ConfigError(msg)
 
         pub = self.create_lifecycle_publisher if self.managed else self.create_publisher
         self._cmd_pub = pub(TwistStamped if self._stamped else Twist, TOPIC_CMD_VEL, 10)
@@ -190,7 +198,11 @@ class ControllerNode(Node):
 
         # rclpy does not manage subscriptions: their callbacks return at once unless active.
         self._entities.append(self.create_subscription(Odometry, TOPIC_ODOM, self._on_odom, INPUT_QOS))
-        self._entities.append(self.create_subscription(Odometry, TOPIC_REFERENCE, self._on_reference, INPUT_QOS))
+        if self._reference_type == 'pose':
+            sub = self.create_subscription(PoseStamped, TOPIC_REFERENCE, self._on_reference_pose, INPUT_QOS)
+        else:
+            sub = self.create_subscription(Odometry, TOPIC_REFERENCE, self._on_reference, INPUT_QOS)
+        self._entities.append(sub)
         self._entities.append(self.create_service(Trigger, '~/reset', self._on_reset))
 
     def _activate(self) -> None:
@@ -293,6 +305,10 @@ class ControllerNode(Node):
     def _on_reference(self, msg: Odometry) -> None:
         if self._active:
             self._accept(msg, TOPIC_REFERENCE, self._now().nanoseconds)
+
+    def _on_reference_pose(self, msg: PoseStamped) -> None:
+        if self._active:  # checked as an Odometry without a twist: one gate for both types
+            self._accept(odometry_from_pose(msg), TOPIC_REFERENCE, self._now().nanoseconds)
 
     def _accept(self, msg: Odometry, topic: str, now_ns: int) -> bool:
         self._counters.received[topic] += 1

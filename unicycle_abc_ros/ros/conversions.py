@@ -37,6 +37,7 @@ __all__ = [
     'float64_array_msg',
     'ns_to_time_msg',
     'odom_record',
+    'odometry_from_pose',
     'odometry_from_record',
     'odometry_msg',
     'odometry_problem',
@@ -96,6 +97,14 @@ def odometry_sample(msg: Odometry) -> OdometrySample | None:
         return None
     pose = Pose2D(p.x, p.y, yaw_from_quaternion(q.x, q.y, q.z, q.w))
     return OdometrySample(pose, Twist2D(lin.x, ang.z), time_msg_to_ns(msg.header.stamp))
+
+
+def odometry_from_pose(msg: PoseStamped) -> Odometry:
+    """``msg`` as an Odometry with a zero twist: a target's pose goes through the odometry's checks."""
+    odom = Odometry()
+    odom.header = msg.header
+    odom.pose.pose = msg.pose
+    return odom
 
 
 def odometry_problem(msg: Odometry, quaternion_tolerance: float) -> tuple[str, str] | None:

@@ -85,8 +85,8 @@ class Perception:
 
     The default is the reference node's stream: a sample every control step, exact. Otherwise the
     reference is sampled at ``rate_hz`` (stamped at the instant it shows), its pose disturbed by
-    Gaussian noise and each sample lost with probability ``dropout``, drawn from ``seed``; its
-    latency is ``timing.reference_delay_s``. The true reference stays the error's yardstick.
+    Gaussian noise and each sample lost with probability ``dropout``, drawn from ``seed``, and none
+    during ``outages`` (a lost target); its latency is ``timing.reference_delay_s``. The true reference stays the error's yardstick.
     """
 
     rate_hz: float = 0.0  # [Hz], 0: one sample per control step
@@ -94,6 +94,7 @@ class Perception:
     heading_noise: float = 0.0  # [rad], 1-sigma
     dropout: float = 0.0  # probability that a sample is lost
     seed: int = 0
+    outages: tuple[tuple[float, float], ...] = ()  # [s], (start, end): no sample at start <= t < end (a lost target)
 
     def __post_init__(self) -> None:
         for name in ('rate_hz', 'position_noise', 'heading_noise'):
@@ -104,6 +105,14 @@ class Perception:
         if not (isinstance(self.dropout, (int, float)) and 0.0 <= self.dropout < 1.0):
             msg = f'perception.dropout must be a probability in [0, 1), got {self.dropout!r}'
             raise ConfigError(msg)
+        try:
+            outages = tuple((float(a), float(b)) for a, b in self.outages)
+        except (TypeError, ValueError):
+            outages = None
+        if outages is None or not all(math.isfinite(a) and math.isfinite(b) and 0.0 <= a < b for a, b in outages):
+            msg = f'perception.outages must be a list of [start, end] with 0 <= start < end [s], got {self.outages!r}'
+            raise ConfigError(msg)
+        object.__setattr__(self, 'outages', outages)
         if not isinstance(self.seed, int):
             msg = f'perception.seed must be an integer, got {self.seed!r}'
             raise ConfigError(msg)
@@ -142,6 +151,10 @@ class Scenario:
     def make_reference(self):
         params = dict(self.reference)
         kind = params.pop('kind', 'circle')
+        if kind == 'leader':
+            from unicycle_abc_ros.sim.leader import make_leader  # it builds on the plant
+
+            return make_leader(params, self.plant)
         return make_reference(kind, **params)
 
     def robot_start(self) -> Pose2D:

@@ -102,6 +102,7 @@ def takes_fast_path(scenario: Scenario) -> bool:
         is_exact_base(scenario.plant)
         and scenario.perception.ideal
         and not scenario.controller.estimates_reference
+        and not scenario.controller.follow.enabled
         and tm.odom_delay_s == 0.0
         and tm.reference_delay_s == 0.0
         and stamps_fall_on_ticks(scenario.rate_hz, _steps(scenario))
@@ -130,6 +131,7 @@ def simulate(scenario: Scenario, *, fast_path: bool = True) -> SimResult:
     messages: dict[str, list] = {ODOM: [], REFERENCE: []}
     plant = UnicyclePlant(dataclasses.replace(scenario.plant, initial_pose=scenario.robot_start()))
     sensor = _Sensor(scenario.perception, reference)
+    follower = controller.follower
     # Before its first step the base reports where it stands, at rest.
     readings = [OdometryReading(0.0, scenario.plant.odometry.latency, plant.pose, _ZERO)]
     rows = []
@@ -161,6 +163,9 @@ def simulate(scenario: Scenario, *, fast_path: bool = True) -> SimResult:
             cmd, wheels = st.command, st.wheels
             state = controller_state(st.estimates, err, st, pred, step_dt, *held)
         loop.sent(t_ns, cmd, out.tracked is not None)
+        if follower is not None:  # the yardstick: the leader's true pose at the follow time
+            s_ns = follower.follow_time_ns
+            ref = reference.sample(0.0 if s_ns is None else s_ns * 1e-9)
         rows.append((t, *plant.pose, *ref.pose, *ref.twist, *cmd, *wheels, *state))
         truth.append((t, t, *plant.pose, *plant.twist))
         plant.command(cmd, t)
@@ -198,7 +203,7 @@ class _Sensor:
         for t, sample in instants:
             noise = self._rng.normal(0.0, 1.0, 3) * (p.position_noise, p.position_noise, p.heading_noise)
             lost = p.dropout > 0.0 and self._rng.random() < p.dropout
-            if lost:
+            if lost or any(a <= t < b for a, b in p.outages):
                 continue
             x, y, th = sample.pose
             pose = Pose2D(x + noise[0], y + noise[1], wrap_angle(th + noise[2]))
