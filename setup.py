@@ -35,6 +35,7 @@ setup(
             'recover = unicycle_abc_ros.cli.scripts:recover',
             'demo = unicycle_abc_ros.cli.scripts:demo',
             'fault_injector = unicycle_abc_ros.cli.scripts:fault_injector',
+            'target_sensor = unicycle_abc_ros.cli.scripts:target_sensor',
             'robustness = unicycle_abc_ros.cli.scripts:robustness',
             'tune = unicycle_abc_ros.cli.scripts:tune',
         ],

@@ -37,7 +37,8 @@
       enabled: false
       time_gap_s: 1.5  # [s], [0.05, 60]
       standoff_m: 0.3  # [m], [0, 100]
-      window_s: 0.4  # [s], [0.02, 10]
+      slow_down_m: 0.2  # [m], [0.01, 100]
+      window_s: 1.2  # [s], [0.02, 10]
       catch_up: 0.2  # [1], [0, 1]
     singularity_threshold: 0.1  # [rad/s], [1e-6, 10]; keep below |omega_r|
     estimator:

@@ -8,6 +8,7 @@
     kind: circle  # circle | line | figure_eight | maneuvers | file | path
     rate_hz: 100.0  # [Hz], [0.1, 1000]
     min_subscribers: 0  # [0, 1000]; publish nothing and hold t = 0 until reference has this many subscribers
+    drive_topic: ''  # also publish the twist as geometry_msgs/Twist here (a leader driven open loop); empty = off
     v_r: 0.5  # [m/s], [-10, 10]; circle, line; maneuvers: cruise speed
     omega_r: 0.6  # [rad/s], [-10, 10]; circle (line forces 0); maneuvers: peak
     start:  # start pose in odom

@@ -61,36 +61,40 @@ def test_reference_is_the_leaders_pose_a_time_gap_ago_on_a_line_and_an_arc():
     cfg = FollowConfig(enabled=True, time_gap_s=1.5, standoff_m=0.0)
     rows, at = _run([(10.0, 0.5, 0.0), (10.0, 0.5, 0.6)], cfg)
     for t, ref, _ in rows:
-        if t < 2.0 or 9.5 < t - 1.5 < 10.5:  # the start, and the fit straddling the kink in omega
+        if t < 2.0 or abs(t - 1.5 - 10.0) < 0.5 * cfg.window_s + 0.05:  # the start; the fit straddling the kink
             continue
         pose, twist = at(t - 1.5)
         assert ref.follow_time_ns == round((t - 1.5) * 1e9)
-        assert math.hypot(ref.pose.x - pose.x, ref.pose.y - pose.y) < 2e-5
+        assert math.hypot(ref.pose.x - pose.x, ref.pose.y - pose.y) < 1e-4  # the cubic on an arc of 0.83 m radius
         assert abs(math.remainder(ref.pose.theta - pose.theta, math.tau)) < 1e-9 + 1e-5
         assert ref.twist.v == pytest.approx(twist.v, abs=2e-3)
         assert ref.twist.omega == pytest.approx(twist.omega, abs=1e-6)
 
 
 def test_a_stopped_leader_is_followed_to_the_standoff_and_waited_for_there():
-    cfg = FollowConfig(enabled=True, time_gap_s=1.5, standoff_m=0.3)
-    rows, at = _run([(6.0, 0.5, 0.2), (6.0, 0.0, 0.0)], cfg)
-    leader_end = at(12.0)[0]
+    cfg = FollowConfig(enabled=True, time_gap_s=1.5, standoff_m=0.3, slow_down_m=0.2)
+    rows, at = _run([(6.0, 0.5, 0.2), (8.0, 0.0, 0.0)], cfg)
+    leader_end = at(14.0)[0]
     last = rows[-1][1]
     gap = math.hypot(last.pose.x - leader_end.x, last.pose.y - leader_end.y)
-    assert 0.3 <= gap < 0.3 + 0.5 * 1.2 * STEP_S + 1e-3  # within one step of the stand-off
-    assert last.twist == Twist2D(0.0, 0.0) and last.rate == 0.0
+    assert 0.3 <= gap < 0.3 + 1e-3  # it slows down linearly over slow_down_m and comes to rest at the stand-off
+    assert abs(last.twist.v) < 1e-4 and last.rate < 1e-3
     times = [r.follow_time_ns for _, r, _ in rows]
     assert all(b >= a for a, b in zip(times, times[1:]))  # the follow time never goes back
     for t, ref, leader in rows:  # never closer than the stand-off once the leader is ahead by it
         if t > 1.0:
-            assert math.hypot(ref.pose.x - leader.x, ref.pose.y - leader.y) >= 0.3 - 0.02  # 30 Hz, 0.5 m/s
+            assert math.hypot(ref.pose.x - leader.x, ref.pose.y - leader.y) >= 0.3 - 1e-9
+    # Slowing down, not stopping dead: the reference speed falls through the slow-down distance.
+    speeds = [ref.twist.v for t, ref, _ in rows if 6.0 <= t]
+    assert max(abs(b - a) for a, b in zip(speeds, speeds[1:])) < 0.5 * 1.2 * STEP_S / 0.2 * 0.5 + 1e-3
 
 
 def test_a_turn_on_the_spot_is_turned_on_the_spot_at_that_point_of_the_path():
     turn = (math.pi / 2) / 2.0
     cfg = FollowConfig(enabled=True, time_gap_s=1.5, standoff_m=0.0)
     rows, at = _run([(4.0, 0.5, 0.0), (2.0, 0.0, turn), (4.0, 0.5, 0.0)], cfg)
-    during = [ref for t, ref, _ in rows if 4.3 < t - 1.5 < 5.7]
+    half = 0.5 * cfg.window_s + 0.05  # where the fit window lies inside the 2 s turn
+    during = [ref for t, ref, _ in rows if 4.0 + half < t - 1.5 < 6.0 - half]
     assert during and all(abs(r.twist.v) < 1e-6 for r in during)
     assert all(r.twist.omega == pytest.approx(turn, abs=1e-6) for r in during)
     assert all(math.hypot(r.pose.x - 2.0, r.pose.y) < 1e-6 for r in during)  # on the spot: x = 4 s * 0.5 m/s
@@ -100,9 +104,9 @@ def test_a_turn_on_the_spot_behind_the_standoff_waits_then_turns_where_the_leade
     turn = (math.pi / 2) / 2.0
     cfg = FollowConfig(enabled=True, time_gap_s=1.5, standoff_m=0.3)
     rows, _ = _run([(4.0, 0.5, 0.0), (4.0, 0.0, turn), (8.0, 0.5, 0.0)], cfg)  # turns by pi
-    held = [ref for t, ref, _ in rows if 5.5 < t < 8.0]  # the leader turns in place: the follower waits
-    assert held and all(r.twist == Twist2D(0.0, 0.0) for r in held)
-    assert all(math.hypot(r.pose.x - 2.0, r.pose.y) == pytest.approx(0.3, abs=0.01) for r in held)
+    held = [ref for t, ref, _ in rows if 6.5 < t < 8.0]  # the leader turns in place: the follower waits
+    assert held and all(abs(r.twist.v) < 5e-3 and r.twist.omega == 0.0 for r in held)
+    assert all(0.3 <= math.hypot(r.pose.x - 2.0, r.pose.y) < 0.31 for r in held)
     # Where the fit window (0.4 s) lies inside the turn, the reference turns on the spot at x = 2 m.
     turned = [ref for _, ref, _ in rows if abs(ref.twist.omega) > 0.1 and abs(ref.twist.v) < 1e-3]
     assert turned and all(abs(r.pose.x - 2.0) < 1e-3 and abs(r.pose.y) < 1e-6 for r in turned)
@@ -111,16 +115,20 @@ def test_a_turn_on_the_spot_behind_the_standoff_waits_then_turns_where_the_leade
 
 
 def test_a_leader_that_reverses_is_reversed_with_and_one_that_backs_into_the_follower_is_waited_for():
-    cfg = FollowConfig(enabled=True, time_gap_s=1.5, standoff_m=0.3)
-    rows, _ = _run([(3.0, 0.5, 0.0), (0.5, -0.3, 0.0), (4.0, 0.5, 0.0)], cfg)
+    # The reversing leader stays 1 m away; a 0.4 s window fits inside its 0.5 s reverse.
+    far = FollowConfig(enabled=True, time_gap_s=3.0, standoff_m=0.3, window_s=0.4)
+    rows, _ = _run([(3.0, 0.5, 0.0), (0.5, -0.3, 0.0), (4.0, 0.5, 0.0)], far)
     # Where the fit window (0.4 s) lies inside the 0.5 s reverse (s in (3.2, 3.3)), the follower reverses too.
-    backing = [ref.twist.v for t, ref, _ in rows if 3.2 < t - 1.5 < 3.3]
+    backing = [ref.twist.v for t, ref, _ in rows if 3.2 < t - 3.0 < 3.3]
     assert backing and all(v == pytest.approx(-0.3, abs=1e-6) for v in backing)
-    rows, at = _run([(3.0, 0.5, 0.0), (1.2, -0.3, 0.0)], cfg)  # backs up to 0.3 m from where it is waited for
-    held_from = next(t for t, ref, _ in rows if t > 3.0 and ref.rate == 0.0)
-    held = [ref for t, ref, _ in rows if t >= held_from]
-    assert all(r.twist == Twist2D(0.0, 0.0) for r in held)  # it holds; it never backs away
-    assert len({r.follow_time_ns for r in held}) == 1
+    cfg = FollowConfig(enabled=True, time_gap_s=1.5, standoff_m=0.3)
+    rows, at = _run([(3.0, 0.5, 0.0), (1.2, -0.3, 0.0), (3.0, 0.0, 0.0)], cfg)  # backs up toward the follower
+    times = [r.follow_time_ns for _, r, _ in rows]
+    assert all(b >= a for a, b in zip(times, times[1:]))  # it never backs away: the follow time only waits
+    assert all(r.twist.v >= 0.0 for t, r, _ in rows if t > 3.0)
+    end = rows[-1]
+    assert abs(end[1].twist.v) < 1e-3  # at rest; the leader, which backed into it, is closer than the stand-off
+    assert math.hypot(end[1].pose.x - end[2].x, end[1].pose.y - end[2].y) < 0.3
 
 
 def test_a_lost_target_holds_the_follow_time_and_the_resume_neither_jumps_nor_loses_the_gap():

@@ -79,7 +79,9 @@ def test_bad_target_poses_are_rejected_naming_the_fault_as_bad_odometry_is():
     ]
     for msg, fault in cases:
         assert gate.accept(msg, TOPIC_REFERENCE, int(11.4 * S), rejected) is None, fault
-    assert rejected == Counter({'out-of-order or duplicate stamp': 2, 'non-finite position': 1, 'stamp in the future': 1})
+    assert rejected == Counter(
+        {'out-of-order or duplicate stamp': 2, 'non-finite position': 1, 'stamp in the future': 1}
+    )
     assert [line.split(':')[1].strip() for line in log.lines] == [
         'non-finite position',
         'out-of-order or duplicate stamp',

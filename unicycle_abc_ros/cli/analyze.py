@@ -7,6 +7,9 @@
 Writes metrics.json, metrics.csv, fig2..fig6 PNGs and report.md into --out, and prints the
 summary table. With several bags, the table compares them and the figures overlay them.
 Errors are recomputed from odom and reference; the controller's diagnostics are only checked.
+A two-robot bag of ``demo --scenario follow`` (/leader/ground_truth and /follower/ground_truth) gets
+the follow analysis instead: the path error, the gap in time and distance, the estimates against
+the leader's true twist (follow.json, follow.md, fig_follow.png).
 A bag with ground_truth (a simulated plant's true pose) also gets true tracking and the
 odometry's drift; the default topic may be absent, one named with --ground-truth-topic must be there.
 """
@@ -98,6 +101,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(msg)
     if not labels:
         labels = _default_labels(args.bags)
+    if len(args.bags) == 1 and _is_follow_bag(args.bags[0]):
+        return _run_follow(args)
     names = topic_names(args)
     results = []
     for path, label in zip(args.bags, labels):
@@ -109,6 +114,38 @@ def run(args: argparse.Namespace) -> int:
     write_csv(results, out / 'metrics.csv')
     report = write_report(results, out, figures)
     print(summary_table(results))
+    print(f'\nreport: {report}')
+    return 0
+
+
+def _is_follow_bag(path: Path) -> bool:
+    from unicycle_abc_ros.analysis.follow import is_follow_bag
+    from unicycle_abc_ros.bags import summarize_bag
+
+    return is_follow_bag(summarize_bag(path))
+
+
+def _run_follow(args: argparse.Namespace) -> int:
+    """A two-robot bag (``demo --scenario follow``): the follower against the leader's path."""
+    from unicycle_abc_ros.analysis.follow import (
+        follow_metrics,
+        follow_tracks_from_bag,
+        write_follow_figure,
+        write_follow_report,
+    )
+
+    bag = args.bags[0]
+    if not args.quiet:
+        print(
+            f'analyze: {bag} is a follow bag (/leader and /follower): the follower against the leader', file=sys.stderr
+        )
+    tracks = follow_tracks_from_bag(bag)
+    metrics = follow_metrics(tracks)
+    out = args.out
+    if not args.no_figures:
+        write_follow_figure(tracks, out / 'fig_follow.png')
+    _, report = write_follow_report(metrics, out, f'Follow: {bag.resolve().name}')
+    print('\n'.join(metrics.lines()))
     print(f'\nreport: {report}')
     return 0
 

@@ -26,6 +26,7 @@ __all__ = [
     'replay',
     'robustness',
     'simulate',
+    'target_sensor',
     'tune',
 ]
 
@@ -46,6 +47,7 @@ reference = _script('unicycle_abc_ros.ros.reference_node', node=True)
 recorder = _script('unicycle_abc_ros.ros.recorder_node', node=True)
 player = _script('unicycle_abc_ros.ros.player_node', node=True)
 fault_injector = _script('unicycle_abc_ros.ros.fault_injector_node', node=True)
+target_sensor = _script('unicycle_abc_ros.ros.target_sensor_node', node=True)
 demo = _script('unicycle_abc_ros.ros.demo', node=True)
 simulate = _script('unicycle_abc_ros.cli.simulate', node=False)
 tune = _script('unicycle_abc_ros.cli.tune', node=False)

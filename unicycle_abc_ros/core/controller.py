@@ -226,7 +226,7 @@ class TrackingController:
         if cfg.follow.enabled:
             # The follow time's centred fit replaces the estimator (core.follow): the leader's samples on
             # both sides of it are known, so its twist carries no lag.
-            told = cfg.reference_twist == 'message'
+            told = cfg.law == 'kanayama' and cfg.reference_twist == 'message'  # the baseline told the twist
             if self._follower is None:
                 self._follower = LeaderFollower(cfg.follow, told_twist=told)
             else:  # a parameter change keeps the leader's samples and the follow time

@@ -207,6 +207,14 @@ class ReferenceShell:
         'subscribers (e.g. 1: the controller), so that discovery delays do not make the reference run ahead of '
         'the robot. Too high: the reference never starts.',
     )
+    drive_topic: str = param(
+        '',
+        read_only=True,
+        note='also publish the twist as geometry_msgs/Twist here (a leader driven open loop); empty = off',
+        doc="If set, each sample's twist is also published as geometry_msgs/Twist on this topic, so the reference "
+        "drives a base open loop along its profile: a leader for the follow demo (the base's limits shape it). "
+        'Empty: off.',
+    )
 
     def __post_init__(self) -> None:
         check_ranges(self)

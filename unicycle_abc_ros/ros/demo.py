@@ -255,7 +255,17 @@ def _analyse_bag(bag: Path) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     with quiet_signals():  # SIGINT/SIGTERM only set a flag that run() checks; its finally stops the children
-        return run(parser().parse_args(argv))
+        args = parser().parse_args(argv)
+        try:
+            scenario = demo_scenario(args)
+        except UnicycleAbcError as err:
+            print(f'demo: error: {err}', file=sys.stderr, flush=True)
+            return 1
+        if scenario.controller.follow.enabled:  # two robots: the leader, and the follower seeing it
+            from unicycle_abc_ros.ros.follow_demo import run_follow
+
+            return run_follow(args, scenario)
+        return run(args)
 
 
 if __name__ == '__main__':

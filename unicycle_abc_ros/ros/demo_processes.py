@@ -38,6 +38,7 @@ MODULES = {
     'reference': 'unicycle_abc_ros.ros.reference_node',
     'controller': 'unicycle_abc_ros.ros.controller_node',
     'recorder': 'unicycle_abc_ros.ros.recorder_node',
+    'target_sensor': 'unicycle_abc_ros.ros.target_sensor_node',
 }
 
 
@@ -93,6 +94,7 @@ class ProcessSpec:
     name: str
     args: list[str] = field(default_factory=list)
     loop_readers: int = 0
+    executable: str = ''  # the executable, where it is not ``name`` (two robots' plants: leader_plant, ...)
 
 
 class ChildProcess(processes.ChildProcess):
@@ -101,7 +103,8 @@ class ChildProcess(processes.ChildProcess):
     stop_timeout_s = 5.0
 
     def __init__(self, spec: ProcessSpec, env: dict[str, str], log_dir: Path) -> None:
-        super().__init__(spec.name, [*find_executable(spec.name), *spec.args], env, log_dir / f'{spec.name}.log')
+        command = [*find_executable(spec.executable or spec.name), *spec.args]
+        super().__init__(spec.name, command, env, log_dir / f'{spec.name}.log')
 
 
 def extra_processes(args: argparse.Namespace) -> list[ProcessSpec]:

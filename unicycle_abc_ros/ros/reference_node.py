@@ -15,6 +15,7 @@ plays its poses at their own stamps (node-clock time), at rest before the first 
 
 from __future__ import annotations
 
+from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
@@ -23,7 +24,7 @@ from unicycle_abc_ros.contract import ODOM_FRAME, REFERENCE_CHILD_FRAME, TOPIC_R
 from unicycle_abc_ros.core.trajectory import TimedTrajectory
 from unicycle_abc_ros.errors import ConfigError
 from unicycle_abc_ros.ros import params, spin_node
-from unicycle_abc_ros.ros.conversions import odometry_msg, yaw_from_quaternion
+from unicycle_abc_ros.ros.conversions import odometry_msg, twist_msg, yaw_from_quaternion
 
 # A path published once, before this node started, still reaches it.
 _LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -42,6 +43,8 @@ class ReferenceNode(Node):
         self._t0_ns: int | None = None
         self._min_subscribers = int(values['min_subscribers'])
         self._pub = self.create_publisher(Odometry, TOPIC_REFERENCE, 10)
+        drive = str(values['drive_topic'])
+        self._drive = self.create_publisher(Twist, drive, 10) if drive else None
         if self._kind == 'path':
             self.create_subscription(Path, TOPIC_REFERENCE_TRAJECTORY, self._on_path, _LATCHED)
             self.get_logger().info(f'playing the nav_msgs/Path on {TOPIC_REFERENCE_TRAJECTORY} on its own stamps')
@@ -89,13 +92,17 @@ class ReferenceNode(Node):
                 return
             assert self._t0_ns is not None  # set with the trajectory
             sample = self._reference.sample((now_ns - self._t0_ns) * 1e-9)
-            self._pub.publish(odometry_msg(sample.pose, sample.twist, now.to_msg(), ODOM_FRAME, REFERENCE_CHILD_FRAME))
+            self._publish(sample, now)
             return
         if self._t0_ns is None or now_ns < self._t0_ns:
             self._t0_ns = now_ns
             self.get_logger().info(f'reference t = 0 at node-clock time {now_ns * 1e-9:.3f} s')
-        sample = self._reference.sample((now_ns - self._t0_ns) * 1e-9)
+        self._publish(self._reference.sample((now_ns - self._t0_ns) * 1e-9), now)
+
+    def _publish(self, sample, now) -> None:
         self._pub.publish(odometry_msg(sample.pose, sample.twist, now.to_msg(), ODOM_FRAME, REFERENCE_CHILD_FRAME))
+        if self._drive is not None:
+            self._drive.publish(twist_msg(sample.twist))
 
 
 def main(args: list[str] | None = None) -> int:

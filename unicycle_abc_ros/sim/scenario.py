@@ -21,7 +21,7 @@ from pathlib import Path
 import yaml
 
 from unicycle_abc_ros.core.controller import ControllerConfig, config_from_dict
-from unicycle_abc_ros.core.geometry import robot_pose_from_error
+from unicycle_abc_ros.core.geometry import robot_pose_from_error, wrap_angle
 from unicycle_abc_ros.core.reference import make_reference
 from unicycle_abc_ros.core.timing import TimingConfig
 from unicycle_abc_ros.core.types import Pose2D, TrackingError
@@ -120,6 +120,18 @@ class Perception:
     @property
     def ideal(self) -> bool:
         return self == Perception()
+
+    def observe(self, rng, t: float, pose: Pose2D) -> Pose2D | None:
+        """The pose the sensor reports for the true ``pose`` at ``t`` [s], or None (dropped, or in an outage).
+
+        ``rng`` (a numpy Generator from ``seed``) is drawn from the same way for every sample, reported
+        or not, so a seed gives one noise sequence. ``simulate`` and the ``target_sensor`` node use this.
+        """
+        noise = rng.normal(0.0, 1.0, 3) * (self.position_noise, self.position_noise, self.heading_noise)
+        lost = self.dropout > 0.0 and rng.random() < self.dropout
+        if lost or any(a <= t < b for a, b in self.outages):
+            return None
+        return Pose2D(pose.x + noise[0], pose.y + noise[1], wrap_angle(pose.theta + noise[2]))
 
 
 @dataclass(frozen=True)

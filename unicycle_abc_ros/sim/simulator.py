@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from unicycle_abc_ros.core.controller import TrackingController, config_to_dict
-from unicycle_abc_ros.core.geometry import tracking_error, wrap_angle
+from unicycle_abc_ros.core.geometry import tracking_error
 from unicycle_abc_ros.core.kinematics import integrate_unicycle, saturate
 from unicycle_abc_ros.core.loop import ControllerState, ControlLoop, controller_state
 from unicycle_abc_ros.core.timing import INPUTS, ODOM, REFERENCE, InputSample, InputTiming, timing_record
@@ -201,13 +201,9 @@ class _Sensor:
                 self._next += 1
         out = []
         for t, sample in instants:
-            noise = self._rng.normal(0.0, 1.0, 3) * (p.position_noise, p.position_noise, p.heading_noise)
-            lost = p.dropout > 0.0 and self._rng.random() < p.dropout
-            if lost or any(a <= t < b for a, b in p.outages):
-                continue
-            x, y, th = sample.pose
-            pose = Pose2D(x + noise[0], y + noise[1], wrap_angle(th + noise[2]))
-            out.append(InputSample(pose, sample.twist, _ns(t)))
+            pose = p.observe(self._rng, t, sample.pose)
+            if pose is not None:
+                out.append(InputSample(pose, sample.twist, _ns(t)))
         return out
 
 
