@@ -11,7 +11,7 @@ export FASTDDS_DEFAULT_PROFILES_FILE := $(CURDIR)/config/fastdds_localhost.xml
 export FASTRTPS_DEFAULT_PROFILES_FILE := $(CURDIR)/config/fastdds_localhost.xml
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: demo test lint bench soak robustness study venv clean
+.PHONY: demo test lint bench soak robustness study follow-study venv clean
 
 venv: $(STAMP)
 
@@ -56,6 +56,10 @@ robustness: $(STAMP)
 # The velocity-free tracking study (README, "Tracking without the reference's velocity"): about 20 s.
 study: $(STAMP)
 	$(PY) -m unicycle_abc_ros.cli.study --out docs/study --figure docs/figures/study.png
+
+# The follow study (README, "Follow a leader"): about 15 s.
+follow-study: $(STAMP)
+	$(PY) -m unicycle_abc_ros.cli.study --follow --out docs/study --figure docs/figures/follow.png
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache .mypy_cache .ruff_cache

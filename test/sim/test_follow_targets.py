@@ -93,3 +93,27 @@ def test_a_lost_target_brakes_within_the_limits_never_toward_a_stale_pose_and_re
     tail = t >= t[-1] - 10.0
     assert np.hypot(r['x'] - r['x_r'], r['y'] - r['y_r'])[tail].mean() <= 0.006
     assert math.isfinite(travelled)
+
+
+@pytest.mark.parametrize('twist', ['message', 'estimated'])
+def test_each_follower_of_a_batch_is_the_scalar_simulation(follow, twist):
+    # The follow reference comes from the leader's samples alone, so the batch computes it once.
+    from unicycle_abc_ros.sim.batch import scenario_batch, simulate_batch
+    from unicycle_abc_ros.sim.simulator import steady_rms_position
+
+    scenario = _with_law(follow, 'kanayama', twist)
+    batch = simulate_batch(scenario_batch(scenario, 3))
+    one = simulate(scenario)
+    e = np.hypot(one['x'] - one['x_r'], one['y'] - one['y_r'])
+    for i in range(3):
+        assert batch.true_steady_rms_position[i] == pytest.approx(steady_rms_position(one), rel=1e-9, abs=1e-12)
+        assert batch.iae_true_position[i] == pytest.approx(e.sum() / scenario.rate_hz, rel=1e-9)
+        assert batch.braked_steps[i] == int((one['inputs_fresh'] == 0.0).sum()) > 0  # the wait at the start
+
+
+def test_the_batch_refuses_to_follow_with_the_composite_law_saying_why(follow):
+    from unicycle_abc_ros.errors import ConfigError
+    from unicycle_abc_ros.sim.batch import scenario_batch
+
+    with pytest.raises(ConfigError, match='composite adapts corrections the batch lacks; simulate without --batch'):
+        scenario_batch(follow, 2)

@@ -349,7 +349,10 @@ def test_a_shipped_scenario_runs_as_a_batch_on_its_own_base_and_timing_equal_to_
     from unicycle_abc_ros.sim.batch import scenario_batch
 
     sc = dataclasses.replace(load_scenario(name), duration_s=10.0)  # long enough for every base effect
-    if dict(sc.reference).get('kind', 'circle') not in ('circle', 'line'):
+    kind = dict(sc.reference).get('kind', 'circle')
+    if kind == 'leader':  # a batch of followers; the composite law is simulate's only
+        sc = dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, law='kanayama'))
+    elif kind not in ('circle', 'line'):
         with pytest.raises(ConfigError, match='a batch needs a circle or line reference'):
             scenario_batch(sc)
         return

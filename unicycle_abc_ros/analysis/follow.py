@@ -5,7 +5,9 @@ two true tracks; nothing here asks the controller what it aimed at. For each fol
 ``t``:
 
 - **path error**: its distance to the leader's path driven up to ``t`` (the nearest point on the
-  polyline of the leader's positions, within ``search_s`` before ``t``);
+  polyline of the leader's positions, within ``search_s`` before ``t``, and from half a second
+  before the previous sample's nearest point on, so that a path that crosses itself is not
+  mistaken for the part the follower is on);
 - **gap in time**: ``t`` minus the time at which the leader was at that nearest point;
 - **gap in distance**: the straight distance to the leader at ``t``;
 - **estimates**: the twist the follower's law drove on (``controller_state`` ``v_hat``,
@@ -40,6 +42,7 @@ __all__ = [
     'write_follow_report',
 ]
 
+_BACK_S = 0.5  # [s] how far back along the leader's time the nearest point may move between two samples
 #: The namespaces of the follow demo's two robots.
 FOLLOW_TOPICS = {'leader': '/leader/ground_truth', 'follower': '/follower/ground_truth'}
 
@@ -87,9 +90,12 @@ def _nearest_on_path(leader: np.ndarray, follower: np.ndarray, search_s: float) 
     lt, lx, ly = leader[:, 0], leader[:, 1], leader[:, 2]
     dist = np.full(len(follower), np.nan)
     when = np.full(len(follower), np.nan)
+    last = -math.inf  # the leader time found for the previous sample: the follower moves on along the path
     for i, (t, x, y) in enumerate(follower):
         hi = int(np.searchsorted(lt, t, side='right'))
-        lo = int(np.searchsorted(lt, t - search_s, side='left'))
+        # From just before the previous point on: where the leader's path crosses itself, the
+        # follower is on the part it has reached, not on the other one.
+        lo = int(np.searchsorted(lt, max(t - search_s, last - _BACK_S), side='left'))
         if hi - lo < 2:
             continue
         ax, ay, bx, by = lx[lo : hi - 1], ly[lo : hi - 1], lx[lo + 1 : hi], ly[lo + 1 : hi]
@@ -101,7 +107,7 @@ def _nearest_on_path(leader: np.ndarray, follower: np.ndarray, search_s: float) 
         # The latest of the nearest (a stop leaves many points at one place: the follower is behind the last).
         j = int(np.flatnonzero(d2 <= d2.min() + 1e-12)[-1])
         dist[i] = math.sqrt(d2[j])
-        when[i] = lt[lo + j] + f[j] * (lt[lo + j + 1] - lt[lo + j])
+        when[i] = last = lt[lo + j] + f[j] * (lt[lo + j + 1] - lt[lo + j])
     return dist, when
 
 
@@ -114,7 +120,8 @@ def _leader_twist_at_follower(
     at = np.where(np.isfinite(when), when, t)
     rate = np.gradient(at, t) if len(t) > 1 else np.ones_like(t)
     width = max(1, int(round(0.2 / max(np.median(np.diff(t)) if len(t) > 1 else 1.0, 1e-9))))
-    rate = np.convolve(rate, np.ones(width) / width, mode='same')  # the nearest point moves in steps
+    box = np.ones(width)  # the nearest point moves in steps; averaged over 0.2 s, the ends over what there is
+    rate = np.convolve(rate, box, mode='same') / np.convolve(np.ones_like(rate), box, mode='same')
     at_e, rate_e = np.interp(times, t, at), np.interp(times, t, rate)
     v = np.interp(at_e, leader[:, 0], leader[:, 4]) * rate_e
     w = np.interp(at_e, leader[:, 0], leader[:, 5]) * rate_e

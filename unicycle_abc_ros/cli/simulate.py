@@ -87,12 +87,15 @@ def run_batch(args: argparse.Namespace, scenario) -> int:
     k1 = draw(args.k1, cfg.gains.k1)
     k2 = draw(args.k2, cfg.gains.k2)
     spread = np.asarray(args.error_spread)
-    if scenario.initial_error is None or scenario.initial_pose is not None:
-        msg = 'batched mode needs a circle or line reference and an initial_error scenario'
-        raise ConfigError(msg)
-    e0 = np.asarray(scenario.initial_error) + rng.uniform(-1, 1, (n, 3)) * spread
-    # The scenario's base and timing settings too: one function builds every scenario's batch.
-    spec = scenario_batch(scenario, n, k1=k1, k2=k2, initial_error=e0, settle_from_s=args.settle_from)
+    if cfg.follow.enabled:  # followers of one leader, from the scenario's start pose
+        spec = scenario_batch(scenario, n, k1=k1, k2=k2, settle_from_s=args.settle_from)
+    else:
+        if scenario.initial_error is None or scenario.initial_pose is not None:
+            msg = 'batched mode needs a circle or line reference and an initial_error scenario, or a leader to follow'
+            raise ConfigError(msg)
+        e0 = np.asarray(scenario.initial_error) + rng.uniform(-1, 1, (n, 3)) * spread
+        # The scenario's base and timing settings too: one function builds every scenario's batch.
+        spec = scenario_batch(scenario, n, k1=k1, k2=k2, initial_error=e0, settle_from_s=args.settle_from)
     t0 = time.perf_counter()
     res = simulate_batch(spec)
     wall = time.perf_counter() - t0
@@ -109,6 +112,10 @@ def run_batch(args: argparse.Namespace, scenario) -> int:
     print(
         f'  worst robot #{worst}: k1={k1[worst]:.3f} k2={k2[worst]:.3f} '
         f'max position error after settle {res.max_pos_error_after[worst]:.4f} m'
+    )
+    rms = res.true_steady_rms_position
+    print(
+        f'  true steady-state RMS position error (last 10 s): median {np.median(rms) * 1e3:.3f} mm, worst {rms.max() * 1e3:.3f} mm'
     )
     if args.csv:
         args.csv.parent.mkdir(parents=True, exist_ok=True)

@@ -102,9 +102,16 @@ def simulate_batch(
     # Reference starts at the origin heading +x; the robot's pose follows from the error (Eq. 3).
     ex, ey, eth = np.asarray(spec.initial_error, dtype=float).T
     start = np.column_stack(robot_pose_from_error(_ORIGIN, TrackingError(ex, ey, eth)))
+    if spec.start_pose is not None:
+        start = np.asarray(spec.start_pose, dtype=float)
     plant = BatchPlant(spec.plant if isinstance(spec.plant, PlantConfig) else list(spec.plant), n, start)
     exact = fast_path and all(map(is_exact_base, plant.configs)) and stamps_fall_on_ticks(spec.rate_hz, steps)
-    reference_at = _reference_table(spec.v_r, spec.omega_r, steps, dt)
+    track, truth_track = spec.reference_track, spec.truth_track
+    if track is None:
+        reference_at = _reference_table(spec.v_r, spec.omega_r, steps, dt)
+    else:  # one reference for all (a leader followed): its pose, and its twist for the Kanayama law
+        reference_at = lambda k: (track[k, 0], track[k, 1], track[k, 2])  # noqa: E731
+    v_r, omega_r = spec.v_r, spec.omega_r
     v_hat = np.clip(np.full(n, est.v_hat0), v_lo, v_hi)  # as TrackingController.reset
     omega_hat = np.clip(np.full(n, est.omega_hat0), w_lo, w_hi)
     # Dead reckoning of the sent commands (see the module docstring): ring[k % H] = D_k.
@@ -140,6 +147,10 @@ def simulate_batch(
         for k in range(steps):
             t = k * dt
             xr, yr, thr = reference_at(k)
+            ref_stale = False
+            if track is not None:
+                v_r, omega_r = track[k, 3], track[k, 4]
+                ref_stale = track[k, 5] == 0.0  # the target is stale: every robot brakes
             if exact:
                 # The truth, stamped at this tick: fresh, and carried by the identity.
                 truth = Pose2D(plant.x, plant.y, plant.theta)
@@ -150,9 +161,13 @@ def simulate_batch(
                     plant, k, t, xr, yr, thr, ring, robots, compensate, timeout_ns, max_age_ns, spec.rate_hz
                 )
                 ex, ey, eth = err
+            if truth_track is not None:  # the yardstick is not the reference the controller took
+                true_err = tracking_error(Pose2D(plant.x, plant.y, plant.theta), Pose2D(*truth_track[k]))
+            if ref_stale:
+                stale = np.ones(n, dtype=bool) if exact else stale | True
             se, ce = np.sin(eth), np.cos(eth)
             if spec.law == 'kanayama':
-                u1, u2 = kanayama_terms(ex, ey, se, ce, spec.v_r, spec.omega_r, kx, ky, ktheta)
+                u1, u2 = kanayama_terms(ex, ey, se, ce, v_r, omega_r, kx, ky, ktheta)
                 vdot = wdot = z_law = 0.0
             else:
                 w = k1 * eth + omega_hat
@@ -175,10 +190,10 @@ def simulate_batch(
             raw = u1, u2
             # A bad command (not finite) or a stale input: brake; then the controller's saturation.
             bad = ~(np.isfinite(u1) & np.isfinite(u2))
-            if not exact:
+            if not exact or ref_stale:
                 bad &= ~stale
             finite &= ~bad
-            stop = bad if exact else bad | stale
+            stop = bad | stale if (not exact or ref_stale) else bad
             if stop.any():  # the selects are the identity otherwise
                 u1 = np.where(stop, 0.0, u1)
                 u2 = np.where(stop, 0.0, u2)
@@ -215,12 +230,12 @@ def simulate_batch(
                 if bounded:  # np.clip to (-inf, inf) is the identity
                     v_hat = np.clip(v_hat, v_lo, v_hi)
                     omega_hat = np.clip(omega_hat, w_lo, w_hi)
-            if not exact:
+            if not exact or ref_stale:
                 braked += stale
             if k >= settle_k:
                 np.maximum(max_pos, np.maximum(np.abs(ex), np.abs(ey)), out=max_pos)
                 np.maximum(max_head, np.abs(eth), out=max_head)
-            if k >= settle_k and not exact:  # exact: the same as the two above (copied at the end)
+            if k >= settle_k and (not exact or truth_track is not None):  # exact: as above (copied at the end)
                 np.maximum(true_pos, np.maximum(np.abs(true_err[0]), np.abs(true_err[1])), out=true_pos)
                 np.maximum(true_head, np.abs(true_err[2]), out=true_head)
             e2 = true_err[0] ** 2 + true_err[1] ** 2
@@ -244,7 +259,7 @@ def simulate_batch(
             np.maximum(peak_wheel, np.maximum(np.abs(plant.wheel_left), np.abs(plant.wheel_right)), out=peak_wheel)
             if progress is not None and ((k + 1) % every == 0 or k + 1 == steps):
                 progress(k + 1, steps)
-    if exact:
+    if exact and truth_track is None:
         true_pos, true_head = max_pos.copy(), max_head.copy()
     finite &= np.isfinite(max_pos) & np.isfinite(max_head) & np.isfinite(true_pos)
     rms_last = np.sqrt(sq_last / (steps - last_k))

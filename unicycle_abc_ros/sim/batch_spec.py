@@ -84,6 +84,11 @@ class BatchSpec:
     max_prediction_s: float = TimingConfig.max_prediction_s  # [s], with compensation, older odometry is stale
     input_timeout_s: float = TimingConfig.input_timeout_s  # [s], odometry stamped (or received) longer ago is stale
     steady_window_s: float = 10.0  # [s], the last window of the steady-state figures
+    # A reference shared by every robot instead of the circle of v_r, omega_r (a leader followed,
+    # sim.leader.follow_track): per step x_r, y_r, theta_r, v_r, omega_r, fresh (0: brake).
+    reference_track: np.ndarray | None = None
+    truth_track: np.ndarray | None = None  # per step, the true errors' yardstick pose (the leader at the follow time)
+    start_pose: np.ndarray | None = None  # (N, 3): the robots' start poses; None: from initial_error
 
     def __post_init__(self) -> None:
         n = len(self.k1)
@@ -100,6 +105,15 @@ class BatchSpec:
         w = self.steady_window_s
         if not (isinstance(w, (int, float)) and math.isfinite(w) and w > 0.0):
             msg = f'steady_window_s must be a finite number > 0, got {w!r}'
+            raise ConfigError(msg)
+        steps = int(round(self.duration_s * self.rate_hz)) + 1
+        for name, cols in (('reference_track', 6), ('truth_track', 3)):
+            track = getattr(self, name)
+            if track is not None and np.shape(track) != (steps, cols):
+                msg = f'{name} must have one row per step, ({steps}, {cols}); got {np.shape(track)}'
+                raise ConfigError(msg)
+        if self.start_pose is not None and np.shape(self.start_pose) != (n, 3):
+            msg = f'start_pose must be (N, 3) = ({n}, 3), got {np.shape(self.start_pose)}'
             raise ConfigError(msg)
         if not isinstance(self.plant, PlantConfig) and len(self.plant) != n:
             msg = f'plant must be one PlantConfig or N = {n} of them, got {len(self.plant)}'
@@ -263,14 +277,17 @@ def scenario_batch(
     """
     ref = dict(scenario.reference)
     kind = ref.get('kind', 'circle')
-    if kind not in ('circle', 'line') or scenario.initial_pose is not None:
-        msg = f'{scenario.name}: a batch needs a circle or line reference and an initial_error (it has {kind!r})'
-        raise ConfigError(msg)
+    cfg = scenario.controller
     t = scenario.timing
+    follows = cfg.follow.enabled and kind == 'leader'
+    if follows:
+        return _follow_batch(scenario, n, k1, k2, settle_from_s)
+    if kind not in ('circle', 'line') or scenario.initial_pose is not None:
+        msg = f'{scenario.name}: a batch needs a circle or line reference and an initial_error, or a leader to follow (it has {kind!r})'
+        raise ConfigError(msg)
     if t.odom_delay_s or t.reference_delay_s:
         msg = f'{scenario.name}: a batch does not model link delays (timing.odom_delay_s, timing.reference_delay_s)'
         raise ConfigError(msg)
-    cfg = scenario.controller
     if cfg.estimates_reference:
         msg = f'{scenario.name}: law {cfg.law} (reference_twist {cfg.reference_twist}) needs the reference estimator, which the batch lacks; simulate without --batch runs it'
         raise ConfigError(msg)
@@ -300,3 +317,27 @@ def scenario_batch(
         max_prediction_s=t.max_prediction_s,
         input_timeout_s=t.input_timeout_s,
     )
+
+
+def _follow_batch(scenario: Any, n: int, k1, k2, settle_from_s: float) -> BatchSpec:
+    """``n`` followers of one leader: the follow reference computed once (``sim.leader.follow_track``)."""
+    import dataclasses
+
+    from unicycle_abc_ros.sim.leader import follow_track
+
+    cfg = scenario.controller
+    if cfg.law == 'composite':
+        msg = f'{scenario.name}: law composite adapts corrections the batch lacks; simulate without --batch runs it'
+        raise ConfigError(msg)
+    if scenario.timing.odom_delay_s:
+        msg = f'{scenario.name}: a batch does not model odometry delays (timing.odom_delay_s)'
+        raise ConfigError(msg)
+    track, truth = follow_track(scenario)
+    spec = scenario_batch(dataclasses.replace(scenario, reference={'kind': 'circle'}, initial_pose=None,
+                                              initial_error=(0.0, 0.0, 0.0), timing=dataclasses.replace(
+                                                  scenario.timing, reference_delay_s=0.0),
+                                              controller=dataclasses.replace(cfg, follow=dataclasses.replace(
+                                                  cfg.follow, enabled=False), reference_twist='message')),
+                          n, k1=k1, k2=k2, settle_from_s=settle_from_s)  # fmt: skip
+    start = np.tile(np.asarray(scenario.robot_start(), dtype=float), (n, 1))
+    return dataclasses.replace(spec, reference_track=track, truth_track=truth, start_pose=start)

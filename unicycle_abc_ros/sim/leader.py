@@ -13,13 +13,15 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
+
 from unicycle_abc_ros.core.kinematics import integrate_unicycle
 from unicycle_abc_ros.core.reference import ReferenceSample, make_reference
 from unicycle_abc_ros.core.types import Twist2D
 from unicycle_abc_ros.errors import ConfigError
 from unicycle_abc_ros.sim.plant import PlantConfig, UnicyclePlant
 
-__all__ = ['LeaderReference', 'make_leader']
+__all__ = ['LeaderReference', 'follow_track', 'make_leader']
 
 
 class LeaderReference:
@@ -69,3 +71,55 @@ def make_leader(params: dict, plant: PlantConfig) -> LeaderReference:
         msg = 'a leader profile cannot be a leader'
         raise ConfigError(msg)
     return LeaderReference(make_reference(kind, **profile), plant, rate)
+
+
+def follow_track(scenario) -> tuple[np.ndarray, np.ndarray]:
+    """The reference a follower's controller takes at each step of ``scenario`` (a leader, ``follow.enabled``).
+
+    The follow reference does not depend on the follower: it comes from the leader's samples alone
+    (the sensor of ``perception``, ``timing.reference_delay_s`` late) and the step times, through the
+    controller's own :class:`~unicycle_abc_ros.core.follow.LeaderFollower` and timing model, as
+    ``core.loop`` asks them. So a batch of followers shares it (``BatchSpec.reference_track``),
+    computed once. Returns ``(track, truth)``: per step ``x_r, y_r, theta_r, v_r, omega_r, fresh``
+    (``fresh`` 0 where the loop brakes: the target is stale or not yet ``standoff_m`` away), and
+    the yardstick, the leader's true pose at the follow time. It assumes odometry that is never
+    stale (an exact base), as the batch's own reference does.
+    """
+    from unicycle_abc_ros.core.controller import TrackingController
+    from unicycle_abc_ros.core.timing import REFERENCE, InputTiming
+    from unicycle_abc_ros.sim.simulator import _Sensor
+
+    dt = 1.0 / scenario.rate_hz
+    steps = int(round(scenario.duration_s * scenario.rate_hz)) + 1
+    reference = scenario.make_reference()
+    follower = TrackingController(scenario.controller).follower
+    if follower is None:
+        msg = f'{scenario.name}: follow_track needs controller.follow.enabled'
+        raise ConfigError(msg)
+    timing = InputTiming(scenario.timing.config(dt))
+    delay_ns = round(scenario.timing.reference_delay_s * 1e9)
+    sensor = _Sensor(scenario.perception, reference)
+    in_flight: list = []
+    track = np.zeros((steps, 6))
+    truth = np.zeros((steps, 3))
+    held = (*reference.sample(0.0).pose, 0.0, 0.0, 0.0)
+    for k in range(steps):
+        t_ns = round(k * dt * 1e9)
+        in_flight += [(s.stamp_ns + delay_ns, s) for s in sensor.samples(k, dt, reference.sample(k * dt), t_ns)]
+        while in_flight and in_flight[0][0] <= t_ns:
+            timing.accept(REFERENCE, in_flight.pop(0)[1], t_ns)
+        stale = [r for r in timing.stale_reasons(t_ns) if REFERENCE in r.split()[:3]]
+        newest = timing.last(REFERENCE)
+        target = None
+        if not stale and newest is not None:
+            follower.observe(newest.pose, newest.twist, newest.stamp_ns)
+            if follower.ready():
+                target = follower.reference(t_ns, dt)
+        if target is not None:
+            held = (*target.pose, *target.twist, 1.0)
+        else:
+            held = (*held[:3], 0.0, 0.0, 0.0)
+        track[k] = held
+        s_ns = follower.follow_time_ns
+        truth[k] = reference.sample(0.0 if s_ns is None else s_ns * 1e-9).pose
+    return track, truth
