@@ -39,6 +39,7 @@
       standoff_m: 0.3  # [m], [0, 100]
       slow_down_m: 0.2  # [m], [0.01, 100]
       window_s: 1.2  # [s], [0.02, 10]
+      target_timeout_s: 0.5  # [s], (0, 60]
       catch_up: 0.2  # [1], [0, 1]
     singularity_threshold: 0.1  # [rad/s], [1e-6, 10]; keep below |omega_r|
     estimator:

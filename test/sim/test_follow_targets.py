@@ -47,7 +47,10 @@ def test_the_papers_law_does_not_follow_the_leader(follow):
     assert _errors(simulate(_with_law(follow, 'adaptive'))).mean() > 0.05
 
 
-def test_a_lost_target_brakes_within_the_limits_never_toward_a_stale_pose_and_resumes_without_a_jump(tmp_path):
+@pytest.mark.parametrize('target_timeout_s', [0.5, 0.2])
+def test_a_lost_target_brakes_within_the_limits_never_toward_a_stale_pose_and_resumes_without_a_jump(
+    tmp_path, target_timeout_s
+):
     text = (config_dir() / 'scenario_follow.yaml').read_text()
     text += (
         'plant:\n'
@@ -69,8 +72,9 @@ def test_a_lost_target_brakes_within_the_limits_never_toward_a_stale_pose_and_re
     braking = np.flatnonzero((t > lost_from) & (fresh == 0.0))
     assert braking.size, 'never braked'
     k0 = braking[0]
-    timeout = scenario.timing.config(dt).input_timeout_s
-    assert t[k0] <= last_seen + timeout + 2 * dt  # brakes within the timeout of the last pose
+    timeout = scenario.controller.follow.target_timeout_s
+    assert t[k0] <= last_seen + timeout + 2 * dt  # brakes within target_timeout_s of the last pose's stamp
+    assert t[k0] > last_seen + timeout - 2 * dt  # and not before
     returned = r.references[r.references[:, 0] >= lost_to, 1].min()  # the first pose's arrival [s]
     back = k0 + int(np.argmax(fresh[k0:] == 1.0))  # the first tracking step after the loss
     assert back > k0 and t[back] >= returned - 1e-9  # it waits for a pose that arrived

@@ -23,8 +23,8 @@ same bias (on the follow scenario, 1.24 mm mean against 1.54 mm at the quadratic
   the spot is turned with, on the spot, once the follower reaches that point of its path (or,
   held at the stand-off, when it drives on); one that reverses toward the follower stops it at
   the stand-off: the follower holds, it never backs away.
-- **a lost target**: the loop brakes (``input_timeout_s``) and ``s`` is held, as are the
-  estimates. When poses return, ``s`` moves on from where it was, with the leader's twist, and
+- **a lost target**: the loop brakes (no pose stamped within ``target_timeout_s``, or
+  ``input_timeout_s``) and ``s`` is held, as are the estimates. When poses return, ``s`` moves on from where it was, with the leader's twist, and
   gains on ``t - τ`` at ``catch_up``: the reference pose never jumps. Across the gap in the
   samples it is interpolated (a straight segment at the mean twist).
 - ``s`` stays ``window_s / 2`` behind the newest sample, so the fit is always centred.
@@ -89,6 +89,14 @@ class FollowConfig:
         range='[0.02, 10]',
         doc='Width [s] of the centred least-squares fit of the leader poses around the follow time: wider averages '
         'more noise, narrower follows quicker changes of the twist.',
+    )
+    target_timeout_s: float = param(
+        0.5,
+        unit='s',
+        range='(0, 60]',
+        doc='A target whose newest pose is stamped longer ago than this [s] is lost: the robot brakes to rest within '
+        "the base's limits, the estimates and the follow time are held, and no command goes toward that pose. "
+        'input_timeout_s applies too; the shorter one acts.',
     )
     catch_up: float = param(
         0.2,
@@ -187,18 +195,20 @@ class LeaderFollower:
         half = 0.5 * cfg.window_s
         if not self.ready():
             return None
+        s_prev = self._s
+        assert s_prev is not None  # ready() starts it
         # The interval since the last step, capped: after a brake (no steps), s moves on from where it was.
         dt = period_s if self._last_step_s is None else min(max(t - self._last_step_s, 0.0), 2.0 * period_s)
         self._last_step_s = t
         upper = min(t - cfg.time_gap_s, newest.t - half)
         scale = 1.0
         if cfg.standoff_m > 0.0:  # slowing down linearly to a halt at the stand-off
-            here = self._at(self._s)[0]
+            here = self._at(s_prev)[0]
             gap = math.hypot(here.x - newest.x, here.y - newest.y) - cfg.standoff_m
             scale = min(max(gap / cfg.slow_down_m, 0.0), 1.0)
-        s_new = max(min(self._s + (1.0 + cfg.catch_up) * scale * dt, upper), self._s)
+        s_new = max(min(s_prev + (1.0 + cfg.catch_up) * scale * dt, upper), s_prev)
         pose, twist = self._at(s_new)
-        rate = (s_new - self._s) / dt if dt > 0.0 else 0.0
+        rate = (s_new - s_prev) / dt if dt > 0.0 else 0.0
         self._s = s_new
         self._prune(s_new - cfg.window_s)
         return FollowReference(

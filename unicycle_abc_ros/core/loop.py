@@ -18,6 +18,7 @@ import math
 from typing import NamedTuple
 
 from unicycle_abc_ros.core.controller import ControlStep, TrackingController
+from unicycle_abc_ros.core.follow import LeaderFollower
 from unicycle_abc_ros.core.geometry import tracking_error
 from unicycle_abc_ros.core.laws import Estimates
 from unicycle_abc_ros.core.timing import (
@@ -41,6 +42,7 @@ __all__ = [
     'Tracked',
     'controller_state',
     'history_horizon_ns',
+    'target_lost',
     'track',
 ]
 
@@ -197,6 +199,13 @@ def track(
     return Tracked(error, pred, dt, step)
 
 
+def target_lost(follower: LeaderFollower, reference: InputSample, t_ns: int) -> str:
+    """Why a followed target is lost at ``t_ns`` (its newest pose stamped over ``target_timeout_s`` ago), or ''."""
+    age_s = (t_ns - reference.stamp_ns) * 1e-9
+    limit = follower.config.target_timeout_s
+    return f'target lost (its newest pose is {age_s:.2f} s old > follow.target_timeout_s)' if age_s > limit else ''
+
+
 class ControlLoop:
     """A controller and the timing of its inputs: per step, brake or :func:`track`.
 
@@ -217,10 +226,14 @@ class ControlLoop:
         odom, reference = t.last(ODOM), t.last(REFERENCE)
         assert odom is not None and reference is not None  # stale_reasons() is empty
         follower = self.controller.follower
-        if follower is not None and not follower.started:
-            follower.observe(reference.pose, reference.twist, reference.stamp_ns)
-            if not follower.ready():
-                return StepOutcome(t_ns, ('waiting for the leader to be follow.standoff_m from its start',), None)
+        if follower is not None:
+            lost = target_lost(follower, reference, t_ns)
+            if lost:
+                return StepOutcome(t_ns, (lost,), None)
+            if not follower.started:
+                follower.observe(reference.pose, reference.twist, reference.stamp_ns)
+                if not follower.ready():
+                    return StepOutcome(t_ns, ('waiting for the leader to be follow.standoff_m from its start',), None)
         tracked = track(self.controller, t.config, t.commands, t_ns, odom, reference, t.previous_odom_ns)
         return StepOutcome(t_ns, (), tracked)
 

@@ -86,6 +86,7 @@ def follow_track(scenario) -> tuple[np.ndarray, np.ndarray]:
     stale (an exact base), as the batch's own reference does.
     """
     from unicycle_abc_ros.core.controller import TrackingController
+    from unicycle_abc_ros.core.loop import target_lost
     from unicycle_abc_ros.core.timing import REFERENCE, InputTiming
     from unicycle_abc_ros.sim.simulator import _Sensor
 
@@ -111,7 +112,7 @@ def follow_track(scenario) -> tuple[np.ndarray, np.ndarray]:
         stale = [r for r in timing.stale_reasons(t_ns) if REFERENCE in r.split()[:3]]
         newest = timing.last(REFERENCE)
         target = None
-        if not stale and newest is not None:
+        if not stale and newest is not None and not target_lost(follower, newest, t_ns):
             follower.observe(newest.pose, newest.twist, newest.stamp_ns)
             if follower.ready():
                 target = follower.reference(t_ns, dt)
