@@ -138,18 +138,8 @@ def _loop(args: argparse.Namespace, work: Path) -> Run:
         ex.add_node(node)
 
         def wait(pred, what: str, timeout: float = 90.0) -> None:
-            deadline = time.monotonic() + timeout
-            while not pred():
-                if stop_requested() is not None:
-                    raise RuntimeError(f'stopped by {stop_requested().name}')
-                for child in children.values():
-                    if not child.alive():
-                        msg = f'{child.name} exited with {child.proc.returncode}:\n{child.tail()}'
-                        raise RuntimeError(msg)
-                if time.monotonic() > deadline:
-                    msg = f'timed out after {timeout:g} s waiting for {what}'
-                    raise RuntimeError(msg)
-                ex.spin_once(timeout_sec=0.05)
+            stopped = lambda: RuntimeError(f'stopped by {stop_requested().name}')  # noqa: E731
+            demo.wait_for(ex, list(children.values()), pred, timeout, what, stopped=stopped)
 
         # As the demo on the wall clock: the reference last, once the recorder listens to the rest.
         for spec in (controller, recorder, plant):

@@ -23,7 +23,6 @@ Paper scenario (Simulation Studies): reference circle ``v_r = 0.5``, ``omega_r =
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import tempfile
 import time
@@ -34,11 +33,11 @@ from unicycle_abc_ros.errors import UnicycleAbcError
 # The processes and the observer live in their own modules; these names are the demo's API.
 from unicycle_abc_ros.ros.demo_observer import PAPER, Summary, TrackingObserver, print_summary, report_tracking
 from unicycle_abc_ros.ros.demo_processes import (
-    PROFILE_VARIABLES,
     ChildProcess,
     ProcessSpec,
     bag_of,
     child_env,
+    demo_domain,
     demo_scenario,
     extra_processes,
     find_executable,
@@ -46,8 +45,9 @@ from unicycle_abc_ros.ros.demo_processes import (
     loop_processes,
     recorder_subscribed,
     stop_in_order,
+    wait_for,
 )
-from unicycle_abc_ros.shutdown import quiet_signals, stop_requested
+from unicycle_abc_ros.shutdown import quiet_signals
 
 __all__ = [
     'PAPER',
@@ -112,16 +112,7 @@ def run(args: argparse.Namespace) -> int:
         TOPIC_REFERENCE,
     )
 
-    # This process is a participant too (the domain probe, the observer): local before anything starts.
-    for key, val in child_env(0).items():
-        if key in ('ROS_AUTOMATIC_DISCOVERY_RANGE', *PROFILE_VARIABLES):
-            os.environ.setdefault(key, val)
-    lease = None
-    if args.domain_id is not None:
-        domain_id = args.domain_id
-    else:
-        domain_id, lease = find_free_domain_id()
-    env = child_env(domain_id)
+    domain_id, lease, env = demo_domain(args.domain_id)
     log_dir = Path(tempfile.mkdtemp(prefix='unicycle_demo_'))
     sim = not args.real_time
     try:
@@ -157,18 +148,7 @@ def run(args: argparse.Namespace) -> int:
         executor.add_node(node)
 
         def spin_until(pred, timeout: float, what: str) -> None:
-            deadline = time.monotonic() + timeout
-            while not pred():
-                if stop_requested() is not None:
-                    raise KeyboardInterrupt  # SIGINT/SIGTERM: checked here, so no child is left half started
-                for child in children:
-                    if not child.alive():
-                        msg = f'{child.name} exited with {child.proc.returncode}:\n{child.tail()}'
-                        raise DemoError(msg)
-                if time.monotonic() > deadline:
-                    msg = f'timed out after {timeout:g} s waiting for {what}'
-                    raise DemoError(msg)
-                executor.spin_once(timeout_sec=0.05)
+            wait_for(executor, children, pred, timeout, what, DemoError)
 
         extras = extra_processes(args)
         plant, reference, controller = loop_processes(args, 2 + sum(s.loop_readers for s in extras), scenario)

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from unicycle_abc_ros import processes
 from unicycle_abc_ros.dds import DomainLease, acquire_domain_id, ros_env
+from unicycle_abc_ros.shutdown import stop_requested
 
 __all__ = [
     'MODULES',
@@ -22,6 +23,7 @@ __all__ = [
     'ProcessSpec',
     'bag_of',
     'child_env',
+    'demo_domain',
     'demo_scenario',
     'dds_profile',
     'executable_available',
@@ -31,6 +33,7 @@ __all__ = [
     'loop_processes',
     'recorder_subscribed',
     'stop_in_order',
+    'wait_for',
 ]
 
 MODULES = {
@@ -296,3 +299,44 @@ def bag_of(children: list[ChildProcess]) -> Path | None:
             m = re.search(r'closed (\S+): \d+ messages', text)
             return Path(m.group(1)) if m else None
     return None
+
+
+def wait_for(
+    executor,
+    children,
+    pred,
+    timeout: float,
+    what: str,
+    error: type[Exception] = RuntimeError,
+    stopped=KeyboardInterrupt,
+) -> None:
+    """Spin ``executor`` until ``pred()``, at most ``timeout`` [s]. Raises ``stopped()`` on SIGINT/SIGTERM (so no
+    child is left half started), and ``error`` naming a child of ``children`` that exited, or the timeout."""
+    deadline = time.monotonic() + timeout
+    while not pred():
+        if stop_requested() is not None:
+            raise stopped()
+        for child in children:
+            if not child.alive():
+                msg = f'{child.name} exited with {child.proc.returncode}:\n{child.tail()}'
+                raise error(msg)
+        if time.monotonic() > deadline:
+            msg = f'timed out after {timeout:g} s waiting for {what}'
+            raise error(msg)
+        executor.spin_once(timeout_sec=0.05)
+
+
+def demo_domain(domain_id: int | None) -> tuple[int, DomainLease | None, dict[str, str]]:
+    """The demo's domain (``domain_id``, else a free one, leased) and its children's environment.
+
+    This process is a participant too (the domain probe, the observer): it is made local first.
+    """
+    import os
+
+    for key, val in child_env(0).items():
+        if key in ('ROS_AUTOMATIC_DISCOVERY_RANGE', *PROFILE_VARIABLES):
+            os.environ.setdefault(key, val)
+    lease = None
+    if domain_id is None:
+        domain_id, lease = find_free_domain_id()
+    return domain_id, lease, child_env(domain_id)

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
 import sys
 import tempfile
 import time
@@ -31,17 +30,15 @@ from pathlib import Path
 import numpy as np
 
 from unicycle_abc_ros.ros.demo_processes import (
-    PROFILE_VARIABLES,
     ChildProcess,
     ProcessSpec,
     _changed,
     _ros_value,
     bag_of,
-    child_env,
-    find_free_domain_id,
+    demo_domain,
     recorder_subscribed,
+    wait_for,
 )
-from unicycle_abc_ros.shutdown import stop_requested
 
 __all__ = ['FOLLOW_RECORD_TOPICS', 'LIVE_RATIO', 'follow_processes', 'run_follow']
 
@@ -163,11 +160,7 @@ def run_follow(args: argparse.Namespace, scenario) -> int:
     from unicycle_abc_ros.analysis.follow import follow_metrics, follow_tracks_from_sim
     from unicycle_abc_ros.sim.simulator import simulate
 
-    for key, val in child_env(0).items():
-        if key in ('ROS_AUTOMATIC_DISCOVERY_RANGE', *PROFILE_VARIABLES):
-            os.environ.setdefault(key, val)
-    domain_id, lease = (args.domain_id, None) if args.domain_id is not None else find_free_domain_id()
-    env = child_env(domain_id)
+    domain_id, lease, env = demo_domain(args.domain_id)
     log_dir = Path(tempfile.mkdtemp(prefix='unicycle_follow_'))
     sim = not args.real_time
     duration = float(args.duration if args.duration is not None else scenario.duration_s)
@@ -189,18 +182,7 @@ def run_follow(args: argparse.Namespace, scenario) -> int:
         executor.add_node(node)
 
         def spin_until(pred, timeout: float, what: str) -> None:
-            deadline = time.monotonic() + timeout
-            while not pred():
-                if stop_requested() is not None:
-                    raise KeyboardInterrupt
-                for child in children:
-                    if not child.alive():
-                        msg = f'{child.name} exited with {child.proc.returncode}:\n{child.tail()}'
-                        raise RuntimeError(msg)
-                if time.monotonic() > deadline:
-                    msg = f'timed out after {timeout:g} s waiting for {what}'
-                    raise RuntimeError(msg)
-                executor.spin_once(timeout_sec=0.05)
+            wait_for(executor, children, pred, timeout, what)
 
         readers = 1 + (args.record is not None)  # /follower/odom: its controller, and the recorder
         specs = follow_processes(scenario, sim, args.record, readers)
