@@ -53,17 +53,25 @@ def dotted(values: dict[str, object]) -> dict[str, object]:
     return {k.replace('.', '__'): v for k, v in values.items()}
 
 
+_PROFILE_VARIABLES = (
+    'FASTDDS_DEFAULT_PROFILES_FILE',
+    'FASTRTPS_DEFAULT_PROFILES_FILE',
+)  # Fast DDS 2.14 reads the second
+
+
 class ProcessSet:
     """Node processes on one domain, each ended by PID at :meth:`stop_all`."""
 
-    def __init__(self, domain_id: int, log_dir: Path) -> None:
+    def __init__(self, domain_id: int, log_dir: Path, profile: Path | None = None) -> None:
         self.domain_id = domain_id
         self.log_dir = log_dir
         self.procs: dict[str, NodeProcess] = {}
         self.logs: dict[str, list[Path]] = {}  # every log of a name, restarts included
+        # Another Fast DDS profile for the processes than the project's (config/fastdds_localhost_udp.xml).
+        self._profile = {} if profile is None else {v: str(profile) for v in _PROFILE_VARIABLES}
 
     def start(self, key: str, executable: str, *args: str) -> NodeProcess:
-        proc = NodeProcess(executable, list(args), ros_env(self.domain_id), self.log_dir)
+        proc = NodeProcess(executable, list(args), ros_env(self.domain_id, **self._profile), self.log_dir)
         self.procs[key] = proc
         self.logs.setdefault(key, []).append(proc.log_path)
         return proc

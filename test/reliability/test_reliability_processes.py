@@ -1,5 +1,8 @@
 """Process faults over real DDS, on the wall clock: plant, controller and recorder killed mid-run.
 
+The processes use the loopback-UDP profile without shared memory (``config/fastdds_localhost_udp.xml``):
+a SIGKILLed subscriber's SHM port can stop the other subscribers of its topics (eProsima/Fast-DDS#5469).
+
 One process set for the module: plant, reference, controller (the default 100 Hz, real time:
 a dead clock master would stop simulated time, and the plant's command_timeout is what stops the
 robot when the controller dies) and a recorder, with the test's monitor. The module also fuzzes the
@@ -30,6 +33,7 @@ from ros_harness import next_domain_id, release_domain_id
 from rosbags.highlevel import AnyReader
 
 from unicycle_abc_ros.analysis import recover
+from unicycle_abc_ros.paths import config_dir
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -50,7 +54,9 @@ def _plant_args(x: float = 0.0, y: float = 0.0, theta: float = 0.0) -> list[str]
 def loop(tmp_path_factory):
     domain_id = next_domain_id()
     tmp = tmp_path_factory.mktemp('reliability_processes')
-    ps = ProcessSet(domain_id, tmp)
+    # Loopback UDP without SHM for the processes: Fast DDS 2.14's SHM transport can stop the other
+    # subscribers of a topic when one is SIGKILLed (eProsima/Fast-DDS#5469; see the profile's comment).
+    ps = ProcessSet(domain_id, tmp, profile=config_dir() / 'fastdds_localhost_udp.xml')
     mon = Monitor(domain_id, sim=False, raw=False)
     try:
         ps.start('recorder', 'recorder', 'odom', 'cmd_vel', '-o', str(tmp / 'bag'))
