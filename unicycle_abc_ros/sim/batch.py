@@ -164,7 +164,7 @@ def simulate_batch(
             if truth_track is not None:  # the yardstick is not the reference the controller took
                 true_err = tracking_error(Pose2D(plant.x, plant.y, plant.theta), Pose2D(*truth_track[k]))
             if ref_stale:
-                stale = np.ones(n, dtype=bool) if exact else stale | True
+                stale = np.ones(n, dtype=bool)
             se, ce = np.sin(eth), np.cos(eth)
             if spec.law == 'kanayama':
                 u1, u2 = kanayama_terms(ex, ey, se, ce, v_r, omega_r, kx, ky, ktheta)
